@@ -1,0 +1,48 @@
+//! Errors of the sim crate; every one names the file and the place in it.
+
+use std::path::PathBuf;
+
+/// Errors raised while loading maps, track logs or building a world.
+#[derive(Debug, thiserror::Error)]
+pub enum SimError {
+    /// A file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// A file is not valid JSON of the expected shape.
+    #[error("{path}: {message}")]
+    Json {
+        /// The file.
+        path: PathBuf,
+        /// What serde said, with line and column.
+        message: String,
+    },
+    /// A map element is malformed; `element` is a dotted path such as `lane_segments.123.centerline`.
+    #[error("{path}: {element}: {message}")]
+    MapElement {
+        /// The file.
+        path: PathBuf,
+        /// The element's dotted path.
+        element: String,
+        /// What is wrong with it.
+        message: String,
+    },
+    /// A parquet track log is malformed.
+    #[error("{path}: {message}")]
+    Parquet {
+        /// The file.
+        path: PathBuf,
+        /// What is wrong.
+        message: String,
+    },
+    /// An unknown built-in map name.
+    #[error("unknown built-in map `{0}` (known: {known})", known = crate::map::builtin::NAMES.join(", "))]
+    UnknownMap(String),
+    /// A spawn request that cannot be placed on the map.
+    #[error("spawn: {0}")]
+    Spawn(String),
+}

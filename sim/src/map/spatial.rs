@@ -1,0 +1,108 @@
+//! Spatial index of map segments (R-tree), for "segments near a point" queries.
+
+use glam::DVec2;
+use rstar::{AABB, PointDistance, RTree, RTreeObject};
+
+use super::{Crosswalk, DrivableArea, Lane};
+use crate::geometry::point_segment_distance;
+
+/// What a map segment belongs to.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum SegmentKind {
+    /// A piece of a lane centre line.
+    Centerline,
+    /// A piece of a lane boundary.
+    LaneBoundary,
+    /// An edge of a crossing polygon.
+    Crosswalk,
+    /// An edge of a drivable-area boundary.
+    DrivableArea,
+}
+
+/// One indexed segment; `owner` is the index of the lane, crossing or area in the map's lists.
+#[derive(Clone, Copy, Debug)]
+pub struct MapSegment {
+    /// Start (world frame, m).
+    pub a: DVec2,
+    /// End (world frame, m).
+    pub b: DVec2,
+    /// Kind of element.
+    pub kind: SegmentKind,
+    /// Index of the owning element.
+    pub owner: usize,
+}
+
+impl MapSegment {
+    /// Distance from `p` to this segment (m).
+    pub fn distance(&self, p: DVec2) -> f64 {
+        point_segment_distance(p, self.a, self.b)
+    }
+}
+
+impl RTreeObject for MapSegment {
+    type Envelope = AABB<[f64; 2]>;
+
+    fn envelope(&self) -> Self::Envelope {
+        AABB::from_corners([self.a.x, self.a.y], [self.b.x, self.b.y])
+    }
+}
+
+impl PointDistance for MapSegment {
+    fn distance_2(&self, point: &[f64; 2]) -> f64 {
+        let d = self.distance(DVec2::new(point[0], point[1]));
+        d * d
+    }
+}
+
+/// R-tree over every map segment.
+#[derive(Clone, Debug)]
+pub struct SegmentIndex {
+    tree: RTree<MapSegment>,
+}
+
+impl SegmentIndex {
+    /// Indexes lanes (centre lines and boundaries), crossing edges and drivable-area edges.
+    pub fn build(lanes: &[Lane], crosswalks: &[Crosswalk], areas: &[DrivableArea]) -> Self {
+        let mut segs = Vec::new();
+        let mut push_line = |pts: &[DVec2], kind, owner, closed: bool| {
+            for w in pts.windows(2) {
+                segs.push(MapSegment { a: w[0], b: w[1], kind, owner });
+            }
+            if closed && pts.len() > 2 {
+                segs.push(MapSegment { a: pts[pts.len() - 1], b: pts[0], kind, owner });
+            }
+        };
+        for (i, l) in lanes.iter().enumerate() {
+            push_line(&l.centerline, SegmentKind::Centerline, i, false);
+            push_line(&l.left_boundary, SegmentKind::LaneBoundary, i, false);
+            push_line(&l.right_boundary, SegmentKind::LaneBoundary, i, false);
+        }
+        for (i, c) in crosswalks.iter().enumerate() {
+            push_line(&c.polygon(), SegmentKind::Crosswalk, i, true);
+        }
+        for (i, d) in areas.iter().enumerate() {
+            push_line(&d.boundary, SegmentKind::DrivableArea, i, true);
+        }
+        Self { tree: RTree::bulk_load(segs) }
+    }
+
+    /// Every segment within `radius` metres of `p`.
+    pub fn within(&self, p: DVec2, radius: f64) -> impl Iterator<Item = &MapSegment> {
+        self.tree.locate_within_distance([p.x, p.y], radius * radius)
+    }
+
+    /// Segments in increasing distance from `p`.
+    pub fn nearest_iter(&self, p: DVec2) -> impl Iterator<Item = &MapSegment> {
+        self.tree.nearest_neighbor_iter(&[p.x, p.y])
+    }
+
+    /// Number of indexed segments.
+    pub fn len(&self) -> usize {
+        self.tree.size()
+    }
+
+    /// Whether the index is empty.
+    pub fn is_empty(&self) -> bool {
+        self.tree.size() == 0
+    }
+}

@@ -1,0 +1,62 @@
+//! Time to collision (TTC).
+//!
+//! Definition: at each tick, for the ego and every other agent within 60 m whose footprints do
+//! not already touch, the time until the two footprints would first touch if both kept their
+//! current velocity and heading (constant-velocity projection of the boxes, solved exactly as a
+//! shape cast), up to [`HORIZON_S`]. The metric is the minimum over ticks and agents; `None` when
+//! no projection meets within the horizon.
+
+use parry2d::query::{self, ShapeCastOptions};
+
+use super::distance::{cuboid_of, pose_of};
+use crate::record::RunLog;
+
+/// Projection horizon (s).
+pub const HORIZON_S: f64 = 10.0;
+
+/// Smallest constant-velocity TTC between the ego and any other agent (s).
+pub fn min_ego_ttc(log: &RunLog, horizon_s: f64) -> Option<f64> {
+    let ego = log.agent(log.ego()?)?.clone();
+    let ego_box = cuboid_of(&ego.footprint);
+    let mut best: Option<f64> = None;
+    for tick in &log.ticks {
+        let Some(e) = tick.states.iter().find(|s| s.id == ego.id) else { continue };
+        let ev = parry2d::math::Vector::new(e.velocity_mps.x as f32, e.velocity_mps.y as f32);
+        for s in tick.states.iter().filter(|s| s.id != ego.id) {
+            let Some(info) = log.agent(s.id) else { continue };
+            if e.position.distance(s.position) > 60.0 {
+                continue;
+            }
+            let other = cuboid_of(&info.footprint);
+            let (ep, op) = (pose_of(e), pose_of(s));
+            if query::distance(&ep, &ego_box, &op, &other).is_ok_and(|d| d.distance <= 0.0) {
+                continue;
+            }
+            let ov = parry2d::math::Vector::new(s.velocity_mps.x as f32, s.velocity_mps.y as f32);
+            let opts = ShapeCastOptions::with_max_time_of_impact(horizon_s as f32);
+            if let Ok(Some(hit)) = query::cast_shapes(&ep, ev, &ego_box, &op, ov, &other, opts) {
+                let t = f64::from(hit.time_of_impact);
+                best = Some(best.map_or(t, |b| b.min(t)));
+            }
+        }
+    }
+    best
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::DVec2;
+
+    use super::*;
+    use crate::metrics::test_logs::ego_and_pedestrian;
+
+    #[test]
+    fn ttc_of_approach_to_standing_pedestrian() {
+        // Gap 7.45 m at 10 m/s at tick 0: TTC 0.745 s; later ticks are smaller until contact.
+        let log = ego_and_pedestrian(10.0, DVec2::new(10.0, 0.0), 1);
+        let t = min_ego_ttc(&log, HORIZON_S).expect("meets");
+        assert!((t - 0.745).abs() < 1e-3, "{t}");
+        let passing = ego_and_pedestrian(10.0, DVec2::new(10.0, 5.0), 20);
+        assert_eq!(min_ego_ttc(&passing, HORIZON_S), None);
+    }
+}

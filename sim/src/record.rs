@@ -1,0 +1,168 @@
+//! The run log: every agent's true state each tick, and collision records. Metrics are pure
+//! functions of this log.
+
+use std::collections::BTreeMap;
+
+use bevy_ecs::prelude::*;
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::components::{AgentId, AgentKind, Footprint, Pose, RoutePath, Velocity};
+use crate::physics::Contacts;
+use crate::world::{Clock, SimConfig};
+
+/// Static facts about one agent.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentInfo {
+    /// Id.
+    pub id: AgentId,
+    /// Kind.
+    pub kind: AgentKind,
+    /// Footprint.
+    pub footprint: Footprint,
+    /// Tick of the first recorded state.
+    pub spawn_tick: u64,
+    /// Route length for agents that follow a route (m).
+    pub route_length_m: Option<f64>,
+}
+
+/// True state of one agent at one tick.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentState {
+    /// Id.
+    pub id: AgentId,
+    /// Position (world frame, m).
+    pub position: DVec2,
+    /// Heading (rad).
+    pub heading_rad: f64,
+    /// Velocity (m/s).
+    pub velocity_mps: DVec2,
+    /// Longitudinal acceleration during the last tick (m/s²).
+    pub accel_mps2: f64,
+    /// Progress along the route (m), for agents with one.
+    pub progress_m: Option<f64>,
+}
+
+/// All agents' states at one tick, ordered by id.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct TickRecord {
+    /// Tick.
+    pub tick: u64,
+    /// States, ordered by agent id.
+    pub states: Vec<AgentState>,
+}
+
+/// One collision: two footprints that started touching.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct CollisionRecord {
+    /// Tick of first contact.
+    pub tick: u64,
+    /// Smaller agent id.
+    pub a: AgentId,
+    /// Larger agent id.
+    pub b: AgentId,
+    /// Kind of `a`.
+    pub a_kind: AgentKind,
+    /// Kind of `b`.
+    pub b_kind: AgentKind,
+    /// |v_a − v_b| at first contact (m/s).
+    pub relative_speed_mps: f64,
+    /// Whether the ego is one of the two.
+    pub ego_involved: bool,
+    /// Whether a pedestrian is one of the two.
+    pub pedestrian_involved: bool,
+}
+
+/// The recorded run.
+#[derive(Resource, Clone, Debug, Default, Serialize, Deserialize)]
+pub struct RunLog {
+    /// Tick length (s).
+    pub dt_s: f64,
+    /// Agents in id order.
+    pub agents: Vec<AgentInfo>,
+    /// One record per tick (empty when recording is off).
+    pub ticks: Vec<TickRecord>,
+    /// Collisions in tick order.
+    pub collisions: Vec<CollisionRecord>,
+}
+
+impl RunLog {
+    /// Static facts about agent `id`.
+    pub fn agent(&self, id: AgentId) -> Option<&AgentInfo> {
+        self.agents.binary_search_by_key(&id, |a| a.id).ok().map(|i| &self.agents[i])
+    }
+
+    /// The ego's id, if there is one.
+    pub fn ego(&self) -> Option<AgentId> {
+        self.agents.iter().find(|a| a.kind == AgentKind::Ego).map(|a| a.id)
+    }
+}
+
+/// Turns this tick's contacts into collision records.
+pub fn collect_collisions(
+    clock: Res<Clock>,
+    contacts: Res<Contacts>,
+    mut log: ResMut<RunLog>,
+    agents: Query<(&AgentId, &AgentKind, &Velocity)>,
+) {
+    if contacts.started.is_empty() {
+        return;
+    }
+    let by_id: BTreeMap<AgentId, (AgentKind, DVec2)> =
+        agents.iter().map(|(id, k, v)| (*id, (*k, v.linear_mps))).collect();
+    for &(a, b) in &contacts.started {
+        let (Some(&(ka, va)), Some(&(kb, vb))) = (by_id.get(&a), by_id.get(&b)) else { continue };
+        log.collisions.push(CollisionRecord {
+            tick: clock.tick,
+            a,
+            b,
+            a_kind: ka,
+            b_kind: kb,
+            relative_speed_mps: (va - vb).length(),
+            ego_involved: ka == AgentKind::Ego || kb == AgentKind::Ego,
+            pedestrian_involved: ka == AgentKind::Pedestrian || kb == AgentKind::Pedestrian,
+        });
+    }
+}
+
+/// Appends the tick's true states (and new agents' static facts) to the run log.
+pub fn record_tick(
+    clock: Res<Clock>,
+    config: Res<SimConfig>,
+    mut log: ResMut<RunLog>,
+    fresh: Query<(&AgentId, &AgentKind, &Footprint, Option<&RoutePath>), Added<AgentId>>,
+    agents: Query<(&AgentId, &Pose, &Velocity, Option<&RoutePath>)>,
+) {
+    log.dt_s = clock.dt_s;
+    for (id, kind, fp, route) in &fresh {
+        log.agents.push(AgentInfo {
+            id: *id,
+            kind: *kind,
+            footprint: *fp,
+            spawn_tick: clock.tick,
+            route_length_m: route.map(|r| r.path.length()),
+        });
+    }
+    log.agents.sort_by_key(|a| a.id);
+    if !config.record {
+        return;
+    }
+    let mut states: Vec<AgentState> = agents
+        .iter()
+        .map(|(id, pose, vel, route)| AgentState {
+            id: *id,
+            position: pose.position,
+            heading_rad: pose.heading_rad,
+            velocity_mps: vel.linear_mps,
+            accel_mps2: vel.accel_mps2,
+            progress_m: route.map(|r| r.progress_m),
+        })
+        .collect();
+    states.sort_by_key(|s| s.id);
+    log.ticks.push(TickRecord { tick: clock.tick, states });
+}
+
+/// Advances the clock by one tick.
+pub fn advance_clock(mut clock: ResMut<Clock>) {
+    clock.tick += 1;
+}

@@ -1,0 +1,2 @@
+//! AV2 motion-forecasting track logs (scenario parquet).
+pub mod av2;

@@ -1,0 +1,164 @@
+//! The world: tick schedule and phases, clock, seeded RNG, and the [`Simulation`] wrapper.
+
+pub mod spawn;
+
+use bevy_app::{App, Plugin};
+use bevy_ecs::prelude::*;
+use bevy_ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
+use rand::SeedableRng;
+use rand_chacha::ChaCha8Rng;
+
+use crate::map::RoadMap;
+use crate::{agents, perception, physics, record};
+
+/// The schedule that runs one fixed tick of the simulation.
+#[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
+pub struct SimTick;
+
+/// The phases of one tick, in order (chained once, in [`SimPlugin`]).
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum TickSystems {
+    /// Reads the [`spawn::SpawnQueue`]; spawns agents whose trigger is due.
+    Spawn,
+    /// Reads true poses; writes each agent's `ObservedHistory`.
+    Perception,
+    /// Reads observed histories and the map; writes `Prediction` (predictor plugin).
+    Prediction,
+    /// Reads the ego's state, observations and predictions; writes `EgoCommand` (planner plugin).
+    Planning,
+    /// Reads observations of others; sets pedestrian velocities and vehicle accelerations.
+    Behaviours,
+    /// Integrates poses from velocities (holonomic pedestrians, kinematic bicycles).
+    Kinematics,
+    /// Syncs rapier bodies to poses and detects contacts.
+    Physics,
+    /// Turns contacts into collision records.
+    Metrics,
+    /// Appends the tick's true states to the run log and advances the clock.
+    Record,
+}
+
+/// World settings.
+#[derive(Resource, Clone, Debug)]
+pub struct SimConfig {
+    /// Seed of every random draw.
+    pub seed: u64,
+    /// Tick length (s); 0.1 by default (10 Hz).
+    pub dt_s: f64,
+    /// Whether to record every agent's state each tick (the run log).
+    pub record: bool,
+}
+
+impl Default for SimConfig {
+    fn default() -> Self {
+        Self { seed: 0, dt_s: 0.1, record: true }
+    }
+}
+
+/// Simulation clock: the current tick and the tick length.
+#[derive(Resource, Clone, Copy, Debug)]
+pub struct Clock {
+    /// Ticks completed so far.
+    pub tick: u64,
+    /// Tick length (s).
+    pub dt_s: f64,
+}
+
+impl Clock {
+    /// Simulated time at the current tick (s).
+    pub fn time_s(&self) -> f64 {
+        self.tick as f64 * self.dt_s
+    }
+}
+
+/// The run's seeded random generator: every random draw comes from here.
+#[derive(Resource, Debug)]
+pub struct SimRng(pub ChaCha8Rng);
+
+/// Adds the world's resources, the tick schedule with its phases, and the core systems.
+pub struct SimPlugin {
+    /// World settings.
+    pub config: SimConfig,
+}
+
+impl Plugin for SimPlugin {
+    fn build(&self, app: &mut App) {
+        let mut schedule = Schedule::new(SimTick);
+        schedule.set_executor(SingleThreadedExecutor::new());
+        app.add_schedule(schedule);
+        app.insert_resource(self.config.clone())
+            .insert_resource(Clock { tick: 0, dt_s: self.config.dt_s })
+            .insert_resource(SimRng(ChaCha8Rng::seed_from_u64(self.config.seed)))
+            .init_resource::<spawn::SpawnQueue>()
+            .init_resource::<agents::AgentGrid>()
+            .init_resource::<physics::PhysicsState>()
+            .init_resource::<physics::Contacts>()
+            .init_resource::<record::RunLog>();
+        app.configure_sets(
+            SimTick,
+            (
+                TickSystems::Spawn,
+                TickSystems::Perception,
+                TickSystems::Prediction,
+                TickSystems::Planning,
+                TickSystems::Behaviours,
+                TickSystems::Kinematics,
+                TickSystems::Physics,
+                TickSystems::Metrics,
+                TickSystems::Record,
+            )
+                .chain(),
+        );
+        app.add_systems(SimTick, (spawn::spawn_due, ApplyDeferred).chain().in_set(TickSystems::Spawn))
+            .add_systems(SimTick, perception::observe.in_set(TickSystems::Perception))
+            .add_systems(
+                SimTick,
+                (
+                    agents::index_agents,
+                    agents::pedestrian::walk,
+                    agents::vehicle::drive,
+                )
+                    .chain()
+                    .in_set(TickSystems::Behaviours),
+            )
+            .add_systems(
+                SimTick,
+                (agents::kinematics::move_pedestrians, agents::kinematics::move_bicycles)
+                    .in_set(TickSystems::Kinematics),
+            )
+            .add_systems(SimTick, physics::detect_contacts.in_set(TickSystems::Physics))
+            .add_systems(SimTick, record::collect_collisions.in_set(TickSystems::Metrics))
+            .add_systems(SimTick, (record::record_tick, record::advance_clock).chain().in_set(TickSystems::Record));
+    }
+}
+
+/// A simulation: a bevy `App` holding the world, ticked with [`Simulation::step`].
+pub struct Simulation {
+    /// The app (add plugins here before the first step).
+    pub app: App,
+}
+
+impl Simulation {
+    /// A world on `map` with the core plugin.
+    pub fn new(map: RoadMap, config: SimConfig) -> Self {
+        let mut app = App::new();
+        app.insert_resource(map);
+        app.add_plugins(SimPlugin { config });
+        Self { app }
+    }
+
+    /// Runs one tick.
+    pub fn step(&mut self) {
+        self.app.world_mut().run_schedule(SimTick);
+    }
+
+    /// The world.
+    pub fn world(&self) -> &World {
+        self.app.world()
+    }
+
+    /// The world, mutably.
+    pub fn world_mut(&mut self) -> &mut World {
+        self.app.world_mut()
+    }
+}

@@ -1,0 +1,175 @@
+//! The spawn builder API: scenarios queue agents (with a spawn tick); the Spawn phase spawns
+//! those that are due. Routes are resolved when queued, so a bad spawn is an error up front.
+
+use bevy_ecs::prelude::*;
+use glam::DVec2;
+
+use crate::agents::pedestrian::{KerbWait, PedestrianBehaviour};
+use crate::agents::vehicle::{Controls, IdmDriver};
+use crate::components::*;
+use crate::error::SimError;
+use crate::geometry::{Path, heading_of};
+use crate::map::RoadMap;
+use crate::world::Clock;
+
+/// The ego vehicle: a route to follow and a cruise speed.
+#[derive(Clone, Debug)]
+pub struct EgoSpec {
+    /// Route centre line (world frame).
+    pub path: Path,
+    /// Initial speed (m/s).
+    pub speed_mps: f64,
+    /// Planner cruise speed (m/s).
+    pub target_speed_mps: f64,
+    /// Footprint.
+    pub footprint: Footprint,
+}
+
+impl EgoSpec {
+    /// Ego on the map's lane route from `start` to `goal`.
+    pub fn on_route(map: &RoadMap, start: DVec2, goal: DVec2, speed_mps: f64) -> Result<Self, SimError> {
+        let route = map.route_between(start, goal).ok_or_else(|| {
+            SimError::Spawn(format!("no lane route for the ego from {start} to {goal} on {}", map.source))
+        })?;
+        Ok(Self { path: route.path, speed_mps, target_speed_mps: speed_mps, footprint: Footprint::CAR })
+    }
+}
+
+/// Another vehicle with an IDM driver.
+#[derive(Clone, Debug)]
+pub struct VehicleSpec {
+    /// Route centre line (world frame).
+    pub path: Path,
+    /// Initial and desired speed (m/s).
+    pub speed_mps: f64,
+    /// Whether the driver brakes for pedestrians (false: a distracted driver).
+    pub attentive: bool,
+    /// Footprint.
+    pub footprint: Footprint,
+}
+
+impl VehicleSpec {
+    /// A vehicle on the map's lane route from `start` to `goal`.
+    pub fn on_route(map: &RoadMap, start: DVec2, goal: DVec2, speed_mps: f64) -> Result<Self, SimError> {
+        let route = map.route_between(start, goal).ok_or_else(|| {
+            SimError::Spawn(format!("no lane route for a vehicle from {start} to {goal} on {}", map.source))
+        })?;
+        Ok(Self { path: route.path, speed_mps, attentive: true, footprint: Footprint::CAR })
+    }
+}
+
+/// A pedestrian walking a waypoint path.
+#[derive(Clone, Debug)]
+pub struct PedestrianSpec {
+    /// Waypoints (world frame, m); the first is the start.
+    pub waypoints: Vec<DVec2>,
+    /// Desired walking speed (m/s).
+    pub speed_mps: f64,
+    /// Optional wait-at-kerb gap acceptance before leaving waypoint `at_waypoint`.
+    pub kerb_wait: Option<KerbWait>,
+}
+
+/// What to spawn.
+#[derive(Clone, Debug)]
+pub enum SpawnSpec {
+    /// The ego.
+    Ego(EgoSpec),
+    /// Another vehicle.
+    Vehicle(VehicleSpec),
+    /// A pedestrian.
+    Pedestrian(PedestrianSpec),
+}
+
+/// Agents waiting for their spawn tick, in queue order (which is also id order).
+#[derive(Resource, Default, Debug)]
+pub struct SpawnQueue {
+    pending: Vec<(u64, AgentId, SpawnSpec)>,
+    next_id: u32,
+}
+
+impl SpawnQueue {
+    /// Queues an agent to appear at `tick`; returns its id.
+    pub fn push(&mut self, tick: u64, spec: SpawnSpec) -> Result<AgentId, SimError> {
+        match &spec {
+            SpawnSpec::Ego(e) if e.path.points.len() < 2 => {
+                return Err(SimError::Spawn("the ego route needs at least two points".into()));
+            }
+            SpawnSpec::Vehicle(v) if v.path.points.len() < 2 => {
+                return Err(SimError::Spawn("a vehicle route needs at least two points".into()));
+            }
+            SpawnSpec::Pedestrian(p) if p.waypoints.is_empty() => {
+                return Err(SimError::Spawn("a pedestrian needs at least one waypoint".into()));
+            }
+            _ => {}
+        }
+        if self.pending.iter().any(|(_, _, s)| matches!(s, SpawnSpec::Ego(_))) && matches!(spec, SpawnSpec::Ego(_)) {
+            return Err(SimError::Spawn("a scenario has at most one ego".into()));
+        }
+        let id = AgentId(self.next_id);
+        self.next_id += 1;
+        self.pending.push((tick, id, spec));
+        Ok(id)
+    }
+
+    /// Number of agents still waiting.
+    pub fn len(&self) -> usize {
+        self.pending.len()
+    }
+
+    /// Whether nothing is waiting.
+    pub fn is_empty(&self) -> bool {
+        self.pending.is_empty()
+    }
+}
+
+/// Spawns every queued agent whose tick has come.
+pub fn spawn_due(mut commands: Commands, mut queue: ResMut<SpawnQueue>, clock: Res<Clock>) {
+    if queue.pending.iter().all(|(t, _, _)| *t > clock.tick) {
+        return;
+    }
+    let pending = std::mem::take(&mut queue.pending);
+    for (tick, id, spec) in pending {
+        if tick > clock.tick {
+            queue.pending.push((tick, id, spec));
+            continue;
+        }
+        match spec {
+            SpawnSpec::Ego(e) => {
+                let (p, t) = e.path.sample(0.0);
+                commands.spawn((
+                    (id, AgentKind::Ego, e.footprint, Ego, EgoGoal { target_speed_mps: e.target_speed_mps }),
+                    Pose { position: p, heading_rad: heading_of(t) },
+                    Velocity { linear_mps: t * e.speed_mps, accel_mps2: 0.0 },
+                    Bicycle::car(e.speed_mps),
+                    RoutePath { path: e.path, progress_m: 0.0 },
+                    EgoCommand::default(),
+                    ObservedHistory::default(),
+                ));
+            }
+            SpawnSpec::Vehicle(v) => {
+                let (p, t) = v.path.sample(0.0);
+                commands.spawn((
+                    (id, AgentKind::Vehicle, v.footprint),
+                    Pose { position: p, heading_rad: heading_of(t) },
+                    Velocity { linear_mps: t * v.speed_mps, accel_mps2: 0.0 },
+                    Bicycle::car(v.speed_mps),
+                    RoutePath { path: v.path, progress_m: 0.0 },
+                    IdmDriver { desired_speed_mps: v.speed_mps, attentive: v.attentive, ..IdmDriver::default() },
+                    Controls::default(),
+                    ObservedHistory::default(),
+                ));
+            }
+            SpawnSpec::Pedestrian(s) => {
+                let start = s.waypoints[0];
+                let dir = s.waypoints.get(1).map_or(DVec2::X, |w| (*w - start).normalize_or(DVec2::X));
+                commands.spawn((
+                    (id, AgentKind::Pedestrian, Footprint::PEDESTRIAN),
+                    Pose { position: start, heading_rad: heading_of(dir) },
+                    Velocity { linear_mps: dir * s.speed_mps, accel_mps2: 0.0 },
+                    PedestrianBehaviour::new(s.waypoints, s.speed_mps, s.kerb_wait),
+                    ObservedHistory::default(),
+                ));
+            }
+        }
+    }
+}
