@@ -1,1 +1,48 @@
-fn main() {}
+//! `crossloop`: closed-loop pedestrian-crossing simulation with trajectory prediction in the loop.
+
+mod commands;
+mod output;
+
+use std::process::ExitCode;
+
+use clap::{Parser, Subcommand};
+
+/// Closed-loop pedestrian-crossing simulation on AV2 maps.
+#[derive(Parser, Debug)]
+#[command(name = "crossloop", version, about)]
+struct Cli {
+    #[command(subcommand)]
+    command: Option<Command>,
+}
+
+#[derive(Subcommand, Debug)]
+enum Command {
+    /// Run a scenario (default: the built-in crossing demo) and report its metrics.
+    Run(commands::run::RunArgs),
+    /// Export or inspect maps.
+    #[command(subcommand)]
+    Map(commands::map::MapCommand),
+    /// Draw a run report (map, trajectories, collisions) as SVG.
+    Render(commands::render::RenderArgs),
+    /// Benchmarks.
+    #[command(subcommand)]
+    Bench(commands::bench::BenchCommand),
+}
+
+fn main() -> ExitCode {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        None => commands::run::run(commands::run::RunArgs::default()),
+        Some(Command::Run(a)) => commands::run::run(a),
+        Some(Command::Map(c)) => commands::map::run(c),
+        Some(Command::Render(a)) => commands::render::run(a),
+        Some(Command::Bench(c)) => commands::bench::run(c),
+    };
+    match result {
+        Ok(()) => ExitCode::SUCCESS,
+        Err(e) => {
+            eprintln!("error: {e:#}");
+            ExitCode::FAILURE
+        }
+    }
+}

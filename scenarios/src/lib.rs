@@ -1,1 +1,9 @@
-//! crossloop scenarios
+//! crossloop scenarios: the scenario file format, the built-in scenario library and the runner.
+//! The format has no ECS dependency; the runner turns a scenario into spawn requests.
+
+pub mod format;
+pub mod library;
+pub mod runner;
+
+pub use format::{Scenario, ScenarioError};
+pub use runner::{RunOptions, RunOutput, RunReport, run};

@@ -1,0 +1,273 @@
+//! The scenario file (TOML). Speeds are km/h in the file and m/s everywhere else: converted once,
+//! here. Unknown keys are errors.
+//!
+//! ```toml
+//! name = "crossing_demo"
+//! map = "builtin:straight_crosswalk"   # or a path to an AV2 map JSON, relative to this file
+//! duration_s = 15.0
+//! seed = 1
+//!
+//! [ego]
+//! start = [20.0, -1.75]
+//! goal = [190.0, -1.75]
+//! speed_kmh = 40.0
+//!
+//! [[pedestrian]]
+//! waypoints = [[100.0, -8.0], [100.0, 8.0]]
+//! speed_kmh = 5.0
+//! spawn_s = 2.0
+//! kerb_wait = { at_waypoint = 0, min_gap_s = 3.0 }   # optional
+//!
+//! [[vehicle]]
+//! start = [190.0, 1.75]
+//! goal = [10.0, 1.75]
+//! speed_kmh = 30.0
+//! attentive = true
+//! ```
+
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+
+/// Converts km/h (file edge) to m/s.
+pub fn kmh_to_mps(kmh: f64) -> f64 {
+    kmh / 3.6
+}
+
+/// Errors of reading or validating a scenario.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read.
+    #[error("{path}: {source}")]
+    Io {
+        /// The file.
+        path: PathBuf,
+        /// The OS error.
+        source: std::io::Error,
+    },
+    /// TOML syntax, an unknown key or a wrong type (the message gives line and column).
+    #[error("{path}: {message}")]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// What the parser said.
+        message: String,
+    },
+    /// A value out of range.
+    #[error("{path}: {field}: {message}")]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Dotted field path, e.g. `pedestrian.0.speed_kmh`.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The map or a spawn could not be set up.
+    #[error("{path}: {source}")]
+    Sim {
+        /// The scenario file.
+        path: PathBuf,
+        /// The underlying error.
+        source: crossloop_sim::SimError,
+    },
+}
+
+/// The ego's start, goal and speed.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EgoEntry {
+    /// Start position (world frame, m); snapped to the nearest lane.
+    pub start: [f64; 2],
+    /// Goal position (m).
+    pub goal: [f64; 2],
+    /// Initial and cruise speed (km/h).
+    pub speed_kmh: f64,
+}
+
+/// Gap acceptance at a kerb.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct KerbWaitEntry {
+    /// Index of the kerb waypoint.
+    pub at_waypoint: usize,
+    /// Smallest accepted gap (s).
+    pub min_gap_s: f64,
+}
+
+/// A pedestrian.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PedestrianEntry {
+    /// Waypoints (m); the first is the start.
+    pub waypoints: Vec<[f64; 2]>,
+    /// Walking speed (km/h).
+    pub speed_kmh: f64,
+    /// Spawn time (s).
+    #[serde(default)]
+    pub spawn_s: f64,
+    /// Optional gap acceptance.
+    pub kerb_wait: Option<KerbWaitEntry>,
+}
+
+/// Another vehicle.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleEntry {
+    /// Start (m).
+    pub start: [f64; 2],
+    /// Goal (m).
+    pub goal: [f64; 2],
+    /// Speed (km/h).
+    pub speed_kmh: f64,
+    /// Spawn time (s).
+    #[serde(default)]
+    pub spawn_s: f64,
+    /// Whether the driver brakes for pedestrians.
+    #[serde(default = "yes")]
+    pub attentive: bool,
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn default_dt() -> f64 {
+    0.1
+}
+
+/// A scenario as written in its file.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, used in reports.
+    pub name: String,
+    /// `builtin:NAME` or a path to an AV2 map JSON.
+    pub map: String,
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Seed of every random draw.
+    #[serde(default)]
+    pub seed: u64,
+    /// Tick length (s).
+    #[serde(default = "default_dt")]
+    pub dt_s: f64,
+    /// The ego.
+    pub ego: Option<EgoEntry>,
+    /// Pedestrians.
+    #[serde(default)]
+    pub pedestrian: Vec<PedestrianEntry>,
+    /// Other vehicles.
+    #[serde(default)]
+    pub vehicle: Vec<VehicleEntry>,
+    /// Directory that relative map paths are resolved against.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+    /// Where the scenario came from (a path or `builtin:NAME`).
+    #[serde(skip)]
+    pub source: PathBuf,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = std::fs::read_to_string(path)
+            .map_err(|source| ScenarioError::Io { path: path.to_path_buf(), source })?;
+        let mut s = Self::parse(&text, path)?;
+        s.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(s)
+    }
+
+    /// Parses and validates scenario TOML; `path` names the source in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let mut s: Scenario = toml::from_str(text)
+            .map_err(|e| ScenarioError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+        s.source = path.to_path_buf();
+        s.validate()?;
+        Ok(s)
+    }
+
+    fn validate(&self) -> Result<(), ScenarioError> {
+        let bad = |field: String, message: &str| ScenarioError::Invalid {
+            path: self.source.clone(),
+            field,
+            message: message.into(),
+        };
+        let finite_pt = |p: &[f64; 2]| p.iter().all(|v| v.is_finite());
+        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+            return Err(bad("duration_s".into(), "must be a positive number of seconds"));
+        }
+        if !(self.dt_s.is_finite() && self.dt_s > 0.0 && self.dt_s <= 1.0) {
+            return Err(bad("dt_s".into(), "must be in (0, 1] s"));
+        }
+        if let Some(e) = &self.ego {
+            if !finite_pt(&e.start) || !finite_pt(&e.goal) {
+                return Err(bad("ego".into(), "start and goal must be finite"));
+            }
+            if !(e.speed_kmh.is_finite() && e.speed_kmh >= 0.0) {
+                return Err(bad("ego.speed_kmh".into(), "must be a finite speed ≥ 0"));
+            }
+        }
+        for (i, p) in self.pedestrian.iter().enumerate() {
+            if p.waypoints.is_empty() || !p.waypoints.iter().all(finite_pt) {
+                return Err(bad(format!("pedestrian.{i}.waypoints"), "needs at least one finite waypoint"));
+            }
+            if !(p.speed_kmh.is_finite() && p.speed_kmh >= 0.0) {
+                return Err(bad(format!("pedestrian.{i}.speed_kmh"), "must be a finite speed ≥ 0"));
+            }
+            if !(p.spawn_s.is_finite() && p.spawn_s >= 0.0) {
+                return Err(bad(format!("pedestrian.{i}.spawn_s"), "must be ≥ 0"));
+            }
+            if let Some(k) = p.kerb_wait {
+                if k.at_waypoint + 1 >= p.waypoints.len() || !(k.min_gap_s.is_finite() && k.min_gap_s >= 0.0) {
+                    return Err(bad(
+                        format!("pedestrian.{i}.kerb_wait"),
+                        "at_waypoint must name a waypoint before the last; min_gap_s ≥ 0",
+                    ));
+                }
+            }
+        }
+        for (i, v) in self.vehicle.iter().enumerate() {
+            if !finite_pt(&v.start) || !finite_pt(&v.goal) {
+                return Err(bad(format!("vehicle.{i}"), "start and goal must be finite"));
+            }
+            if !(v.speed_kmh.is_finite() && v.speed_kmh >= 0.0) {
+                return Err(bad(format!("vehicle.{i}.speed_kmh"), "must be a finite speed ≥ 0"));
+            }
+            if !(v.spawn_s.is_finite() && v.spawn_s >= 0.0) {
+                return Err(bad(format!("vehicle.{i}.spawn_s"), "must be ≥ 0"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check_err(text: &str, expect: &str) {
+        let msg = match Scenario::parse(text, Path::new("s.toml")) {
+            Ok(_) => panic!("expected an error with `{expect}`"),
+            Err(e) => e.to_string(),
+        };
+        assert!(msg.contains("s.toml") && msg.contains(expect), "{msg}");
+    }
+
+    const HEAD: &str = "name = \"t\"\nmap = \"builtin:straight_crosswalk\"\nduration_s = 5.0\n";
+
+    #[test]
+    fn bad_scenarios_are_clear_errors() {
+        check_err("name = ", "line 1");
+        check_err(&format!("{HEAD}colour = 3\n"), "unknown field `colour`");
+        check_err(&format!("{HEAD}[ego]\nstart=[0.0,0.0]\ngoal=[1.0,0.0]\nspeed_kmh=-4.0\n"), "ego.speed_kmh");
+        check_err(&format!("{HEAD}[[pedestrian]]\nwaypoints=[]\nspeed_kmh=5.0\n"), "pedestrian.0.waypoints");
+        check_err(&format!("{HEAD}[[pedestrian]]\nwaypoints=[[0.0,nan]]\nspeed_kmh=5.0\n"), "pedestrian.0.waypoints");
+        check_err(&HEAD.replace("5.0", "0.0"), "duration_s");
+    }
+
+    #[test]
+    fn speeds_are_converted_once() {
+        assert!((kmh_to_mps(36.0) - 10.0).abs() < 1e-12);
+    }
+}

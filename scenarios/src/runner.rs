@@ -1,0 +1,178 @@
+//! The runner: builds a world from a scenario, runs it headless, and reports metrics.
+
+use std::path::PathBuf;
+
+use bevy_app::App;
+use crossloop_planner::PlannerPlugin;
+use crossloop_sim::components::{AgentId, AgentKind, Footprint};
+use crossloop_sim::map::{RoadMap, av2, builtin};
+use crossloop_sim::metrics::SafetyMetrics;
+use crossloop_sim::record::{CollisionRecord, RunLog};
+use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec};
+use crossloop_sim::agents::pedestrian::KerbWait;
+use crossloop_sim::{SimConfig, Simulation};
+use glam::DVec2;
+use serde::{Deserialize, Serialize};
+
+use crate::format::{Scenario, ScenarioError, kmh_to_mps};
+
+/// Command-line overrides of a scenario.
+#[derive(Clone, Debug, Default)]
+pub struct RunOptions {
+    /// Seed instead of the scenario's.
+    pub seed: Option<u64>,
+    /// Duration instead of the scenario's (s).
+    pub duration_s: Option<f64>,
+}
+
+/// One agent's trajectory in the report.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AgentTrack {
+    /// Id.
+    pub id: AgentId,
+    /// Kind.
+    pub kind: AgentKind,
+    /// Footprint.
+    pub footprint: Footprint,
+    /// Tick of the first position.
+    pub spawn_tick: u64,
+    /// Positions `[x, y]` (m), one per tick from `spawn_tick`.
+    pub positions: Vec<[f64; 2]>,
+    /// Headings (rad), one per position.
+    pub headings_rad: Vec<f64>,
+}
+
+/// The JSON report of one run.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct RunReport {
+    /// Scenario name.
+    pub scenario: String,
+    /// Map source (`builtin:NAME` or a path).
+    pub map: String,
+    /// Seed used.
+    pub seed: u64,
+    /// Tick length (s).
+    pub dt_s: f64,
+    /// Ticks run.
+    pub ticks: u64,
+    /// Safety and comfort metrics.
+    pub safety: SafetyMetrics,
+    /// Collisions.
+    pub collisions: Vec<CollisionRecord>,
+    /// Every agent's trajectory.
+    pub agents: Vec<AgentTrack>,
+}
+
+/// A finished run: the report and the full log.
+pub struct RunOutput {
+    /// The report.
+    pub report: RunReport,
+    /// The per-tick log.
+    pub log: RunLog,
+}
+
+/// Loads the scenario's map (built-in or AV2 JSON relative to the scenario file).
+pub fn load_map(scenario: &Scenario) -> Result<RoadMap, ScenarioError> {
+    let sim_err = |source| ScenarioError::Sim { path: scenario.source.clone(), source };
+    if scenario.map.starts_with("builtin:") {
+        builtin::load(&scenario.map).map_err(sim_err)
+    } else {
+        let p = PathBuf::from(&scenario.map);
+        let p = if p.is_absolute() { p } else { scenario.base_dir.join(p) };
+        av2::load(&p).map_err(sim_err)
+    }
+}
+
+fn pt(p: [f64; 2]) -> DVec2 {
+    DVec2::new(p[0], p[1])
+}
+
+/// Queues every agent of the scenario through the spawn builder API.
+pub fn queue_agents(scenario: &Scenario, map: &RoadMap, queue: &mut SpawnQueue) -> Result<(), ScenarioError> {
+    let sim_err = |source| ScenarioError::Sim { path: scenario.source.clone(), source };
+    let tick_of = |s: f64| (s / scenario.dt_s).round() as u64;
+    if let Some(e) = &scenario.ego {
+        let spec = EgoSpec::on_route(map, pt(e.start), pt(e.goal), kmh_to_mps(e.speed_kmh)).map_err(sim_err)?;
+        queue.push(0, SpawnSpec::Ego(spec)).map_err(sim_err)?;
+    }
+    for p in &scenario.pedestrian {
+        let spec = PedestrianSpec {
+            waypoints: p.waypoints.iter().copied().map(pt).collect(),
+            speed_mps: kmh_to_mps(p.speed_kmh),
+            kerb_wait: p.kerb_wait.map(|k| KerbWait { at_waypoint: k.at_waypoint, min_gap_s: k.min_gap_s }),
+        };
+        queue.push(tick_of(p.spawn_s), SpawnSpec::Pedestrian(spec)).map_err(sim_err)?;
+    }
+    for v in &scenario.vehicle {
+        let mut spec = VehicleSpec::on_route(map, pt(v.start), pt(v.goal), kmh_to_mps(v.speed_kmh)).map_err(sim_err)?;
+        spec.attentive = v.attentive;
+        queue.push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec)).map_err(sim_err)?;
+    }
+    Ok(())
+}
+
+/// Builds the simulation for `scenario`; `extend` adds further plugins (predictors, …).
+pub fn build(
+    scenario: &Scenario,
+    opts: &RunOptions,
+    extend: impl FnOnce(&mut App),
+) -> Result<Simulation, ScenarioError> {
+    let map = load_map(scenario)?;
+    let mut queue = SpawnQueue::default();
+    queue_agents(scenario, &map, &mut queue)?;
+    let config = SimConfig { seed: opts.seed.unwrap_or(scenario.seed), dt_s: scenario.dt_s, record: true };
+    let mut sim = Simulation::new(map, config);
+    sim.app.insert_resource(queue);
+    sim.app.add_plugins(PlannerPlugin::default());
+    extend(&mut sim.app);
+    Ok(sim)
+}
+
+/// Runs a scenario to its end with the baseline planner.
+pub fn run(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, ScenarioError> {
+    run_with(scenario, opts, |_| {})
+}
+
+/// Runs a scenario to its end; `extend` adds further plugins before the first tick.
+pub fn run_with(
+    scenario: &Scenario,
+    opts: &RunOptions,
+    extend: impl FnOnce(&mut App),
+) -> Result<RunOutput, ScenarioError> {
+    let mut sim = build(scenario, opts, extend)?;
+    let duration = opts.duration_s.unwrap_or(scenario.duration_s);
+    let ticks = (duration / scenario.dt_s).round() as u64;
+    for _ in 0..ticks {
+        sim.step();
+    }
+    let seed = opts.seed.unwrap_or(scenario.seed);
+    let map = sim.world().resource::<RoadMap>().source.clone();
+    let log = sim.world_mut().remove_resource::<RunLog>().unwrap_or_default();
+    let report = report(scenario, &map, seed, ticks, &log);
+    Ok(RunOutput { report, log })
+}
+
+fn report(scenario: &Scenario, map: &str, seed: u64, ticks: u64, log: &RunLog) -> RunReport {
+    let agents = log
+        .agents
+        .iter()
+        .map(|a| {
+            let states = log
+                .ticks
+                .iter()
+                .filter_map(|t| t.states.binary_search_by_key(&a.id, |s| s.id).ok().map(|i| &t.states[i]));
+            let (positions, headings_rad) = states.map(|s| ([s.position.x, s.position.y], s.heading_rad)).unzip();
+            AgentTrack { id: a.id, kind: a.kind, footprint: a.footprint, spawn_tick: a.spawn_tick, positions, headings_rad }
+        })
+        .collect();
+    RunReport {
+        scenario: scenario.name.clone(),
+        map: map.to_string(),
+        seed,
+        dt_s: log.dt_s,
+        ticks,
+        safety: SafetyMetrics::compute(log),
+        collisions: log.collisions.clone(),
+        agents,
+    }
+}

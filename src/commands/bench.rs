@@ -1,0 +1,92 @@
+//! `crossloop bench`: throughput benchmarks (figures, not tests).
+
+use std::time::Instant;
+
+use clap::{Args, Subcommand};
+use crossloop_planner::PlannerPlugin;
+use crossloop_sim::geometry::Path;
+use crossloop_sim::map::builtin;
+use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec};
+use crossloop_sim::{SimConfig, Simulation};
+use glam::DVec2;
+use rand::{Rng, SeedableRng};
+
+/// Benchmark subcommands.
+#[derive(Subcommand, Debug)]
+pub enum BenchCommand {
+    /// World tick without prediction at N agents (single thread).
+    Tick(TickArgs),
+}
+
+/// Arguments of `bench tick`.
+#[derive(Args, Debug)]
+pub struct TickArgs {
+    /// Agent counts to measure.
+    #[arg(long, value_delimiter = ',', default_value = "10,100,1000,10000")]
+    pub agents: Vec<usize>,
+    /// Timed ticks per count (after 10 warm-up ticks).
+    #[arg(long, default_value_t = 100)]
+    pub ticks: usize,
+    /// Print JSON lines instead of a table.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Runs the command.
+pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
+    match cmd {
+        BenchCommand::Tick(a) => tick(a),
+    }
+}
+
+/// A world of `n` agents at constant density: one ego, 10 % vehicles on parallel straight paths
+/// (40 m apart in lanes 4 m apart), the rest pedestrians on a 3 m grid walking to random points.
+pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
+    let map = builtin::load("straight_crosswalk")?;
+    let mut queue = SpawnQueue::default();
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    queue.push(0, SpawnSpec::Ego(EgoSpec::on_route(&map, DVec2::new(5.0, -1.75), DVec2::new(195.0, -1.75), 11.0)?))?;
+    let vehicles = n / 10;
+    for i in 0..vehicles {
+        let lane = (i / 5) as f64;
+        let y = -20.0 - 4.0 * lane;
+        let x0 = 40.0 * (i % 5) as f64;
+        let path = Path::new(vec![DVec2::new(x0, y), DVec2::new(x0 + 1000.0, y)]);
+        queue.push(0, SpawnSpec::Vehicle(VehicleSpec { path, speed_mps: 10.0, attentive: true, footprint: crossloop_sim::components::Footprint::CAR }))?;
+    }
+    let peds = n.saturating_sub(vehicles + 1);
+    let side = (peds as f64).sqrt().ceil() as usize;
+    for i in 0..peds {
+        let start = DVec2::new(3.0 * (i % side) as f64, 20.0 + 3.0 * (i / side) as f64);
+        let goal = start + DVec2::new(rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0));
+        queue.push(0, SpawnSpec::Pedestrian(PedestrianSpec { waypoints: vec![start, goal], speed_mps: 1.4, kerb_wait: None }))?;
+    }
+    let mut sim = Simulation::new(map, SimConfig { seed, ..SimConfig::default() });
+    sim.app.insert_resource(queue);
+    sim.app.add_plugins(PlannerPlugin::default());
+    Ok(sim)
+}
+
+fn tick(args: TickArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.ticks > 0, "--ticks must be at least 1");
+    if !args.json {
+        println!("{:>8} {:>12} {:>14}", "agents", "ms/tick", "µs/agent/tick");
+    }
+    for &n in &args.agents {
+        let mut sim = bench_world(n, 1)?;
+        for _ in 0..10 {
+            sim.step();
+        }
+        let t0 = Instant::now();
+        for _ in 0..args.ticks {
+            sim.step();
+        }
+        let ms = t0.elapsed().as_secs_f64() * 1e3 / args.ticks as f64;
+        if args.json {
+            println!("{}", serde_json::json!({"agents": n, "ticks": args.ticks, "ms_per_tick": ms}));
+        } else {
+            println!("{n:>8} {ms:>12.3} {:>14.3}", ms * 1e3 / n.max(1) as f64);
+        }
+    }
+    Ok(())
+}

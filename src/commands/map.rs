@@ -1,0 +1,82 @@
+//! `crossloop map export|inspect`.
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use clap::Subcommand;
+use crossloop_sim::map::{RoadMap, av2, builtin};
+
+use crate::output::write_atomic;
+
+/// Map subcommands.
+#[derive(Subcommand, Debug)]
+pub enum MapCommand {
+    /// Write a built-in map as AV2 static-map JSON.
+    Export {
+        /// Built-in map name (see `map inspect builtin:NAME`).
+        name: String,
+        /// Output file (default: stdout).
+        #[arg(long)]
+        out: Option<PathBuf>,
+    },
+    /// Print counts, extent, crossings and lane types of a map file or `builtin:NAME`.
+    Inspect {
+        /// AV2 map JSON or `builtin:NAME`.
+        map: String,
+    },
+}
+
+/// Loads `arg` as a built-in map (`builtin:NAME`) or an AV2 JSON file.
+pub fn load(arg: &str) -> anyhow::Result<RoadMap> {
+    Ok(if arg.starts_with("builtin:") { builtin::load(arg)? } else { av2::load(Path::new(arg))? })
+}
+
+/// Runs the command.
+pub fn run(cmd: MapCommand) -> anyhow::Result<()> {
+    match cmd {
+        MapCommand::Export { name, out } => {
+            let map = builtin::load(&name)?;
+            let text = serde_json::to_string_pretty(&av2::to_json(&map))?;
+            match out {
+                Some(p) => write_atomic(&p, text.as_bytes())?,
+                None => println!("{text}"),
+            }
+        }
+        MapCommand::Inspect { map } => print!("{}", inspect(&load(&map)?)),
+    }
+    Ok(())
+}
+
+/// The inspection text.
+pub fn inspect(map: &RoadMap) -> String {
+    let (lo, hi) = map.extent();
+    let mut types: BTreeMap<&str, usize> = BTreeMap::new();
+    for l in &map.lanes {
+        *types.entry(l.lane_type.as_str()).or_default() += 1;
+    }
+    let mut s = format!(
+        "map {}\n  lanes {} ({} in intersections)\n  pedestrian crossings {}\n  drivable areas {}\n  indexed segments {}\n  extent x {:.1}…{:.1} m, y {:.1}…{:.1} m ({:.0} × {:.0} m)\n  lane types:",
+        map.source,
+        map.lanes.len(),
+        map.lanes.iter().filter(|l| l.is_intersection).count(),
+        map.crosswalks.len(),
+        map.drivable_areas.len(),
+        map.segments().len(),
+        lo.x, hi.x, lo.y, hi.y, hi.x - lo.x, hi.y - lo.y,
+    );
+    for (t, n) in types {
+        s.push_str(&format!(" {t} {n}"));
+    }
+    s.push('\n');
+    for c in &map.crosswalks {
+        let [a, b] = c.centerline();
+        s.push_str(&format!(
+            "  crossing {}: centre ({:.1}, {:.1}), length {:.1} m\n",
+            c.id,
+            (a.x + b.x) / 2.0,
+            (a.y + b.y) / 2.0,
+            a.distance(b)
+        ));
+    }
+    s
+}

@@ -1,0 +1,107 @@
+//! `crossloop run`: one scenario, headless; summary table on stdout, JSON report and per-tick log
+//! on request.
+
+use std::fmt::Write as _;
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use crossloop_scenarios::library;
+use crossloop_scenarios::runner::{RunOptions, RunReport, run_with};
+use crossloop_sim::record::RunLog;
+
+use crate::output::write_atomic;
+
+/// Arguments of `crossloop run`.
+#[derive(Args, Debug, Default)]
+pub struct RunArgs {
+    /// Scenario file (TOML) or `builtin:NAME`; default `builtin:crossing_demo`.
+    pub scenario: Option<String>,
+    /// Seed (overrides the scenario's).
+    #[arg(long)]
+    pub seed: Option<u64>,
+    /// Simulated duration in seconds (overrides the scenario's).
+    #[arg(long)]
+    pub duration: Option<f64>,
+    /// Write the JSON report here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write the per-tick log here (`.csv`, else JSON lines).
+    #[arg(long)]
+    pub log: Option<PathBuf>,
+}
+
+/// Runs the command.
+pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    let name = args.scenario.unwrap_or_else(|| "builtin:crossing_demo".into());
+    let scenario = library::resolve(&name)?;
+    if let Some(d) = args.duration {
+        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be a positive number of seconds");
+    }
+    let opts = RunOptions { seed: args.seed, duration_s: args.duration };
+    let out = run_with(&scenario, &opts, |_| {})?;
+    print!("{}", summary(&out.report));
+    if let Some(path) = &args.out {
+        let json = serde_json::to_vec_pretty(&out.report).context("serialising the report")?;
+        write_atomic(path, &json)?;
+    }
+    if let Some(path) = &args.log {
+        write_atomic(path, tick_log(&out.log, path.extension().is_some_and(|e| e == "csv"))?.as_bytes())?;
+    }
+    Ok(())
+}
+
+fn opt(v: Option<f64>, unit: &str) -> String {
+    v.map_or_else(|| "—".to_string(), |v| format!("{v:.2} {unit}"))
+}
+
+/// The readable summary table.
+pub fn summary(r: &RunReport) -> String {
+    let s = &r.safety;
+    let mut t = String::new();
+    let _ = writeln!(t, "scenario {}  map {}  seed {}  {:.1} s", r.scenario, r.map, r.seed, r.ticks as f64 * r.dt_s);
+    let rows = [
+        ("collisions (all / ego / ego–ped)", format!("{} / {} / {}", s.collisions, s.ego_collisions, s.ego_pedestrian_collisions)),
+        ("max impact speed", opt(s.max_impact_speed_mps, "m/s")),
+        ("min ego–pedestrian distance", opt(s.min_distance_m, "m")),
+        ("min TTC", opt(s.min_ttc_s, "s")),
+        ("max deceleration", format!("{:.2} m/s²", s.max_decel_mps2)),
+        ("max jerk", format!("{:.2} m/s³", s.max_jerk_mps3)),
+        ("time to goal", opt(s.time_to_goal_s, "s")),
+        ("progress", format!("{:.1} m", s.progress_m)),
+    ];
+    for (k, v) in rows {
+        let _ = writeln!(t, "  {k:<34} {v}");
+    }
+    t
+}
+
+fn tick_log(log: &RunLog, csv: bool) -> anyhow::Result<String> {
+    let mut out = String::new();
+    if csv {
+        out.push_str("tick,time_s,id,kind,x_m,y_m,heading_rad,vx_mps,vy_mps,accel_mps2\n");
+    }
+    for t in &log.ticks {
+        for s in &t.states {
+            let kind = log.agent(s.id).map(|a| a.kind).context("log names an unknown agent")?;
+            let time = t.tick as f64 * log.dt_s;
+            if csv {
+                let kind = serde_json::to_value(kind)?;
+                let _ = writeln!(
+                    out,
+                    "{},{:.3},{},{},{},{},{},{},{},{}",
+                    t.tick, time, s.id.0, kind.as_str().unwrap_or("?"), s.position.x, s.position.y,
+                    s.heading_rad, s.velocity_mps.x, s.velocity_mps.y, s.accel_mps2
+                );
+            } else {
+                let line = serde_json::json!({
+                    "tick": t.tick, "time_s": time, "id": s.id.0, "kind": kind,
+                    "x_m": s.position.x, "y_m": s.position.y, "heading_rad": s.heading_rad,
+                    "vx_mps": s.velocity_mps.x, "vy_mps": s.velocity_mps.y, "accel_mps2": s.accel_mps2,
+                });
+                let _ = writeln!(out, "{line}");
+            }
+        }
+    }
+    Ok(out)
+}

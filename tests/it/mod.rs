@@ -1,0 +1,5 @@
+//! Integration-test modules.
+
+mod av2_data;
+mod closed_loop;
+mod helpers;

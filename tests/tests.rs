@@ -1,0 +1,3 @@
+//! crossloop integration tests: one binary, one module per area.
+
+mod it;
