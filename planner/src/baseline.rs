@@ -42,8 +42,11 @@ pub fn plan(
     others: Query<(&ObservedHistory, &Footprint, &AgentKind), Without<Ego>>,
 ) {
     for (pose, bike, route, fp, goal, mut cmd) in &mut ego {
+        let reach = cfg.range_m + fp.length_m;
         let seen = others.iter().filter_map(|(h, f, k)| {
-            h.latest().map(|s| Obstacle { position: s.position, velocity_mps: s.velocity_mps, footprint: *f, kind: *k })
+            h.latest()
+                .filter(|s| s.position.distance_squared(pose.position) <= reach * reach)
+                .map(|s| Obstacle { position: s.position, velocity_mps: s.velocity_mps, footprint: *f, kind: *k })
         });
         let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, cfg.corridor_margin_m, cfg.range_m, seen);
         let idm = IdmDriver {

@@ -108,8 +108,13 @@ pub fn collect_collisions(
     if contacts.started.is_empty() {
         return;
     }
-    let by_id: BTreeMap<AgentId, (AgentKind, DVec2)> =
-        agents.iter().map(|(id, k, v)| (*id, (*k, v.linear_mps))).collect();
+    let mut involved: Vec<AgentId> = contacts.started.iter().flat_map(|&(a, b)| [a, b]).collect();
+    involved.sort();
+    let by_id: BTreeMap<AgentId, (AgentKind, DVec2)> = agents
+        .iter()
+        .filter(|(id, _, _)| involved.binary_search(id).is_ok())
+        .map(|(id, k, v)| (*id, (*k, v.linear_mps)))
+        .collect();
     for &(a, b) in &contacts.started {
         let (Some(&(ka, va)), Some(&(kb, vb))) = (by_id.get(&a), by_id.get(&b)) else { continue };
         log.collisions.push(CollisionRecord {

@@ -4,15 +4,14 @@ pub mod kinematics;
 pub mod pedestrian;
 pub mod vehicle;
 
-use std::collections::HashMap;
-
 use bevy_ecs::prelude::*;
 use glam::DVec2;
+use rustc_hash::FxHashMap;
 
 use crate::components::{AgentId, AgentKind, Footprint, Pose, Velocity};
 
 /// Cell size of the agent hash (m).
-const CELL_M: f64 = 10.0;
+const CELL_M: f64 = 5.0;
 
 /// One agent as the behaviours see it this tick.
 #[derive(Clone, Copy, Debug)]
@@ -36,7 +35,7 @@ pub struct GridEntry {
 #[derive(Resource, Default, Debug)]
 pub struct AgentGrid {
     entries: Vec<GridEntry>,
-    cells: HashMap<(i32, i32), Vec<u32>>,
+    cells: FxHashMap<(i32, i32), Vec<u32>>,
 }
 
 fn cell_of(p: DVec2) -> (i32, i32) {
@@ -59,11 +58,11 @@ impl AgentGrid {
 
     /// Every agent within `radius` of `p`, in a deterministic order.
     pub fn near(&self, p: DVec2, radius: f64) -> impl Iterator<Item = &GridEntry> {
-        let (cx, cy) = cell_of(p);
-        let r = (radius / CELL_M).ceil() as i32;
+        let (x0, y0) = cell_of(p - DVec2::splat(radius));
+        let (x1, y1) = cell_of(p + DVec2::splat(radius));
         let r2 = radius * radius;
-        (-r..=r)
-            .flat_map(move |dx| (-r..=r).map(move |dy| (cx + dx, cy + dy)))
+        (x0..=x1)
+            .flat_map(move |x| (y0..=y1).map(move |y| (x, y)))
             .filter_map(|c| self.cells.get(&c))
             .flatten()
             .map(|&i| &self.entries[i as usize])

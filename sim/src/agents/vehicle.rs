@@ -4,7 +4,7 @@
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
-use super::AgentGrid;
+use super::{AgentGrid, GridEntry};
 use crate::components::{AgentId, AgentKind, Bicycle, Footprint, Pose, RoutePath};
 
 /// Intelligent Driver Model parameters (Treiber, Hennecke & Helbing 2000).
@@ -95,8 +95,13 @@ pub fn nearest_in_corridor(
     obstacles: impl Iterator<Item = Obstacle>,
 ) -> Option<(f64, f64)> {
     let s0 = route.progress_m;
+    let (here, heading) = route.path.sample(s0);
     let mut best: Option<(f64, f64)> = None;
     for o in obstacles {
+        // Anything behind the vehicle cannot be ahead along the path.
+        if (o.position - here).dot(heading) < -own_length_m {
+            continue;
+        }
         let (s, lat) = route.path.project_near(o.position, s0, range_m + own_length_m);
         let ahead = s - s0;
         let half_other = 0.5 * o.footprint.width_m.max(o.footprint.length_m);
@@ -113,6 +118,20 @@ pub fn nearest_in_corridor(
     best
 }
 
+/// Agents near the path ahead: disks of 7.5 m every 10 m along `range_m` of the route, so the
+/// cost follows the corridor's area, not the range's square.
+pub fn near_path_ahead<'g>(grid: &'g AgentGrid, route: &RoutePath, range_m: f64) -> Vec<&'g GridEntry> {
+    let mut found: Vec<&GridEntry> = Vec::new();
+    let steps = (range_m / 10.0).ceil() as usize;
+    for k in 0..=steps {
+        let (p, _) = route.path.sample(route.progress_m + 10.0 * k as f64);
+        found.extend(grid.near(p, 7.5));
+    }
+    found.sort_by_key(|e| e.id);
+    found.dedup_by_key(|e| e.id);
+    found
+}
+
 /// Sets each non-ego vehicle's acceleration (IDM) and steering (pure pursuit).
 pub fn drive(
     grid: Res<AgentGrid>,
@@ -120,8 +139,8 @@ pub fn drive(
 ) {
     for (id, pose, bike, route, fp, idm, mut controls) in &mut vehicles {
         let range = 60.0;
-        let seen = grid
-            .near(pose.position, range + fp.length_m)
+        let seen = near_path_ahead(&grid, route, range)
+            .into_iter()
             .filter(|e| e.id != *id && (idm.attentive || e.kind != AgentKind::Pedestrian))
             .map(|e| Obstacle { position: e.position, velocity_mps: e.velocity_mps, footprint: e.footprint, kind: e.kind });
         let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, range, seen);
