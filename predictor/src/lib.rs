@@ -1,1 +1,17 @@
-//! crossloop predictor
+//! The Snapshot pedestrian trajectory predictor (burn), its official feature extraction, AV2
+//! open-loop evaluation, and the constant-velocity baseline.
+//!
+//! Snapshot: Uhlemann et al., "Snapshot: Towards Application-centered Models for Pedestrian
+//! Trajectory Prediction in Urban Traffic Environments", WACV workshops 2025. Weights are the
+//! official PyTorch state dicts, loaded directly.
+
+pub mod cvm;
+pub mod decode;
+pub mod error;
+pub mod eval;
+pub mod features;
+pub mod model;
+pub mod weights;
+
+pub use error::PredictorError;
+pub use model::{Snapshot, SnapshotOutput};

@@ -3,3 +3,4 @@
 mod av2_data;
 mod closed_loop;
 mod helpers;
+mod snapshot_model;
