@@ -24,6 +24,12 @@ enum Command {
     Map(commands::map::MapCommand),
     /// Draw a run report (map, trajectories, collisions) as SVG.
     Render(commands::render::RenderArgs),
+    /// Open-loop evaluation of a predictor.
+    #[command(subcommand)]
+    Eval(commands::eval::EvalCommand),
+    /// Inspect or convert Snapshot weights.
+    #[command(subcommand)]
+    Model(commands::model::ModelCommand),
     /// Benchmarks.
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
@@ -36,6 +42,8 @@ fn main() -> ExitCode {
         Some(Command::Run(a)) => commands::run::run(a),
         Some(Command::Map(c)) => commands::map::run(c),
         Some(Command::Render(a)) => commands::render::run(a),
+        Some(Command::Eval(c)) => commands::eval::run(c),
+        Some(Command::Model(c)) => commands::model::run(c),
         Some(Command::Bench(c)) => commands::bench::run(c),
     };
     match result {

@@ -2,7 +2,9 @@
 //! speed, treating agents observed *now* inside its corridor as obstacles (no prediction).
 
 use bevy_ecs::prelude::*;
-use crossloop_sim::agents::vehicle::{IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit};
+use crossloop_sim::agents::vehicle::{
+    IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit,
+};
 use crossloop_sim::components::*;
 
 /// Settings of the baseline planner.
@@ -35,10 +37,20 @@ impl Default for BaselinePlanner {
     }
 }
 
+/// The ego's state and command, as the planner sees them.
+pub type EgoQuery<'a> = (
+    &'a Pose,
+    &'a Bicycle,
+    &'a RoutePath,
+    &'a Footprint,
+    &'a EgoGoal,
+    &'a mut EgoCommand,
+);
+
 /// Writes the ego command from the ego's state and the latest observations of other agents.
 pub fn plan(
     cfg: Res<BaselinePlanner>,
-    mut ego: Query<(&Pose, &Bicycle, &RoutePath, &Footprint, &EgoGoal, &mut EgoCommand), With<Ego>>,
+    mut ego: Query<EgoQuery, With<Ego>>,
     others: Query<(&ObservedHistory, &Footprint, &AgentKind), Without<Ego>>,
 ) {
     for (pose, bike, route, fp, goal, mut cmd) in &mut ego {
@@ -46,9 +58,21 @@ pub fn plan(
         let seen = others.iter().filter_map(|(h, f, k)| {
             h.latest()
                 .filter(|s| s.position.distance_squared(pose.position) <= reach * reach)
-                .map(|s| Obstacle { position: s.position, velocity_mps: s.velocity_mps, footprint: *f, kind: *k })
+                .map(|s| Obstacle {
+                    position: s.position,
+                    velocity_mps: s.velocity_mps,
+                    footprint: *f,
+                    kind: *k,
+                })
         });
-        let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, cfg.corridor_margin_m, cfg.range_m, seen);
+        let lead = nearest_in_corridor(
+            route,
+            fp.length_m,
+            fp.width_m,
+            cfg.corridor_margin_m,
+            cfg.range_m,
+            seen,
+        );
         let idm = IdmDriver {
             desired_speed_mps: goal.target_speed_mps,
             time_headway_s: cfg.time_headway_s,
@@ -66,7 +90,8 @@ pub fn plan(
             _ if remaining < cfg.range_m => Some(end),
             _ => None,
         };
-        cmd.accel_mps2 = idm_accel(&idm, v, obstacle).clamp(-bike.max_decel_mps2, bike.max_accel_mps2);
+        cmd.accel_mps2 =
+            idm_accel(&idm, v, obstacle).clamp(-bike.max_decel_mps2, bike.max_accel_mps2);
         cmd.steer_rad = pure_pursuit(pose, bike, route);
     }
 }

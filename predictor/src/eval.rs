@@ -9,7 +9,7 @@ use crate::error::PredictorError;
 use crate::features::social::{keep_newest, social_matrix};
 use crate::features::windows::WindowSample;
 use crate::features::{MapVectors, Selection};
-use crate::model::{SnapshotInput, Snapshot};
+use crate::model::{Snapshot, SnapshotInput};
 use crate::{cvm, decode};
 
 /// Average and final displacement error (m) of `pred` against `truth` (same length).
@@ -18,7 +18,12 @@ pub fn ade_fde(pred: &[DVec2], truth: &[DVec2]) -> (f64, f64) {
     if n == 0 {
         return (f64::NAN, f64::NAN);
     }
-    let ade = pred.iter().zip(truth).map(|(p, t)| p.distance(*t)).sum::<f64>() / n as f64;
+    let ade = pred
+        .iter()
+        .zip(truth)
+        .map(|(p, t)| p.distance(*t))
+        .sum::<f64>()
+        / n as f64;
     (ade, pred[n - 1].distance(truth[n - 1]))
 }
 
@@ -66,7 +71,12 @@ pub struct EvalReport {
 }
 
 /// Feature matrices of every sample (with only the newest `obs_steps` observations kept).
-pub fn build_inputs(samples: &[WindowSample], map: &MapVectors, selection: Selection, obs_steps: usize) -> SnapshotInput {
+pub fn build_inputs(
+    samples: &[WindowSample],
+    map: &MapVectors,
+    selection: Selection,
+    obs_steps: usize,
+) -> SnapshotInput {
     let mut input = SnapshotInput::default();
     for s in samples {
         let mut social = social_matrix(&s.frame, &s.focal, &s.neighbours, selection);
@@ -89,7 +99,10 @@ pub fn predict(
             .iter()
             .map(|s| {
                 let o = &s.focal.observed;
-                cvm::predict(s.frame.to_agent(o[o.len() - 2]), s.frame.to_agent(o[o.len() - 1]))
+                cvm::predict(
+                    s.frame.to_agent(o[o.len() - 2]),
+                    s.frame.to_agent(o[o.len() - 1]),
+                )
             })
             .collect()),
         Predictor::Snapshot(model, device) => {
@@ -113,20 +126,44 @@ pub fn evaluate(
     obs_steps: usize,
 ) -> Result<EvalReport, PredictorError> {
     if !(2..=10).contains(&obs_steps) {
-        return Err(PredictorError::Input(format!("obs-steps must be 2…10, got {obs_steps}")));
+        return Err(PredictorError::Input(format!(
+            "obs-steps must be 2…10, got {obs_steps}"
+        )));
     }
     let preds = predict(predictor, samples, map, selection, obs_steps)?;
     let results: Vec<SampleResult> = samples
         .iter()
         .zip(&preds)
         .map(|(s, p)| {
-            let truth: Vec<DVec2> = s.ground_truth.iter().map(|g| s.frame.to_agent(*g)).collect();
+            let truth: Vec<DVec2> = s
+                .ground_truth
+                .iter()
+                .map(|g| s.frame.to_agent(*g))
+                .collect();
             let (ade, fde) = ade_fde(p, &truth);
-            SampleResult { scenario_id: scenario_id.to_string(), track_id: s.track_id.clone(), start_timestep: s.start_timestep, ade, fde }
+            SampleResult {
+                scenario_id: scenario_id.to_string(),
+                track_id: s.track_id.clone(),
+                start_timestep: s.start_timestep,
+                ade,
+                fde,
+            }
         })
         .collect();
     let n = results.len();
-    let mean = |f: fn(&SampleResult) -> f64| if n == 0 { f64::NAN } else { results.iter().map(f).sum::<f64>() / n as f64 };
-    Ok(EvalReport { summary: Summary { samples: n, ade: mean(|r| r.ade), fde: mean(|r| r.fde) }, samples: results })
+    let mean = |f: fn(&SampleResult) -> f64| {
+        if n == 0 {
+            f64::NAN
+        } else {
+            results.iter().map(f).sum::<f64>() / n as f64
+        }
+    };
+    Ok(EvalReport {
+        summary: Summary {
+            samples: n,
+            ade: mean(|r| r.ade),
+            fde: mean(|r| r.fde),
+        },
+        samples: results,
+    })
 }
-

@@ -16,7 +16,9 @@
 use burn::module::{Module, Param, RunningState};
 use burn::nn::attention::{MhaInput, MultiHeadAttention, MultiHeadAttentionConfig};
 use burn::nn::conv::{Conv2d, Conv2dConfig, ConvTranspose2d, ConvTranspose2dConfig};
-use burn::nn::{BatchNorm, BatchNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d};
+use burn::nn::{
+    BatchNorm, BatchNormConfig, LayerNorm, LayerNormConfig, Linear, LinearConfig, PaddingConfig2d,
+};
 use burn::tensor::activation::{leaky_relu, relu, tanh};
 use burn::tensor::{Bool, Device, Tensor, TensorData};
 
@@ -59,7 +61,11 @@ impl SnapshotInput {
     }
 
     /// Appends one sample.
-    pub fn push(&mut self, social: &[[f32; SOCIAL_COLS]; SOCIAL_ROWS], map: &[[f32; MAP_COLS]; MAP_ROWS]) {
+    pub fn push(
+        &mut self,
+        social: &[[f32; SOCIAL_COLS]; SOCIAL_ROWS],
+        map: &[[f32; MAP_COLS]; MAP_ROWS],
+    ) {
         self.social.extend(social.iter().flatten());
         self.map.extend(map.iter().flatten());
     }
@@ -97,7 +103,9 @@ pub struct TransformerBlock {
 impl TransformerBlock {
     fn new(device: &Device) -> Self {
         Self {
-            multihead_attention: MultiHeadAttentionConfig::new(EMBED, HEADS).with_dropout(0.0).init(device),
+            multihead_attention: MultiHeadAttentionConfig::new(EMBED, HEADS)
+                .with_dropout(0.0)
+                .init(device),
             layer_norm_1: LayerNormConfig::new(EMBED).init(device),
             feed_forward_0: LinearConfig::new(EMBED, 4 * EMBED).init(device),
             feed_forward_2: LinearConfig::new(4 * EMBED, EMBED).init(device),
@@ -108,9 +116,14 @@ impl TransformerBlock {
     /// # Shapes
     /// `query` (N, Lq, 64), `kv` (N, Lk, 64), `mask` (N, Lk) true = ignore → (N, Lq, 64).
     fn forward(&self, query: Tensor<3>, kv: Tensor<3>, mask: Tensor<2, Bool>) -> Tensor<3> {
-        let attn = self.multihead_attention.forward(MhaInput::new(query.clone(), kv.clone(), kv).mask_pad(mask)).context;
+        let attn = self
+            .multihead_attention
+            .forward(MhaInput::new(query.clone(), kv.clone(), kv).mask_pad(mask))
+            .context;
         let x = self.layer_norm_1.forward(query + attn);
-        let ff = self.feed_forward_2.forward(leaky_relu(self.feed_forward_0.forward(x.clone()), SLOPE));
+        let ff = self
+            .feed_forward_2
+            .forward(leaky_relu(self.feed_forward_0.forward(x.clone()), SLOPE));
         self.layer_norm_2.forward(x + ff)
     }
 }
@@ -140,7 +153,8 @@ impl Encoder {
 
     /// Layer-normed embedding of the input rows: (N, L, d_in) → (N, L, 64).
     fn embed(&self, x: Tensor<3>) -> Tensor<3> {
-        self.layer_norm.forward(leaky_relu(self.pre_transform.forward(x), SLOPE))
+        self.layer_norm
+            .forward(leaky_relu(self.pre_transform.forward(x), SLOPE))
     }
 
     /// (N, 8, 64) → (N, 1, 8, 8).
@@ -172,7 +186,9 @@ pub struct UpBlock {
 impl ConvBlock {
     fn new(cin: usize, cout: usize, k: usize, pad: usize, device: &Device) -> Self {
         Self {
-            conv: Conv2dConfig::new([cin, cout], [k, k]).with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad)).init(device),
+            conv: Conv2dConfig::new([cin, cout], [k, k])
+                .with_padding(PaddingConfig2d::Explicit(pad, pad, pad, pad))
+                .init(device),
             norm: BatchNormConfig::new(cout).init(device),
         }
     }
@@ -185,7 +201,10 @@ impl ConvBlock {
 impl UpBlock {
     fn new(cin: usize, cout: usize, pad: usize, device: &Device) -> Self {
         Self {
-            conv: ConvTranspose2dConfig::new([cin, cout], [4, 4]).with_stride([2, 2]).with_padding([pad, pad]).init(device),
+            conv: ConvTranspose2dConfig::new([cin, cout], [4, 4])
+                .with_stride([2, 2])
+                .with_padding([pad, pad])
+                .init(device),
             norm: BatchNormConfig::new(cout).init(device),
         }
     }
@@ -252,7 +271,9 @@ pub struct Snapshot {
 
 /// State-dict tensors the official model carries but never uses.
 pub fn is_unused_leftover(name: &str) -> bool {
-    name.starts_with("scenario_encoder.upsample.") || name.starts_with("map_encoder.upsample.") || name.ends_with("num_batches_tracked")
+    name.starts_with("scenario_encoder.upsample.")
+        || name.starts_with("map_encoder.upsample.")
+        || name.ends_with("num_batches_tracked")
 }
 
 impl Snapshot {
@@ -276,7 +297,13 @@ impl Snapshot {
     /// become gamma/beta. Unknown tensors are an error; the unused `upsample` leftovers are accepted.
     pub fn from_state_dict(sd: &StateDict, device: &Device) -> Result<Self, PredictorError> {
         let mut m = Self::new(device);
-        load_encoder(&mut m.scenario_encoder, sd, "scenario_encoder", SOCIAL_COLS, device)?;
+        load_encoder(
+            &mut m.scenario_encoder,
+            sd,
+            "scenario_encoder",
+            SOCIAL_COLS,
+            device,
+        )?;
         load_encoder(&mut m.map_encoder, sd, "map_encoder", MAP_COLS, device)?;
         let d = &mut m.scenario_decoder;
         load_up(&mut d.up0, sd, "scenario_decoder.0", [2, 16], device)?;
@@ -290,18 +317,27 @@ impl Snapshot {
         load_linear(&mut m.decoder_post, sd, "decoder_post", 30, 2, device)?;
         let unused = sd.unused(is_unused_leftover);
         if !unused.is_empty() {
-            return Err(PredictorError::UnexpectedTensors { path: sd.path().to_path_buf(), names: unused });
+            return Err(PredictorError::UnexpectedTensors {
+                path: sd.path().to_path_buf(),
+                names: unused,
+            });
         }
         Ok(m)
     }
 
     /// Runs the network on a batch.
-    pub fn forward(&self, input: &SnapshotInput, device: &Device) -> Result<SnapshotOutput, PredictorError> {
+    pub fn forward(
+        &self,
+        input: &SnapshotInput,
+        device: &Device,
+    ) -> Result<SnapshotOutput, PredictorError> {
         let n = input.len();
         if n == 0 {
             return Ok(SnapshotOutput { raw: Vec::new() });
         }
-        if input.social.len() != n * SOCIAL_ROWS * SOCIAL_COLS || input.map.len() != n * MAP_ROWS * MAP_COLS {
+        if input.social.len() != n * SOCIAL_ROWS * SOCIAL_COLS
+            || input.map.len() != n * MAP_ROWS * MAP_COLS
+        {
             return Err(PredictorError::Input(format!(
                 "batch of {n}: social has {} values, map {} (need {} and {})",
                 input.social.len(),
@@ -310,21 +346,46 @@ impl Snapshot {
                 n * MAP_ROWS * MAP_COLS
             )));
         }
-        if input.social.iter().chain(&input.map).any(|v| !v.is_finite()) {
-            return Err(PredictorError::Input("feature matrices contain NaN or infinity".into()));
+        if input
+            .social
+            .iter()
+            .chain(&input.map)
+            .any(|v| !v.is_finite())
+        {
+            return Err(PredictorError::Input(
+                "feature matrices contain NaN or infinity".into(),
+            ));
         }
-        let social_mask: Vec<bool> = input.social.chunks(SOCIAL_COLS).map(|r| r[0] == 0.0).collect();
+        let social_mask: Vec<bool> = input
+            .social
+            .chunks(SOCIAL_COLS)
+            .map(|r| r[0] == 0.0)
+            .collect();
         let map_mask: Vec<bool> = input
             .map
             .chunks(MAP_COLS)
             .enumerate()
             .map(|(i, r)| i % MAP_ROWS != 0 && r[0] == 0.0)
             .collect();
-        let social = Tensor::<3>::from_data(TensorData::new(input.social.clone(), [n, SOCIAL_ROWS, SOCIAL_COLS]), device);
-        let map = Tensor::<3>::from_data(TensorData::new(input.map.clone(), [n, MAP_ROWS, MAP_COLS]), device);
-        let social_mask = Tensor::<2, Bool>::from_data(TensorData::new(social_mask, [n, SOCIAL_ROWS]), device);
-        let map_mask = Tensor::<2, Bool>::from_data(TensorData::new(map_mask, [n, MAP_ROWS]), device);
-        Ok(SnapshotOutput { raw: self.forward_tensors(social, map, social_mask, map_mask).into_data().try_to_vec::<f32>().map_err(|e| PredictorError::Input(format!("{e:?}")))? })
+        let social = Tensor::<3>::from_data(
+            TensorData::new(input.social.clone(), [n, SOCIAL_ROWS, SOCIAL_COLS]),
+            device,
+        );
+        let map = Tensor::<3>::from_data(
+            TensorData::new(input.map.clone(), [n, MAP_ROWS, MAP_COLS]),
+            device,
+        );
+        let social_mask =
+            Tensor::<2, Bool>::from_data(TensorData::new(social_mask, [n, SOCIAL_ROWS]), device);
+        let map_mask =
+            Tensor::<2, Bool>::from_data(TensorData::new(map_mask, [n, MAP_ROWS]), device);
+        Ok(SnapshotOutput {
+            raw: self
+                .forward_tensors(social, map, social_mask, map_mask)
+                .into_data()
+                .try_to_vec::<f32>()
+                .map_err(|e| PredictorError::Input(format!("{e:?}")))?,
+        })
     }
 
     /// # Shapes
@@ -339,7 +400,10 @@ impl Snapshot {
     ) -> Tensor<3> {
         let se = &self.scenario_encoder;
         let s_embed = se.embed(social);
-        let scenario = se.post(se.attention.forward(s_embed.clone(), s_embed.clone(), social_mask));
+        let scenario = se.post(
+            se.attention
+                .forward(s_embed.clone(), s_embed.clone(), social_mask),
+        );
         let me = &self.map_encoder;
         let m_embed = me.embed(map);
         let map_out = me.post(me.attention.forward(s_embed, m_embed, map_mask));
@@ -353,7 +417,13 @@ impl Snapshot {
     }
 }
 
-fn linear_weight(sd: &StateDict, name: &str, d_in: usize, d_out: usize, device: &Device) -> Result<Tensor<2>, PredictorError> {
+fn linear_weight(
+    sd: &StateDict,
+    name: &str,
+    d_in: usize,
+    d_out: usize,
+    device: &Device,
+) -> Result<Tensor<2>, PredictorError> {
     let v = sd.values(name, &[d_out, d_in])?;
     let mut t = vec![0.0f32; d_in * d_out];
     for o in 0..d_out {
@@ -364,48 +434,137 @@ fn linear_weight(sd: &StateDict, name: &str, d_in: usize, d_out: usize, device: 
     Ok(Tensor::from_data(TensorData::new(t, [d_in, d_out]), device))
 }
 
-fn load_linear(l: &mut Linear, sd: &StateDict, prefix: &str, d_in: usize, d_out: usize, device: &Device) -> Result<(), PredictorError> {
-    l.weight = Param::from_tensor(linear_weight(sd, &format!("{prefix}.weight"), d_in, d_out, device)?);
-    l.bias = Some(Param::from_tensor(sd.tensor(&format!("{prefix}.bias"), [d_out], device)?));
+fn load_linear(
+    l: &mut Linear,
+    sd: &StateDict,
+    prefix: &str,
+    d_in: usize,
+    d_out: usize,
+    device: &Device,
+) -> Result<(), PredictorError> {
+    l.weight = Param::from_tensor(linear_weight(
+        sd,
+        &format!("{prefix}.weight"),
+        d_in,
+        d_out,
+        device,
+    )?);
+    l.bias = Some(Param::from_tensor(sd.tensor(
+        &format!("{prefix}.bias"),
+        [d_out],
+        device,
+    )?));
     Ok(())
 }
 
-fn load_layer_norm(l: &mut LayerNorm, sd: &StateDict, prefix: &str, device: &Device) -> Result<(), PredictorError> {
+fn load_layer_norm(
+    l: &mut LayerNorm,
+    sd: &StateDict,
+    prefix: &str,
+    device: &Device,
+) -> Result<(), PredictorError> {
     l.gamma = Param::from_tensor(sd.tensor(&format!("{prefix}.weight"), [EMBED], device)?);
-    l.beta = Some(Param::from_tensor(sd.tensor(&format!("{prefix}.bias"), [EMBED], device)?));
+    l.beta = Some(Param::from_tensor(sd.tensor(
+        &format!("{prefix}.bias"),
+        [EMBED],
+        device,
+    )?));
     Ok(())
 }
 
-fn load_batch_norm(b: &mut BatchNorm, sd: &StateDict, prefix: &str, c: usize, device: &Device) -> Result<(), PredictorError> {
+fn load_batch_norm(
+    b: &mut BatchNorm,
+    sd: &StateDict,
+    prefix: &str,
+    c: usize,
+    device: &Device,
+) -> Result<(), PredictorError> {
     b.gamma = Param::from_tensor(sd.tensor(&format!("{prefix}.weight"), [c], device)?);
     b.beta = Param::from_tensor(sd.tensor(&format!("{prefix}.bias"), [c], device)?);
-    b.running_mean = RunningState::new(sd.tensor(&format!("{prefix}.running_mean"), [c], device)?);
+    b.running_mean =
+        RunningState::new(sd.tensor(&format!("{prefix}.running_mean"), [c], device)?);
     b.running_var = RunningState::new(sd.tensor(&format!("{prefix}.running_var"), [c], device)?);
     Ok(())
 }
 
-fn load_conv(b: &mut ConvBlock, sd: &StateDict, prefix: &str, [cin, cout, k]: [usize; 3], device: &Device) -> Result<(), PredictorError> {
-    b.conv.weight = Param::from_tensor(sd.tensor(&format!("{prefix}.0.weight"), [cout, cin, k, k], device)?);
-    b.conv.bias = Some(Param::from_tensor(sd.tensor(&format!("{prefix}.0.bias"), [cout], device)?));
+fn load_conv(
+    b: &mut ConvBlock,
+    sd: &StateDict,
+    prefix: &str,
+    [cin, cout, k]: [usize; 3],
+    device: &Device,
+) -> Result<(), PredictorError> {
+    b.conv.weight =
+        Param::from_tensor(sd.tensor(&format!("{prefix}.0.weight"), [cout, cin, k, k], device)?);
+    b.conv.bias = Some(Param::from_tensor(sd.tensor(
+        &format!("{prefix}.0.bias"),
+        [cout],
+        device,
+    )?));
     load_batch_norm(&mut b.norm, sd, &format!("{prefix}.1"), cout, device)
 }
 
-fn load_up(b: &mut UpBlock, sd: &StateDict, prefix: &str, [cin, cout]: [usize; 2], device: &Device) -> Result<(), PredictorError> {
-    b.conv.weight = Param::from_tensor(sd.tensor(&format!("{prefix}.0.weight"), [cin, cout, 4, 4], device)?);
-    b.conv.bias = Some(Param::from_tensor(sd.tensor(&format!("{prefix}.0.bias"), [cout], device)?));
+fn load_up(
+    b: &mut UpBlock,
+    sd: &StateDict,
+    prefix: &str,
+    [cin, cout]: [usize; 2],
+    device: &Device,
+) -> Result<(), PredictorError> {
+    b.conv.weight =
+        Param::from_tensor(sd.tensor(&format!("{prefix}.0.weight"), [cin, cout, 4, 4], device)?);
+    b.conv.bias = Some(Param::from_tensor(sd.tensor(
+        &format!("{prefix}.0.bias"),
+        [cout],
+        device,
+    )?));
     load_batch_norm(&mut b.norm, sd, &format!("{prefix}.1"), cout, device)
 }
 
-fn load_encoder(e: &mut Encoder, sd: &StateDict, prefix: &str, d_in: usize, device: &Device) -> Result<(), PredictorError> {
-    load_linear(&mut e.pre_transform, sd, &format!("{prefix}.pre_transform.0"), d_in, EMBED, device)?;
-    load_layer_norm(&mut e.layer_norm, sd, &format!("{prefix}.layer_norm"), device)?;
-    load_linear(&mut e.post_transform, sd, &format!("{prefix}.post_transform.1"), EMBED, 8, device)?;
+fn load_encoder(
+    e: &mut Encoder,
+    sd: &StateDict,
+    prefix: &str,
+    d_in: usize,
+    device: &Device,
+) -> Result<(), PredictorError> {
+    load_linear(
+        &mut e.pre_transform,
+        sd,
+        &format!("{prefix}.pre_transform.0"),
+        d_in,
+        EMBED,
+        device,
+    )?;
+    load_layer_norm(
+        &mut e.layer_norm,
+        sd,
+        &format!("{prefix}.layer_norm"),
+        device,
+    )?;
+    load_linear(
+        &mut e.post_transform,
+        sd,
+        &format!("{prefix}.post_transform.1"),
+        EMBED,
+        8,
+        device,
+    )?;
     let b = &mut e.attention;
     let p = format!("{prefix}.attention_layers.0");
-    let w = sd.values(&format!("{p}.multihead_attention.in_proj_weight"), &[3 * EMBED, EMBED])?;
-    let bias = sd.values(&format!("{p}.multihead_attention.in_proj_bias"), &[3 * EMBED])?;
+    let w = sd.values(
+        &format!("{p}.multihead_attention.in_proj_weight"),
+        &[3 * EMBED, EMBED],
+    )?;
+    let bias = sd.values(
+        &format!("{p}.multihead_attention.in_proj_bias"),
+        &[3 * EMBED],
+    )?;
     let mha = &mut b.multihead_attention;
-    for (k, lin) in [&mut mha.query, &mut mha.key, &mut mha.value].into_iter().enumerate() {
+    for (k, lin) in [&mut mha.query, &mut mha.key, &mut mha.value]
+        .into_iter()
+        .enumerate()
+    {
         // torch rows [k·64, (k+1)·64) are [out, in]; burn wants [in, out].
         let mut t = vec![0.0f32; EMBED * EMBED];
         for o in 0..EMBED {
@@ -413,13 +572,97 @@ fn load_encoder(e: &mut Encoder, sd: &StateDict, prefix: &str, d_in: usize, devi
                 t[i * EMBED + o] = w[(k * EMBED + o) * EMBED + i];
             }
         }
-        lin.weight = Param::from_tensor(Tensor::from_data(TensorData::new(t, [EMBED, EMBED]), device));
+        lin.weight = Param::from_tensor(Tensor::from_data(
+            TensorData::new(t, [EMBED, EMBED]),
+            device,
+        ));
         let bk = bias[k * EMBED..(k + 1) * EMBED].to_vec();
-        lin.bias = Some(Param::from_tensor(Tensor::from_data(TensorData::new(bk, [EMBED]), device)));
+        lin.bias = Some(Param::from_tensor(Tensor::from_data(
+            TensorData::new(bk, [EMBED]),
+            device,
+        )));
     }
-    load_linear(&mut mha.output, sd, &format!("{p}.multihead_attention.out_proj"), EMBED, EMBED, device)?;
-    load_layer_norm(&mut b.layer_norm_1, sd, &format!("{p}.layer_norm_1"), device)?;
-    load_linear(&mut b.feed_forward_0, sd, &format!("{p}.feed_forward.0"), EMBED, 4 * EMBED, device)?;
-    load_linear(&mut b.feed_forward_2, sd, &format!("{p}.feed_forward.2"), 4 * EMBED, EMBED, device)?;
-    load_layer_norm(&mut b.layer_norm_2, sd, &format!("{p}.layer_norm_2"), device)
+    load_linear(
+        &mut mha.output,
+        sd,
+        &format!("{p}.multihead_attention.out_proj"),
+        EMBED,
+        EMBED,
+        device,
+    )?;
+    load_layer_norm(
+        &mut b.layer_norm_1,
+        sd,
+        &format!("{p}.layer_norm_1"),
+        device,
+    )?;
+    load_linear(
+        &mut b.feed_forward_0,
+        sd,
+        &format!("{p}.feed_forward.0"),
+        EMBED,
+        4 * EMBED,
+        device,
+    )?;
+    load_linear(
+        &mut b.feed_forward_2,
+        sd,
+        &format!("{p}.feed_forward.2"),
+        4 * EMBED,
+        EMBED,
+        device,
+    )?;
+    load_layer_norm(
+        &mut b.layer_norm_2,
+        sd,
+        &format!("{p}.layer_norm_2"),
+        device,
+    )
+}
+
+impl Snapshot {
+    /// Saves the weights in burn's native format (burnpack).
+    pub fn save_burnpack(&self, path: &std::path::Path) -> Result<(), PredictorError> {
+        use burn::store::{BurnpackStore, ModuleSnapshot};
+        let mut store = BurnpackStore::from_file(path).overwrite(true);
+        self.save_into(&mut store)
+            .map_err(|e| PredictorError::WeightFile {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })
+    }
+
+    /// Loads weights saved by [`Snapshot::save_burnpack`].
+    pub fn load_burnpack(path: &std::path::Path, device: &Device) -> Result<Self, PredictorError> {
+        use burn::store::{BurnpackStore, ModuleSnapshot};
+        if !path.is_file() {
+            return Err(PredictorError::WeightFile {
+                path: path.to_path_buf(),
+                message: "no such file".into(),
+            });
+        }
+        let mut model = Self::new(device);
+        let mut store = BurnpackStore::from_file(path);
+        let result = model
+            .load_from(&mut store)
+            .map_err(|e| PredictorError::WeightFile {
+                path: path.to_path_buf(),
+                message: e.to_string(),
+            })?;
+        if !result.missing.is_empty() {
+            return Err(PredictorError::MissingTensor {
+                path: path.to_path_buf(),
+                tensor: format!("{:?}", result.missing),
+            });
+        }
+        Ok(model)
+    }
+
+    /// Loads `.pth` (official PyTorch) or burnpack weights, by file extension.
+    pub fn load(path: &std::path::Path, device: &Device) -> Result<Self, PredictorError> {
+        match path.extension().and_then(|e| e.to_str()) {
+            Some("pth" | "pt") => Self::from_pth(path, device),
+            _ => Self::load_burnpack(path, device),
+        }
+    }
 }

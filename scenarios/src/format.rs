@@ -171,8 +171,10 @@ pub struct Scenario {
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path)
-            .map_err(|source| ScenarioError::Io { path: path.to_path_buf(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
+            path: path.to_path_buf(),
+            source,
+        })?;
         let mut s = Self::parse(&text, path)?;
         s.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(s)
@@ -180,8 +182,10 @@ impl Scenario {
 
     /// Parses and validates scenario TOML; `path` names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
-        let mut s: Scenario = toml::from_str(text)
-            .map_err(|e| ScenarioError::Parse { path: path.to_path_buf(), message: e.to_string() })?;
+        let mut s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
         s.source = path.to_path_buf();
         s.validate()?;
         Ok(s)
@@ -195,7 +199,10 @@ impl Scenario {
         };
         let finite_pt = |p: &[f64; 2]| p.iter().all(|v| v.is_finite());
         if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
-            return Err(bad("duration_s".into(), "must be a positive number of seconds"));
+            return Err(bad(
+                "duration_s".into(),
+                "must be a positive number of seconds",
+            ));
         }
         if !(self.dt_s.is_finite() && self.dt_s > 0.0 && self.dt_s <= 1.0) {
             return Err(bad("dt_s".into(), "must be in (0, 1] s"));
@@ -210,21 +217,29 @@ impl Scenario {
         }
         for (i, p) in self.pedestrian.iter().enumerate() {
             if p.waypoints.is_empty() || !p.waypoints.iter().all(finite_pt) {
-                return Err(bad(format!("pedestrian.{i}.waypoints"), "needs at least one finite waypoint"));
+                return Err(bad(
+                    format!("pedestrian.{i}.waypoints"),
+                    "needs at least one finite waypoint",
+                ));
             }
             if !(p.speed_kmh.is_finite() && p.speed_kmh >= 0.0) {
-                return Err(bad(format!("pedestrian.{i}.speed_kmh"), "must be a finite speed ≥ 0"));
+                return Err(bad(
+                    format!("pedestrian.{i}.speed_kmh"),
+                    "must be a finite speed ≥ 0",
+                ));
             }
             if !(p.spawn_s.is_finite() && p.spawn_s >= 0.0) {
                 return Err(bad(format!("pedestrian.{i}.spawn_s"), "must be ≥ 0"));
             }
-            if let Some(k) = p.kerb_wait {
-                if k.at_waypoint + 1 >= p.waypoints.len() || !(k.min_gap_s.is_finite() && k.min_gap_s >= 0.0) {
-                    return Err(bad(
-                        format!("pedestrian.{i}.kerb_wait"),
-                        "at_waypoint must name a waypoint before the last; min_gap_s ≥ 0",
-                    ));
-                }
+            let bad_wait = p.kerb_wait.is_some_and(|k| {
+                k.at_waypoint + 1 >= p.waypoints.len()
+                    || !(k.min_gap_s.is_finite() && k.min_gap_s >= 0.0)
+            });
+            if bad_wait {
+                return Err(bad(
+                    format!("pedestrian.{i}.kerb_wait"),
+                    "at_waypoint must name a waypoint before the last; min_gap_s ≥ 0",
+                ));
             }
         }
         for (i, v) in self.vehicle.iter().enumerate() {
@@ -232,7 +247,10 @@ impl Scenario {
                 return Err(bad(format!("vehicle.{i}"), "start and goal must be finite"));
             }
             if !(v.speed_kmh.is_finite() && v.speed_kmh >= 0.0) {
-                return Err(bad(format!("vehicle.{i}.speed_kmh"), "must be a finite speed ≥ 0"));
+                return Err(bad(
+                    format!("vehicle.{i}.speed_kmh"),
+                    "must be a finite speed ≥ 0",
+                ));
             }
             if !(v.spawn_s.is_finite() && v.spawn_s >= 0.0) {
                 return Err(bad(format!("vehicle.{i}.spawn_s"), "must be ≥ 0"));
@@ -260,9 +278,18 @@ mod tests {
     fn bad_scenarios_are_clear_errors() {
         check_err("name = ", "line 1");
         check_err(&format!("{HEAD}colour = 3\n"), "unknown field `colour`");
-        check_err(&format!("{HEAD}[ego]\nstart=[0.0,0.0]\ngoal=[1.0,0.0]\nspeed_kmh=-4.0\n"), "ego.speed_kmh");
-        check_err(&format!("{HEAD}[[pedestrian]]\nwaypoints=[]\nspeed_kmh=5.0\n"), "pedestrian.0.waypoints");
-        check_err(&format!("{HEAD}[[pedestrian]]\nwaypoints=[[0.0,nan]]\nspeed_kmh=5.0\n"), "pedestrian.0.waypoints");
+        check_err(
+            &format!("{HEAD}[ego]\nstart=[0.0,0.0]\ngoal=[1.0,0.0]\nspeed_kmh=-4.0\n"),
+            "ego.speed_kmh",
+        );
+        check_err(
+            &format!("{HEAD}[[pedestrian]]\nwaypoints=[]\nspeed_kmh=5.0\n"),
+            "pedestrian.0.waypoints",
+        );
+        check_err(
+            &format!("{HEAD}[[pedestrian]]\nwaypoints=[[0.0,nan]]\nspeed_kmh=5.0\n"),
+            "pedestrian.0.waypoints",
+        );
         check_err(&HEAD.replace("5.0", "0.0"), "duration_s");
     }
 

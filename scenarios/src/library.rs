@@ -44,5 +44,9 @@ pub fn load(name: &str) -> Result<Scenario, ScenarioError> {
 
 /// Loads `arg` as a built-in scenario if it starts with `builtin:`, else as a file.
 pub fn resolve(arg: &str) -> Result<Scenario, ScenarioError> {
-    if arg.starts_with("builtin:") { load(arg) } else { Scenario::load(Path::new(arg)) }
+    if arg.starts_with("builtin:") {
+        load(arg)
+    } else {
+        Scenario::load(Path::new(arg))
+    }
 }

@@ -4,12 +4,12 @@ use std::path::PathBuf;
 
 use bevy_app::App;
 use crossloop_planner::PlannerPlugin;
+use crossloop_sim::agents::pedestrian::KerbWait;
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
 use crossloop_sim::map::{RoadMap, av2, builtin};
 use crossloop_sim::metrics::SafetyMetrics;
 use crossloop_sim::record::{CollisionRecord, RunLog};
 use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec};
-use crossloop_sim::agents::pedestrian::KerbWait;
 use crossloop_sim::{SimConfig, Simulation};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -73,12 +73,19 @@ pub struct RunOutput {
 
 /// Loads the scenario's map (built-in or AV2 JSON relative to the scenario file).
 pub fn load_map(scenario: &Scenario) -> Result<RoadMap, ScenarioError> {
-    let sim_err = |source| ScenarioError::Sim { path: scenario.source.clone(), source };
+    let sim_err = |source| ScenarioError::Sim {
+        path: scenario.source.clone(),
+        source,
+    };
     if scenario.map.starts_with("builtin:") {
         builtin::load(&scenario.map).map_err(sim_err)
     } else {
         let p = PathBuf::from(&scenario.map);
-        let p = if p.is_absolute() { p } else { scenario.base_dir.join(p) };
+        let p = if p.is_absolute() {
+            p
+        } else {
+            scenario.base_dir.join(p)
+        };
         av2::load(&p).map_err(sim_err)
     }
 }
@@ -88,25 +95,41 @@ fn pt(p: [f64; 2]) -> DVec2 {
 }
 
 /// Queues every agent of the scenario through the spawn builder API.
-pub fn queue_agents(scenario: &Scenario, map: &RoadMap, queue: &mut SpawnQueue) -> Result<(), ScenarioError> {
-    let sim_err = |source| ScenarioError::Sim { path: scenario.source.clone(), source };
+pub fn queue_agents(
+    scenario: &Scenario,
+    map: &RoadMap,
+    queue: &mut SpawnQueue,
+) -> Result<(), ScenarioError> {
+    let sim_err = |source| ScenarioError::Sim {
+        path: scenario.source.clone(),
+        source,
+    };
     let tick_of = |s: f64| (s / scenario.dt_s).round() as u64;
     if let Some(e) = &scenario.ego {
-        let spec = EgoSpec::on_route(map, pt(e.start), pt(e.goal), kmh_to_mps(e.speed_kmh)).map_err(sim_err)?;
+        let spec = EgoSpec::on_route(map, pt(e.start), pt(e.goal), kmh_to_mps(e.speed_kmh))
+            .map_err(sim_err)?;
         queue.push(0, SpawnSpec::Ego(spec)).map_err(sim_err)?;
     }
     for p in &scenario.pedestrian {
         let spec = PedestrianSpec {
             waypoints: p.waypoints.iter().copied().map(pt).collect(),
             speed_mps: kmh_to_mps(p.speed_kmh),
-            kerb_wait: p.kerb_wait.map(|k| KerbWait { at_waypoint: k.at_waypoint, min_gap_s: k.min_gap_s }),
+            kerb_wait: p.kerb_wait.map(|k| KerbWait {
+                at_waypoint: k.at_waypoint,
+                min_gap_s: k.min_gap_s,
+            }),
         };
-        queue.push(tick_of(p.spawn_s), SpawnSpec::Pedestrian(spec)).map_err(sim_err)?;
+        queue
+            .push(tick_of(p.spawn_s), SpawnSpec::Pedestrian(spec))
+            .map_err(sim_err)?;
     }
     for v in &scenario.vehicle {
-        let mut spec = VehicleSpec::on_route(map, pt(v.start), pt(v.goal), kmh_to_mps(v.speed_kmh)).map_err(sim_err)?;
+        let mut spec = VehicleSpec::on_route(map, pt(v.start), pt(v.goal), kmh_to_mps(v.speed_kmh))
+            .map_err(sim_err)?;
         spec.attentive = v.attentive;
-        queue.push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec)).map_err(sim_err)?;
+        queue
+            .push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec))
+            .map_err(sim_err)?;
     }
     Ok(())
 }
@@ -120,7 +143,11 @@ pub fn build(
     let map = load_map(scenario)?;
     let mut queue = SpawnQueue::default();
     queue_agents(scenario, &map, &mut queue)?;
-    let config = SimConfig { seed: opts.seed.unwrap_or(scenario.seed), dt_s: scenario.dt_s, record: true };
+    let config = SimConfig {
+        seed: opts.seed.unwrap_or(scenario.seed),
+        dt_s: scenario.dt_s,
+        record: true,
+    };
     let mut sim = Simulation::new(map, config);
     sim.app.insert_resource(queue);
     sim.app.add_plugins(PlannerPlugin::default());
@@ -147,7 +174,10 @@ pub fn run_with(
     }
     let seed = opts.seed.unwrap_or(scenario.seed);
     let map = sim.world().resource::<RoadMap>().source.clone();
-    let log = sim.world_mut().remove_resource::<RunLog>().unwrap_or_default();
+    let log = sim
+        .world_mut()
+        .remove_resource::<RunLog>()
+        .unwrap_or_default();
     let report = report(scenario, &map, seed, ticks, &log);
     Ok(RunOutput { report, log })
 }
@@ -157,12 +187,23 @@ fn report(scenario: &Scenario, map: &str, seed: u64, ticks: u64, log: &RunLog) -
         .agents
         .iter()
         .map(|a| {
-            let states = log
-                .ticks
-                .iter()
-                .filter_map(|t| t.states.binary_search_by_key(&a.id, |s| s.id).ok().map(|i| &t.states[i]));
-            let (positions, headings_rad) = states.map(|s| ([s.position.x, s.position.y], s.heading_rad)).unzip();
-            AgentTrack { id: a.id, kind: a.kind, footprint: a.footprint, spawn_tick: a.spawn_tick, positions, headings_rad }
+            let states = log.ticks.iter().filter_map(|t| {
+                t.states
+                    .binary_search_by_key(&a.id, |s| s.id)
+                    .ok()
+                    .map(|i| &t.states[i])
+            });
+            let (positions, headings_rad) = states
+                .map(|s| ([s.position.x, s.position.y], s.heading_rad))
+                .unzip();
+            AgentTrack {
+                id: a.id,
+                kind: a.kind,
+                footprint: a.footprint,
+                spawn_tick: a.spawn_tick,
+                positions,
+                headings_rad,
+            }
         })
         .collect();
     RunReport {

@@ -17,11 +17,15 @@ pub const PREDICTION_STEPS: usize = 60;
 pub const PREDICTION_DT_S: f64 = 0.1;
 
 /// Stable agent id, unique within a run (also the report's key).
-#[derive(Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 pub struct AgentId(pub u32);
 
 /// What kind of road user an agent is.
-#[derive(Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+#[derive(
+    Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum AgentKind {
     /// The vehicle under test, driven by the planner.
@@ -50,9 +54,15 @@ pub struct Footprint {
 
 impl Footprint {
     /// A passenger car (4.6 × 1.9 m).
-    pub const CAR: Footprint = Footprint { length_m: 4.6, width_m: 1.9 };
+    pub const CAR: Footprint = Footprint {
+        length_m: 4.6,
+        width_m: 1.9,
+    };
     /// An adult pedestrian (0.5 m deep × 0.6 m wide).
-    pub const PEDESTRIAN: Footprint = Footprint { length_m: 0.5, width_m: 0.6 };
+    pub const PEDESTRIAN: Footprint = Footprint {
+        length_m: 0.5,
+        width_m: 0.6,
+    };
 }
 
 /// True pose (world frame).
@@ -91,7 +101,13 @@ pub struct Bicycle {
 impl Bicycle {
     /// A passenger car at `speed_mps`: 2.8 m wheelbase, +3 / −8 m/s², ±0.6 rad steering.
     pub fn car(speed_mps: f64) -> Self {
-        Self { speed_mps, wheelbase_m: 2.8, max_accel_mps2: 3.0, max_decel_mps2: 8.0, max_steer_rad: 0.6 }
+        Self {
+            speed_mps,
+            wheelbase_m: 2.8,
+            max_accel_mps2: 3.0,
+            max_decel_mps2: 8.0,
+            max_steer_rad: 0.6,
+        }
     }
 }
 

@@ -51,7 +51,11 @@ pub fn resample(points: &[DVec2], n: usize) -> Vec<DVec2> {
             seg += 1;
         }
         let len = points[seg].distance(points[seg + 1]);
-        let t = if len > 0.0 { ((s - seg_start) / len).clamp(0.0, 1.0) } else { 0.0 };
+        let t = if len > 0.0 {
+            ((s - seg_start) / len).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
         out.push(points[seg].lerp(points[seg + 1], t));
     }
     out
@@ -105,7 +109,11 @@ impl Path {
                 let a = self.points[i];
                 let b = self.points[i + 1];
                 let len = self.s[i + 1] - self.s[i];
-                let t = if len > 0.0 { (s - self.s[i]) / len } else { 0.0 };
+                let t = if len > 0.0 {
+                    (s - self.s[i]) / len
+                } else {
+                    0.0
+                };
                 (a.lerp(b, t), (b - a).normalize_or(DVec2::X))
             }
         }
@@ -120,7 +128,10 @@ impl Path {
     /// `[s_hint − 2 m, s_hint + window_m]` (cost independent of the path's length).
     pub fn project_near(&self, p: DVec2, s_hint: f64, window_m: f64) -> (f64, f64) {
         let n = self.points.len().saturating_sub(1);
-        let lo = self.s.partition_point(|&s| s < s_hint - 2.0).saturating_sub(1);
+        let lo = self
+            .s
+            .partition_point(|&s| s < s_hint - 2.0)
+            .saturating_sub(1);
         let hi = self.s.partition_point(|&s| s <= s_hint + window_m).min(n);
         self.project_range(p, lo, hi.max(lo + 1).min(n))
     }
@@ -132,7 +143,11 @@ impl Path {
             let b = self.points[i + 1];
             let ab = b - a;
             let len2 = ab.length_squared();
-            let t = if len2 > 0.0 { ((p - a).dot(ab) / len2).clamp(0.0, 1.0) } else { 0.0 };
+            let t = if len2 > 0.0 {
+                ((p - a).dot(ab) / len2).clamp(0.0, 1.0)
+            } else {
+                0.0
+            };
             let q = a + ab * t;
             let d = q.distance(p);
             if d < best.0 {
@@ -158,7 +173,11 @@ mod tests {
 
     #[test]
     fn path_project_and_sample_round_trip() {
-        let p = Path::new(vec![DVec2::ZERO, DVec2::new(10.0, 0.0), DVec2::new(10.0, 10.0)]);
+        let p = Path::new(vec![
+            DVec2::ZERO,
+            DVec2::new(10.0, 0.0),
+            DVec2::new(10.0, 10.0),
+        ]);
         assert_eq!(p.length(), 20.0);
         let (s, lat) = p.project(DVec2::new(4.0, 1.0));
         assert!((s - 4.0).abs() < 1e-12 && (lat - 1.0).abs() < 1e-12);
@@ -171,7 +190,10 @@ mod tests {
         for a in [-10.0, -3.2, 0.0, 3.2, 10.0] {
             let w = wrap_angle(a);
             assert!(w > -std::f64::consts::PI && w <= std::f64::consts::PI);
-            assert!(((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9 || ((a - w) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9);
+            assert!(
+                ((a - w) / std::f64::consts::TAU).fract().abs() < 1e-9
+                    || ((a - w) / std::f64::consts::TAU).fract().abs() > 1.0 - 1e-9
+            );
         }
     }
 }

@@ -29,20 +29,29 @@ impl EventHandler for StartedPairs {
         _contact_pair: Option<&ContactPair>,
     ) {
         if let CollisionEvent::Started(c1, c2, _) = event {
-            let id = |c| colliders.get(c).map(|c: &Collider| AgentId(c.user_data as u32));
-            if let (Some(a), Some(b)) = (id(c1), id(c2)) {
-                if let Ok(mut v) = self.0.lock() {
-                    v.push((a.min(b), a.max(b)));
-                }
+            let id = |c| {
+                colliders
+                    .get(c)
+                    .map(|c: &Collider| AgentId(c.user_data as u32))
+            };
+            if let (Some(a), Some(b), Ok(mut v)) = (id(c1), id(c2), self.0.lock()) {
+                v.push((a.min(b), a.max(b)));
             }
         }
     }
 
-    fn handle_contact_force_event(&self, _: Real, _: &RigidBodySet, _: &ColliderSet, _: &ContactPair, _: Real) {}
+    fn handle_contact_force_event(
+        &self,
+        _: Real,
+        _: &RigidBodySet,
+        _: &ColliderSet,
+        _: &ContactPair,
+        _: Real,
+    ) {
+    }
 
     fn handle_soft_body_tear_event(&self, _: &SoftBodySet, _: &SoftBodyTearEvent) {}
 }
-
 
 /// The rapier body of an agent.
 #[derive(Component, Clone, Copy, Debug)]
@@ -59,7 +68,10 @@ pub struct Contacts {
 }
 
 fn rapier_pose(p: &Pose) -> Pose2 {
-    Pose2::new(Vec2::new(p.position.x as f32, p.position.y as f32), p.heading_rad as f32)
+    Pose2::new(
+        Vec2::new(p.position.x as f32, p.position.y as f32),
+        p.heading_rad as f32,
+    )
 }
 
 /// Creates bodies for new agents, moves all bodies to the agents' poses, and collects contacts.

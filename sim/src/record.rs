@@ -89,12 +89,18 @@ pub struct RunLog {
 impl RunLog {
     /// Static facts about agent `id`.
     pub fn agent(&self, id: AgentId) -> Option<&AgentInfo> {
-        self.agents.binary_search_by_key(&id, |a| a.id).ok().map(|i| &self.agents[i])
+        self.agents
+            .binary_search_by_key(&id, |a| a.id)
+            .ok()
+            .map(|i| &self.agents[i])
     }
 
     /// The ego's id, if there is one.
     pub fn ego(&self) -> Option<AgentId> {
-        self.agents.iter().find(|a| a.kind == AgentKind::Ego).map(|a| a.id)
+        self.agents
+            .iter()
+            .find(|a| a.kind == AgentKind::Ego)
+            .map(|a| a.id)
     }
 }
 
@@ -116,7 +122,9 @@ pub fn collect_collisions(
         .map(|(id, k, v)| (*id, (*k, v.linear_mps)))
         .collect();
     for &(a, b) in &contacts.started {
-        let (Some(&(ka, va)), Some(&(kb, vb))) = (by_id.get(&a), by_id.get(&b)) else { continue };
+        let (Some(&(ka, va)), Some(&(kb, vb))) = (by_id.get(&a), by_id.get(&b)) else {
+            continue;
+        };
         log.collisions.push(CollisionRecord {
             tick: clock.tick,
             a,
@@ -164,7 +172,10 @@ pub fn record_tick(
         })
         .collect();
     states.sort_by_key(|s| s.id);
-    log.ticks.push(TickRecord { tick: clock.tick, states });
+    log.ticks.push(TickRecord {
+        tick: clock.tick,
+        states,
+    });
 }
 
 /// Advances the clock by one tick.

@@ -16,7 +16,32 @@ use rand::{Rng, SeedableRng};
 pub enum BenchCommand {
     /// World tick without prediction at N agents (single thread).
     Tick(TickArgs),
+    /// Snapshot inference throughput on real feature matrices.
+    Predict(PredictArgs),
 }
+
+/// Arguments of `bench predict`.
+#[derive(Args, Debug)]
+pub struct PredictArgs {
+    /// Batch size.
+    #[arg(long, default_value_t = 1)]
+    pub batch: usize,
+    /// Worker threads.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Weights (default: the official main weights next to the checkout).
+    #[arg(long)]
+    pub weights: Option<std::path::PathBuf>,
+    /// Timed seconds (after one warm-up second).
+    #[arg(long, default_value_t = 3.0)]
+    pub seconds: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Forward-pass cost of one sample (FLOP), as in the figure.
+pub const FLOP_PER_SAMPLE: f64 = 64.4e6;
 
 /// Arguments of `bench tick`.
 #[derive(Args, Debug)]
@@ -36,6 +61,7 @@ pub struct TickArgs {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Tick(a) => tick(a),
+        BenchCommand::Predict(a) => predict(a),
     }
 }
 
@@ -45,23 +71,52 @@ pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
     let map = builtin::load("straight_crosswalk")?;
     let mut queue = SpawnQueue::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    queue.push(0, SpawnSpec::Ego(EgoSpec::on_route(&map, DVec2::new(5.0, -1.75), DVec2::new(195.0, -1.75), 11.0)?))?;
+    queue.push(
+        0,
+        SpawnSpec::Ego(EgoSpec::on_route(
+            &map,
+            DVec2::new(5.0, -1.75),
+            DVec2::new(195.0, -1.75),
+            11.0,
+        )?),
+    )?;
     let vehicles = n / 10;
     for i in 0..vehicles {
         let lane = (i / 5) as f64;
         let y = -20.0 - 4.0 * lane;
         let x0 = 40.0 * (i % 5) as f64;
         let path = Path::new(vec![DVec2::new(x0, y), DVec2::new(x0 + 1000.0, y)]);
-        queue.push(0, SpawnSpec::Vehicle(VehicleSpec { path, speed_mps: 10.0, attentive: true, footprint: crossloop_sim::components::Footprint::CAR }))?;
+        queue.push(
+            0,
+            SpawnSpec::Vehicle(VehicleSpec {
+                path,
+                speed_mps: 10.0,
+                attentive: true,
+                footprint: crossloop_sim::components::Footprint::CAR,
+            }),
+        )?;
     }
     let peds = n.saturating_sub(vehicles + 1);
     let side = (peds as f64).sqrt().ceil() as usize;
     for i in 0..peds {
         let start = DVec2::new(3.0 * (i % side) as f64, 20.0 + 3.0 * (i / side) as f64);
         let goal = start + DVec2::new(rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0));
-        queue.push(0, SpawnSpec::Pedestrian(PedestrianSpec { waypoints: vec![start, goal], speed_mps: 1.4, kerb_wait: None }))?;
+        queue.push(
+            0,
+            SpawnSpec::Pedestrian(PedestrianSpec {
+                waypoints: vec![start, goal],
+                speed_mps: 1.4,
+                kerb_wait: None,
+            }),
+        )?;
     }
-    let mut sim = Simulation::new(map, SimConfig { seed, ..SimConfig::default() });
+    let mut sim = Simulation::new(
+        map,
+        SimConfig {
+            seed,
+            ..SimConfig::default()
+        },
+    );
     sim.app.insert_resource(queue);
     sim.app.add_plugins(PlannerPlugin::default());
     Ok(sim)
@@ -83,10 +138,86 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
         }
         let ms = t0.elapsed().as_secs_f64() * 1e3 / args.ticks as f64;
         if args.json {
-            println!("{}", serde_json::json!({"agents": n, "ticks": args.ticks, "ms_per_tick": ms}));
+            println!(
+                "{}",
+                serde_json::json!({"agents": n, "ticks": args.ticks, "ms_per_tick": ms})
+            );
         } else {
             println!("{n:>8} {ms:>12.3} {:>14.3}", ms * 1e3 / n.max(1) as f64);
         }
+    }
+    Ok(())
+}
+
+fn predict(args: PredictArgs) -> anyhow::Result<()> {
+    use burn::tensor::Device;
+    use crossloop_predictor::Snapshot;
+    use crossloop_predictor::model::{MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS, SnapshotInput};
+    anyhow::ensure!(
+        args.batch > 0 && args.threads > 0,
+        "--batch and --threads must be at least 1"
+    );
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build_global()?;
+    let device = Device::flex();
+    let weights = super::model::resolve_weights(args.weights.clone(), false)?;
+    let model = Snapshot::load(&weights, &device)?;
+    // Synthetic but realistic inputs: a walking focal, three neighbours, a full map matrix.
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    let mut input = SnapshotInput::default();
+    for _ in 0..args.batch {
+        let mut social = [[0.0f32; SOCIAL_COLS]; SOCIAL_ROWS];
+        social[0][0] = -1.0;
+        for k in 0..10 {
+            social[0][2 + 2 * k] = -0.13 * k as f32;
+        }
+        for row in social.iter_mut().skip(1).take(3) {
+            row[0] = 0.6;
+            for v in row.iter_mut().skip(1) {
+                *v = rng.random_range(-15.0..15.0);
+            }
+        }
+        let mut map = [[0.0f32; MAP_COLS]; MAP_ROWS];
+        for (i, row) in map.iter_mut().enumerate() {
+            *row = [
+                if i % 3 == 0 { 0.3 } else { -0.9 },
+                rng.random_range(-1.0..1.0),
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+                rng.random_range(-20.0..20.0),
+            ];
+        }
+        input.push(&social, &map);
+    }
+    let run_for = |secs: f64| -> anyhow::Result<(usize, f64)> {
+        let t0 = Instant::now();
+        let mut n = 0;
+        while t0.elapsed().as_secs_f64() < secs || n == 0 {
+            std::hint::black_box(model.forward(&input, &device)?);
+            n += 1;
+        }
+        Ok((n, t0.elapsed().as_secs_f64()))
+    };
+    run_for(1.0)?;
+    let (n, secs) = run_for(args.seconds)?;
+    let ms_per_batch = secs * 1e3 / n as f64;
+    let samples_per_s = (n * args.batch) as f64 / secs;
+    if args.json {
+        println!(
+            "{}",
+            serde_json::json!({"batch": args.batch, "threads": args.threads, "samples_per_s": samples_per_s, "ms_per_batch": ms_per_batch})
+        );
+    } else {
+        println!(
+            "batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s",
+            args.batch,
+            args.threads,
+            ms_per_batch,
+            samples_per_s,
+            samples_per_s * FLOP_PER_SAMPLE / 1e9
+        );
     }
     Ok(())
 }

@@ -28,7 +28,11 @@ pub enum MapCommand {
 
 /// Loads `arg` as a built-in map (`builtin:NAME`) or an AV2 JSON file.
 pub fn load(arg: &str) -> anyhow::Result<RoadMap> {
-    Ok(if arg.starts_with("builtin:") { builtin::load(arg)? } else { av2::load(Path::new(arg))? })
+    Ok(if arg.starts_with("builtin:") {
+        builtin::load(arg)?
+    } else {
+        av2::load(Path::new(arg))?
+    })
 }
 
 /// Runs the command.
@@ -62,7 +66,12 @@ pub fn inspect(map: &RoadMap) -> String {
         map.crosswalks.len(),
         map.drivable_areas.len(),
         map.segments().len(),
-        lo.x, hi.x, lo.y, hi.y, hi.x - lo.x, hi.y - lo.y,
+        lo.x,
+        hi.x,
+        lo.y,
+        hi.y,
+        hi.x - lo.x,
+        hi.y - lo.y,
     );
     for (t, n) in types {
         s.push_str(&format!(" {t} {n}"));

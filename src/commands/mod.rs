@@ -1,6 +1,8 @@
 //! One module per subcommand.
 
 pub mod bench;
+pub mod eval;
 pub mod map;
+pub mod model;
 pub mod render;
 pub mod run;

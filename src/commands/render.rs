@@ -27,9 +27,10 @@ pub struct RenderArgs {
 
 /// Runs the command.
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.report).with_context(|| format!("{}: cannot read", args.report.display()))?;
-    let report: RunReport =
-        serde_json::from_str(&text).with_context(|| format!("{}: not a crossloop run report", args.report.display()))?;
+    let text = std::fs::read_to_string(&args.report)
+        .with_context(|| format!("{}: cannot read", args.report.display()))?;
+    let report: RunReport = serde_json::from_str(&text)
+        .with_context(|| format!("{}: not a crossloop run report", args.report.display()))?;
     let map = super::map::load(args.map.as_deref().unwrap_or(&report.map))?;
     write_atomic(&args.svg, svg(&report, &map).as_bytes())
 }
@@ -53,10 +54,13 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
     let scale = 1200.0 / (hi.x - lo.x).max(hi.y - lo.y).max(1.0);
     let tx = |p: DVec2| ((p.x - lo.x) * scale, (hi.y - p.y) * scale);
     let poly = |pts: &[DVec2]| {
-        pts.iter().map(|p| {
-            let (x, y) = tx(*p);
-            format!("{x:.1},{y:.1}")
-        }).collect::<Vec<_>>().join(" ")
+        pts.iter()
+            .map(|p| {
+                let (x, y) = tx(*p);
+                format!("{x:.1},{y:.1}")
+            })
+            .collect::<Vec<_>>()
+            .join(" ")
     };
     let (w, h) = ((hi.x - lo.x) * scale, (hi.y - lo.y) * scale);
     let mut s = format!(
@@ -65,15 +69,27 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
         h + 40.0
     );
     for d in &map.drivable_areas {
-        let _ = writeln!(s, "<polygon points=\"{}\" fill=\"#c9c9c9\"/>", poly(&d.boundary));
+        let _ = writeln!(
+            s,
+            "<polygon points=\"{}\" fill=\"#c9c9c9\"/>",
+            poly(&d.boundary)
+        );
     }
     for l in &map.lanes {
         for b in [&l.left_boundary, &l.right_boundary] {
-            let _ = writeln!(s, "<polyline points=\"{}\" fill=\"none\" stroke=\"#ffffff\" stroke-width=\"1\"/>", poly(b));
+            let _ = writeln!(
+                s,
+                "<polyline points=\"{}\" fill=\"none\" stroke=\"#ffffff\" stroke-width=\"1\"/>",
+                poly(b)
+            );
         }
     }
     for c in &map.crosswalks {
-        let _ = writeln!(s, "<polygon points=\"{}\" fill=\"#ffffff\" fill-opacity=\"0.7\" stroke=\"#888\"/>", poly(&c.polygon()));
+        let _ = writeln!(
+            s,
+            "<polygon points=\"{}\" fill=\"#ffffff\" fill-opacity=\"0.7\" stroke=\"#888\"/>",
+            poly(&c.polygon())
+        );
     }
     for a in &report.agents {
         let colour = match a.kind {
@@ -82,21 +98,34 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
             AgentKind::Pedestrian => "#2ca02c",
         };
         let pts: Vec<DVec2> = a.positions.iter().map(|p| DVec2::new(p[0], p[1])).collect();
-        let _ = writeln!(s, "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\"/>", poly(&pts));
+        let _ = writeln!(
+            s,
+            "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\"/>",
+            poly(&pts)
+        );
         if let (Some(p), Some(hd)) = (pts.last(), a.headings_rad.last()) {
             let f = DVec2::from_angle(*hd) * a.footprint.length_m * 0.5;
             let r = DVec2::from_angle(*hd).perp() * a.footprint.width_m * 0.5;
             let corners = [*p + f + r, *p + f - r, *p - f - r, *p - f + r];
-            let _ = writeln!(s, "<polygon points=\"{}\" fill=\"{colour}\" fill-opacity=\"0.6\"/>", poly(&corners));
+            let _ = writeln!(
+                s,
+                "<polygon points=\"{}\" fill=\"{colour}\" fill-opacity=\"0.6\"/>",
+                poly(&corners)
+            );
         }
     }
     for c in &report.collisions {
-        let tick = c.tick;
-        if let Some(a) = report.agents.iter().find(|a| a.id == c.a) {
-            if let Some(p) = tick.checked_sub(a.spawn_tick).and_then(|i| a.positions.get(i as usize)) {
-                let (x, y) = tx(DVec2::new(p[0], p[1]));
-                let _ = writeln!(s, "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"10\" fill=\"none\" stroke=\"#000\" stroke-width=\"3\"/>");
-            }
+        let at = report.agents.iter().find(|a| a.id == c.a).and_then(|a| {
+            c.tick
+                .checked_sub(a.spawn_tick)
+                .and_then(|i| a.positions.get(i as usize))
+        });
+        if let Some(p) = at {
+            let (x, y) = tx(DVec2::new(p[0], p[1]));
+            let _ = writeln!(
+                s,
+                "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"10\" fill=\"none\" stroke=\"#000\" stroke-width=\"3\"/>"
+            );
         }
     }
     let _ = writeln!(
@@ -106,7 +135,10 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
         report.scenario,
         report.seed,
         report.safety.collisions,
-        report.safety.min_distance_m.map_or("—".into(), |d| format!("{d:.2} m")),
+        report
+            .safety
+            .min_distance_m
+            .map_or("—".into(), |d| format!("{d:.2} m")),
     );
     s
 }

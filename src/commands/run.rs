@@ -33,12 +33,20 @@ pub struct RunArgs {
 
 /// Runs the command.
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
-    let name = args.scenario.unwrap_or_else(|| "builtin:crossing_demo".into());
+    let name = args
+        .scenario
+        .unwrap_or_else(|| "builtin:crossing_demo".into());
     let scenario = library::resolve(&name)?;
     if let Some(d) = args.duration {
-        anyhow::ensure!(d.is_finite() && d > 0.0, "--duration must be a positive number of seconds");
+        anyhow::ensure!(
+            d.is_finite() && d > 0.0,
+            "--duration must be a positive number of seconds"
+        );
     }
-    let opts = RunOptions { seed: args.seed, duration_s: args.duration };
+    let opts = RunOptions {
+        seed: args.seed,
+        duration_s: args.duration,
+    };
     let out = run_with(&scenario, &opts, |_| {})?;
     print!("{}", summary(&out.report));
     if let Some(path) = &args.out {
@@ -46,7 +54,10 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         write_atomic(path, &json)?;
     }
     if let Some(path) = &args.log {
-        write_atomic(path, tick_log(&out.log, path.extension().is_some_and(|e| e == "csv"))?.as_bytes())?;
+        write_atomic(
+            path,
+            tick_log(&out.log, path.extension().is_some_and(|e| e == "csv"))?.as_bytes(),
+        )?;
     }
     Ok(())
 }
@@ -59,9 +70,22 @@ fn opt(v: Option<f64>, unit: &str) -> String {
 pub fn summary(r: &RunReport) -> String {
     let s = &r.safety;
     let mut t = String::new();
-    let _ = writeln!(t, "scenario {}  map {}  seed {}  {:.1} s", r.scenario, r.map, r.seed, r.ticks as f64 * r.dt_s);
+    let _ = writeln!(
+        t,
+        "scenario {}  map {}  seed {}  {:.1} s",
+        r.scenario,
+        r.map,
+        r.seed,
+        r.ticks as f64 * r.dt_s
+    );
     let rows = [
-        ("collisions (all / ego / ego–ped)", format!("{} / {} / {}", s.collisions, s.ego_collisions, s.ego_pedestrian_collisions)),
+        (
+            "collisions (all / ego / ego–ped)",
+            format!(
+                "{} / {} / {}",
+                s.collisions, s.ego_collisions, s.ego_pedestrian_collisions
+            ),
+        ),
         ("max impact speed", opt(s.max_impact_speed_mps, "m/s")),
         ("min ego–pedestrian distance", opt(s.min_distance_m, "m")),
         ("min TTC", opt(s.min_ttc_s, "s")),
@@ -83,15 +107,26 @@ fn tick_log(log: &RunLog, csv: bool) -> anyhow::Result<String> {
     }
     for t in &log.ticks {
         for s in &t.states {
-            let kind = log.agent(s.id).map(|a| a.kind).context("log names an unknown agent")?;
+            let kind = log
+                .agent(s.id)
+                .map(|a| a.kind)
+                .context("log names an unknown agent")?;
             let time = t.tick as f64 * log.dt_s;
             if csv {
                 let kind = serde_json::to_value(kind)?;
                 let _ = writeln!(
                     out,
                     "{},{:.3},{},{},{},{},{},{},{},{}",
-                    t.tick, time, s.id.0, kind.as_str().unwrap_or("?"), s.position.x, s.position.y,
-                    s.heading_rad, s.velocity_mps.x, s.velocity_mps.y, s.accel_mps2
+                    t.tick,
+                    time,
+                    s.id.0,
+                    kind.as_str().unwrap_or("?"),
+                    s.position.x,
+                    s.position.y,
+                    s.heading_rad,
+                    s.velocity_mps.x,
+                    s.velocity_mps.y,
+                    s.accel_mps2
                 );
             } else {
                 let line = serde_json::json!({

@@ -9,9 +9,23 @@ use super::helpers::{austin_map, pit_map, scenario_files};
 #[test]
 fn both_real_maps_load_with_their_elements() {
     let pit = av2::load(&pit_map()).expect("PIT map");
-    assert_eq!((pit.lanes.len(), pit.crosswalks.len(), pit.drivable_areas.len()), (183, 11, 13));
+    assert_eq!(
+        (
+            pit.lanes.len(),
+            pit.crosswalks.len(),
+            pit.drivable_areas.len()
+        ),
+        (183, 11, 13)
+    );
     let austin = av2::load(&austin_map()).expect("Austin map");
-    assert_eq!((austin.lanes.len(), austin.crosswalks.len(), austin.drivable_areas.len()), (71, 6, 2));
+    assert_eq!(
+        (
+            austin.lanes.len(),
+            austin.crosswalks.len(),
+            austin.drivable_areas.len()
+        ),
+        (71, 6, 2)
+    );
     // File order is kept (the predictor's polygon ids depend on it).
     assert_eq!(pit.crosswalks[0].id, 2356431);
 }
@@ -20,7 +34,11 @@ fn both_real_maps_load_with_their_elements() {
 fn a_route_across_pittsburgh_is_found() {
     let map = av2::load(&pit_map()).expect("PIT map");
     // Pick the two vehicle lanes farthest apart that are connected by the lane graph.
-    let lanes: Vec<_> = map.lanes.iter().filter(|l| l.lane_type == LaneType::Vehicle).collect();
+    let lanes: Vec<_> = map
+        .lanes
+        .iter()
+        .filter(|l| l.lane_type == LaneType::Vehicle)
+        .collect();
     let mut best: Option<(f64, i64, i64)> = None;
     for a in &lanes {
         for b in &lanes {
@@ -40,11 +58,22 @@ fn a_route_across_pittsburgh_is_found() {
     // Consecutive lanes are successors or neighbours.
     for w in route.windows(2) {
         let l = map.lane(w[0]).expect("lane");
-        assert!(l.successors.contains(&w[1]) || l.left_neighbor == Some(w[1]) || l.right_neighbor == Some(w[1]));
+        assert!(
+            l.successors.contains(&w[1])
+                || l.left_neighbor == Some(w[1])
+                || l.right_neighbor == Some(w[1])
+        );
     }
     let start = map.lane(a).expect("lane").centerline[0];
-    let goal = *map.lane(b).expect("lane").centerline.last().expect("points");
-    let r = map.route_between(start + DVec2::new(0.1, 0.0), goal).expect("point route");
+    let goal = *map
+        .lane(b)
+        .expect("lane")
+        .centerline
+        .last()
+        .expect("points");
+    let r = map
+        .route_between(start + DVec2::new(0.1, 0.0), goal)
+        .expect("point route");
     assert!(r.path.length() > d * 0.9);
 }
 
@@ -54,12 +83,23 @@ fn malformed_map_file_names_file_and_element() {
     let path = dir.path().join("broken.json");
     let text = std::fs::read_to_string(austin_map()).expect("read");
     // Break one crossing edge: a NaN-like string coordinate.
-    let broken = text.replacen("\"edge1\": [{\"x\": ", "\"edge1\": [{\"x\": \"oops\", \"was\": ", 1);
+    let broken = text.replacen(
+        "\"edge1\": [{\"x\": ",
+        "\"edge1\": [{\"x\": \"oops\", \"was\": ",
+        1,
+    );
     assert_ne!(broken, text, "the fixture edit must apply");
     std::fs::write(&path, broken).expect("write");
     let err = av2::load(&path).expect_err("must fail").to_string();
-    assert!(err.contains("broken.json") && err.contains("pedestrian_crossings.") && err.contains(".edge1.0"), "{err}");
-    let missing = av2::load(&dir.path().join("nope.json")).expect_err("missing").to_string();
+    assert!(
+        err.contains("broken.json")
+            && err.contains("pedestrian_crossings.")
+            && err.contains(".edge1.0"),
+        "{err}"
+    );
+    let missing = av2::load(&dir.path().join("nope.json"))
+        .expect_err("missing")
+        .to_string();
     assert!(missing.contains("nope.json"), "{missing}");
 }
 
@@ -69,14 +109,29 @@ fn both_scenario_parquet_files_load() {
     let log = tracks::av2::load(&pit).expect("pit parquet");
     assert_eq!(log.tracks.len(), 103);
     assert_eq!(log.tracks[0].id, "AV");
-    assert_eq!(log.tracks.iter().map(|t| t.states.len()).sum::<usize>(), 10725);
+    assert_eq!(
+        log.tracks.iter().map(|t| t.states.len()).sum::<usize>(),
+        10725
+    );
     let log = tracks::av2::load(&austin).expect("austin parquet");
-    assert_eq!(log.tracks.iter().map(|t| t.states.len()).sum::<usize>(), 2434);
-    assert!(log.tracks.iter().any(|t| t.object_type == tracks::av2::ObjectType::Pedestrian));
+    assert_eq!(
+        log.tracks.iter().map(|t| t.states.len()).sum::<usize>(),
+        2434
+    );
+    assert!(
+        log.tracks
+            .iter()
+            .any(|t| t.object_type == tracks::av2::ObjectType::Pedestrian)
+    );
 }
 
 #[test]
 fn a_non_parquet_file_is_a_clear_error() {
-    let err = tracks::av2::load(&austin_map()).expect_err("json is not parquet").to_string();
-    assert!(err.contains("log_map_archive") && err.contains("parquet"), "{err}");
+    let err = tracks::av2::load(&austin_map())
+        .expect_err("json is not parquet")
+        .to_string();
+    assert!(
+        err.contains("log_map_archive") && err.contains("parquet"),
+        "{err}"
+    );
 }

@@ -13,7 +13,10 @@ fn scenario(text: &str) -> Scenario {
 #[test]
 fn same_seed_gives_byte_identical_reports() {
     let s = library::load("crossing_demo").expect("builtin");
-    let opts = RunOptions { seed: Some(7), duration_s: None };
+    let opts = RunOptions {
+        seed: Some(7),
+        duration_s: None,
+    };
     let a = serde_json::to_vec(&run(&s, &opts).expect("run").report).expect("json");
     let b = serde_json::to_vec(&run(&s, &opts).expect("run").report).expect("json");
     assert_eq!(a, b);
@@ -37,8 +40,13 @@ spawn_s = 2.0
 "#;
 
 #[test]
-fn pedestrian_stepping_in_front_of_a_vehicle_that_cannot_stop_is_one_collision_at_the_right_speed() {
-    let distracted = run(&scenario(&STEP_OUT.replace("ATTENTIVE", "false")), &RunOptions::default()).expect("run");
+fn pedestrian_stepping_in_front_of_a_vehicle_that_cannot_stop_is_one_collision_at_the_right_speed()
+{
+    let distracted = run(
+        &scenario(&STEP_OUT.replace("ATTENTIVE", "false")),
+        &RunOptions::default(),
+    )
+    .expect("run");
     let c = &distracted.report.collisions;
     assert_eq!(c.len(), 1, "{c:?}");
     assert!(c[0].pedestrian_involved && !c[0].ego_involved);
@@ -47,14 +55,25 @@ fn pedestrian_stepping_in_front_of_a_vehicle_that_cannot_stop_is_one_collision_a
     assert_eq!(kinds, [AgentKind::Vehicle, AgentKind::Pedestrian]);
     // Neither braked: the relative speed is the vector difference of the two set speeds.
     let expected = (50.0f64 / 3.6).hypot(5.0 / 3.6);
-    assert!((c[0].relative_speed_mps - expected).abs() < 0.5, "{} vs {expected}", c[0].relative_speed_mps);
+    assert!(
+        (c[0].relative_speed_mps - expected).abs() < 0.5,
+        "{} vs {expected}",
+        c[0].relative_speed_mps
+    );
 
     // An attentive driver brakes (8 m/s² at most) but the stopping distance is too long: still one
     // collision, at a lower speed.
-    let attentive = run(&scenario(&STEP_OUT.replace("ATTENTIVE", "true")), &RunOptions::default()).expect("run");
+    let attentive = run(
+        &scenario(&STEP_OUT.replace("ATTENTIVE", "true")),
+        &RunOptions::default(),
+    )
+    .expect("run");
     let c2 = &attentive.report.collisions;
     assert_eq!(c2.len(), 1, "{c2:?}");
-    assert!(c2[0].relative_speed_mps < c[0].relative_speed_mps - 1.0, "{c2:?}");
+    assert!(
+        c2[0].relative_speed_mps < c[0].relative_speed_mps - 1.0,
+        "{c2:?}"
+    );
 }
 
 #[test]
@@ -80,10 +99,20 @@ speed_kmh = 0.0
     assert_eq!(safety.collisions, 0);
     let d = safety.min_distance_m.expect("ego and pedestrian");
     assert!(d > 0.5 && d < 5.0, "stopped {d} m short");
-    let ego = out.report.agents.iter().find(|a| a.kind == AgentKind::Ego).expect("ego");
+    let ego = out
+        .report
+        .agents
+        .iter()
+        .find(|a| a.kind == AgentKind::Ego)
+        .expect("ego");
     let last = ego.positions.last().expect("positions");
-    assert!(last[0] < 100.0 - 2.3, "ego front passed the pedestrian: {last:?}");
-    let final_speed = out.log.ticks.last().expect("ticks").states[0].velocity_mps.length();
+    assert!(
+        last[0] < 100.0 - 2.3,
+        "ego front passed the pedestrian: {last:?}"
+    );
+    let final_speed = out.log.ticks.last().expect("ticks").states[0]
+        .velocity_mps
+        .length();
     assert!(final_speed < 0.05, "{final_speed}");
     assert!(safety.max_decel_mps2 <= 8.0 + 1e-9);
 }
@@ -92,11 +121,18 @@ speed_kmh = 0.0
 fn scenario_referring_to_a_missing_map_names_both_files() {
     let dir = tempfile::tempdir().expect("tmp");
     let path = dir.path().join("s.toml");
-    std::fs::write(&path, "name = \"x\"\nmap = \"nowhere.json\"\nduration_s = 1.0\n").expect("write");
+    std::fs::write(
+        &path,
+        "name = \"x\"\nmap = \"nowhere.json\"\nduration_s = 1.0\n",
+    )
+    .expect("write");
     let s = Scenario::load(&path).expect("parses");
     let err = match run(&s, &RunOptions::default()) {
         Ok(_) => panic!("missing map must fail"),
         Err(e) => e.to_string(),
     };
-    assert!(err.contains("s.toml") && err.contains("nowhere.json"), "{err}");
+    assert!(
+        err.contains("s.toml") && err.contains("nowhere.json"),
+        "{err}"
+    );
 }

@@ -23,36 +23,58 @@ fn matrix(v: &Value, rows: usize, cols: usize) -> Vec<f32> {
         .flat_map(|r| {
             let r = r.as_array().expect("row");
             assert_eq!(r.len(), cols);
-            r.iter().map(|x| x.as_f64().expect("number") as f32).collect::<Vec<_>>()
+            r.iter()
+                .map(|x| x.as_f64().expect("number") as f32)
+                .collect::<Vec<_>>()
         })
         .collect()
 }
 
 #[test]
 fn every_golden_case_matches_for_every_weight_file() {
-    let golden: Value =
-        serde_json::from_str(&std::fs::read_to_string(shared("snapshot/golden/model_cases.json")).expect("golden")).expect("json");
+    let golden: Value = serde_json::from_str(
+        &std::fs::read_to_string(shared("snapshot/golden/model_cases.json")).expect("golden"),
+    )
+    .expect("json");
     let cases = golden["cases"].as_array().expect("cases");
     let mut input = SnapshotInput::default();
     for c in cases {
-        input.social.extend(matrix(&c["social_matrix"], SOCIAL_ROWS, SOCIAL_COLS));
-        input.map.extend(matrix(&c["map_matrix"], MAP_ROWS, MAP_COLS));
+        input
+            .social
+            .extend(matrix(&c["social_matrix"], SOCIAL_ROWS, SOCIAL_COLS));
+        input
+            .map
+            .extend(matrix(&c["map_matrix"], MAP_ROWS, MAP_COLS));
     }
     let device = Device::flex();
     for (key, file) in WEIGHTS {
-        let model = Snapshot::from_pth(&shared(&format!("snapshot/weights/{file}")), &device).expect("weights");
+        let model = Snapshot::from_pth(&shared(&format!("snapshot/weights/{file}")), &device)
+            .expect("weights");
         let out = model.forward(&input, &device).expect("forward");
         let (mut worst_raw, mut worst_pos) = (0.0f64, 0.0f64);
         for (i, c) in cases.iter().enumerate() {
             let want = &c["outputs"][key];
-            let raw: Vec<f64> = want["raw"].as_array().expect("raw").iter().flat_map(|p| p.as_array().expect("pair").iter().map(|x| x.as_f64().expect("num"))).collect();
+            let raw: Vec<f64> = want["raw"]
+                .as_array()
+                .expect("raw")
+                .iter()
+                .flat_map(|p| {
+                    p.as_array()
+                        .expect("pair")
+                        .iter()
+                        .map(|x| x.as_f64().expect("num"))
+                })
+                .collect();
             let got = out.sample(i);
             assert_eq!(raw.len(), got.len());
             for (a, b) in raw.iter().zip(got) {
                 worst_raw = worst_raw.max((a - f64::from(*b)).abs());
             }
             let pos = decode::positions(got);
-            for (p, w) in pos.iter().zip(want["positions"].as_array().expect("positions")) {
+            for (p, w) in pos
+                .iter()
+                .zip(want["positions"].as_array().expect("positions"))
+            {
                 let w = w.as_array().expect("xy");
                 let d = (p.x - w[0].as_f64().expect("x")).hypot(p.y - w[1].as_f64().expect("y"));
                 worst_pos = worst_pos.max(d);
@@ -69,14 +91,20 @@ fn corrupt_and_missing_weight_files_are_errors_naming_the_file() {
     let bad = dir.path().join("garbage.pth");
     std::fs::write(&bad, b"definitely not a zip or pickle").expect("write");
     let device = Device::flex();
-    let err = Snapshot::from_pth(&bad, &device).expect_err("garbage").to_string();
+    let err = Snapshot::from_pth(&bad, &device)
+        .expect_err("garbage")
+        .to_string();
     assert!(err.contains("garbage.pth"), "{err}");
-    let err = Snapshot::from_pth(&dir.path().join("absent.pth"), &device).expect_err("absent").to_string();
+    let err = Snapshot::from_pth(&dir.path().join("absent.pth"), &device)
+        .expect_err("absent")
+        .to_string();
     assert!(err.contains("absent.pth"), "{err}");
     // A truncated copy of a real file.
     let real = std::fs::read(shared("snapshot/weights/snapshot_main.pth")).expect("read");
     let cut = dir.path().join("cut.pth");
     std::fs::write(&cut, &real[..real.len() / 2]).expect("write");
-    let err = Snapshot::from_pth(&cut, &device).expect_err("truncated").to_string();
+    let err = Snapshot::from_pth(&cut, &device)
+        .expect_err("truncated")
+        .to_string();
     assert!(err.contains("cut.pth"), "{err}");
 }

@@ -24,18 +24,29 @@ impl AgentFrame {
 
     /// A frame with the given origin and rotation.
     pub fn new(origin: DVec2, theta: f64) -> Self {
-        Self { origin, theta, cos: theta.cos(), sin: theta.sin() }
+        Self {
+            origin,
+            theta,
+            cos: theta.cos(),
+            sin: theta.sin(),
+        }
     }
 
     /// World point → agent frame.
     pub fn to_agent(&self, p: DVec2) -> DVec2 {
         let v = p - self.origin;
-        DVec2::new(v.x * self.cos - v.y * self.sin, v.x * self.sin + v.y * self.cos)
+        DVec2::new(
+            v.x * self.cos - v.y * self.sin,
+            v.x * self.sin + v.y * self.cos,
+        )
     }
 
     /// Agent-frame point → world.
     pub fn to_world(&self, q: DVec2) -> DVec2 {
-        DVec2::new(q.x * self.cos + q.y * self.sin, -q.x * self.sin + q.y * self.cos) + self.origin
+        DVec2::new(
+            q.x * self.cos + q.y * self.sin,
+            -q.x * self.sin + q.y * self.cos,
+        ) + self.origin
     }
 }
 

@@ -49,7 +49,8 @@ impl RTreeObject for VectorRef {
 
 impl PointDistance for VectorRef {
     fn distance_2(&self, p: &[f64; 2]) -> f64 {
-        let d = crossloop_sim::geometry::point_segment_distance(DVec2::new(p[0], p[1]), self.a, self.b);
+        let d =
+            crossloop_sim::geometry::point_segment_distance(DVec2::new(p[0], p[1]), self.a, self.b);
         d * d
     }
 }
@@ -81,7 +82,11 @@ fn valid_ring(points: &[DVec2]) -> Option<Vec<DVec2>> {
         }
         mp.0.pop()?
     };
-    let mut ring: Vec<DVec2> = poly.exterior().coords().map(|c| DVec2::new(c.x, c.y)).collect();
+    let mut ring: Vec<DVec2> = poly
+        .exterior()
+        .coords()
+        .map(|c| DVec2::new(c.x, c.y))
+        .collect();
     if ring.len() < 4 {
         return None;
     }
@@ -101,7 +106,14 @@ fn seg_dist(p: DVec2, a: DVec2, b: DVec2) -> f64 {
 /// intersection checks against other rings are not reproduced (single-ring polygons here).
 fn simplify_ring(ring: &[DVec2], tol: f64) -> Vec<DVec2> {
     const MIN_SIZE: usize = 4;
-    fn section(pts: &[DVec2], i: usize, j: usize, depth: usize, tol: f64, out: &mut Vec<(usize, usize)>) {
+    fn section(
+        pts: &[DVec2],
+        i: usize,
+        j: usize,
+        depth: usize,
+        tol: f64,
+        out: &mut Vec<(usize, usize)>,
+    ) {
         if i + 1 == j {
             out.push((i, j));
             return;
@@ -150,7 +162,11 @@ fn split_edges(ring: &[DVec2]) -> Vec<DVec2> {
     for w in ring.windows(2) {
         let (a, b) = (w[0], w[1]);
         let len = a.distance(b);
-        let n = if len > MAX_EDGE_M { (len / MAX_EDGE_M).ceil() as usize } else { 1 };
+        let n = if len > MAX_EDGE_M {
+            (len / MAX_EDGE_M).ceil() as usize
+        } else {
+            1
+        };
         for j in 0..n {
             let p = a + (b - a) * (j as f64 / n as f64);
             if out.last() != Some(&p) {
@@ -191,10 +207,18 @@ impl MapVectors {
         let tree = RTree::bulk_load(
             rows.iter()
                 .enumerate()
-                .map(|(index, r)| VectorRef { a: DVec2::new(r[2], r[3]), b: DVec2::new(r[4], r[5]), index })
+                .map(|(index, r)| VectorRef {
+                    a: DVec2::new(r[2], r[3]),
+                    b: DVec2::new(r[4], r[5]),
+                    index,
+                })
                 .collect(),
         );
-        Self { rows, tree, polygons: k }
+        Self {
+            rows,
+            tree,
+            polygons: k,
+        }
     }
 
     /// Number of vectors.
@@ -229,7 +253,14 @@ impl MapVectors {
             let r = &self.rows[i];
             let a = frame.to_agent(DVec2::new(r[2], r[3]));
             let b = frame.to_agent(DVec2::new(r[4], r[5]));
-            *row = [r[0] as f32, r[1] as f32, a.x as f32, a.y as f32, b.x as f32, b.y as f32];
+            *row = [
+                r[0] as f32,
+                r[1] as f32,
+                a.x as f32,
+                a.y as f32,
+                b.x as f32,
+                b.y as f32,
+            ];
         }
         m
     }
@@ -257,7 +288,13 @@ mod tests {
 
     #[test]
     fn split_keeps_short_edges_and_closes_the_ring() {
-        let sq = [DVec2::ZERO, DVec2::new(12.0, 0.0), DVec2::new(12.0, 1.0), DVec2::new(0.0, 1.0), DVec2::ZERO];
+        let sq = [
+            DVec2::ZERO,
+            DVec2::new(12.0, 0.0),
+            DVec2::new(12.0, 1.0),
+            DVec2::new(0.0, 1.0),
+            DVec2::ZERO,
+        ];
         let r = split_edges(&sq);
         // 12 m edges → 3 pieces each; 1 m edges stay: 3 + 1 + 3 + 1 = 8 points + closing point.
         assert_eq!(r.len(), 9);
@@ -281,11 +318,21 @@ mod tests {
 
     #[test]
     fn clockwise_rings_are_reoriented() {
-        let cw = [DVec2::ZERO, DVec2::new(0.0, 1.0), DVec2::new(1.0, 1.0), DVec2::new(1.0, 0.0)];
+        let cw = [
+            DVec2::ZERO,
+            DVec2::new(0.0, 1.0),
+            DVec2::new(1.0, 1.0),
+            DVec2::new(1.0, 0.0),
+        ];
         let r = valid_ring(&cw).expect("valid");
         assert!(signed_area(&r) > 0.0);
         assert_eq!(r[0], DVec2::ZERO);
-        let bowtie = [DVec2::ZERO, DVec2::new(1.0, 1.0), DVec2::new(1.0, 0.0), DVec2::new(0.0, 1.0)];
+        let bowtie = [
+            DVec2::ZERO,
+            DVec2::new(1.0, 1.0),
+            DVec2::new(1.0, 0.0),
+            DVec2::new(0.0, 1.0),
+        ];
         assert!(valid_ring(&bowtie).is_none());
     }
 }

@@ -72,7 +72,11 @@ pub fn collision_risk(focal_p: DVec2, focal_v: DVec2, other_p: DVec2, other_v: D
     let q = pr + vr;
     let delta_alpha = pr.perp_dot(q).atan2(pr.dot(q));
     let s_rel = vr.length();
-    let mut ttca = if s_rel == 0.0 { 0.0 } else { -pr.dot(vr) / (s_rel * s_rel) };
+    let mut ttca = if s_rel == 0.0 {
+        0.0
+    } else {
+        -pr.dot(vr) / (s_rel * s_rel)
+    };
     let mut dca = if ttca < 0.0 {
         ttca = 0.0;
         pr.length()
@@ -112,8 +116,16 @@ pub fn social_matrix(
                 row[2 + 2 * k] = q.y as f32;
             }
             let key = match selection {
-                Selection::Distance => n.positions_newest_first.first().map_or(0.0, |p| frame.to_agent(*p).length()),
-                Selection::Risk => -collision_risk(focal.risk_position, focal.risk_velocity, n.reference_position, n.risk_velocity),
+                Selection::Distance => n
+                    .positions_newest_first
+                    .first()
+                    .map_or(0.0, |p| frame.to_agent(*p).length()),
+                Selection::Risk => -collision_risk(
+                    focal.risk_position,
+                    focal.risk_velocity,
+                    n.reference_position,
+                    n.risk_velocity,
+                ),
             };
             (key, row)
         })

@@ -69,10 +69,20 @@ fn window_states(t: &Track, start: i64) -> Option<(bool, Vec<TrackState>)> {
     if last < start || first > obs_end || last < obs_end {
         return None;
     }
-    let range = |a: i64, b: i64| t.states.iter().filter(|s| s.timestep >= a && s.timestep <= b).copied().collect::<Vec<_>>();
+    let range = |a: i64, b: i64| {
+        t.states
+            .iter()
+            .filter(|s| s.timestep >= a && s.timestep <= b)
+            .copied()
+            .collect::<Vec<_>>()
+    };
     if first <= start {
         let scored = t.object_type == ObjectType::Pedestrian && last >= end && t.id != "AV";
-        Some(if scored { (true, range(start, end)) } else { (false, range(start, obs_end)) })
+        Some(if scored {
+            (true, range(start, end))
+        } else {
+            (false, range(start, obs_end))
+        })
     } else {
         Some((false, range(first, obs_end)))
     }
@@ -86,7 +96,10 @@ pub fn benchmark_samples(log: &TrackLog, mode: Mode) -> Vec<WindowSample> {
         .filter(|t| t.object_type == ObjectType::Pedestrian && t.states.len() >= WINDOW)
         .filter_map(|t| Some((t.states.first()?.timestep, t.states.last()?.timestep + 1)))
         .collect();
-    let (Some(lo), Some(hi)) = (long.iter().map(|x| x.0).min(), long.iter().map(|x| x.1).max()) else {
+    let (Some(lo), Some(hi)) = (
+        long.iter().map(|x| x.0).min(),
+        long.iter().map(|x| x.1).max(),
+    ) else {
         return Vec::new();
     };
     let mut out = Vec::new();
@@ -108,12 +121,24 @@ pub fn benchmark_samples(log: &TrackLog, mode: Mode) -> Vec<WindowSample> {
     out
 }
 
-fn sample(focal: &Track, states: &[TrackState], tracks: &[(&Track, bool, Vec<TrackState>)], start: i64, mode: Mode) -> WindowSample {
+fn sample(
+    focal: &Track,
+    states: &[TrackState],
+    tracks: &[(&Track, bool, Vec<TrackState>)],
+    start: i64,
+    mode: Mode,
+) -> WindowSample {
     let obs = &states[..OBS_STEPS];
     let frame = AgentFrame::from_last_two(obs[OBS_STEPS - 2].position, obs[OBS_STEPS - 1].position);
     let (risk_position, risk_velocity) = match mode {
-        Mode::Official => (states[states.len() - 1].position, velocity(&states[states.len() - 2], &states[states.len() - 1])),
-        Mode::Causal => (obs[OBS_STEPS - 1].position, velocity(&obs[OBS_STEPS - 2], &obs[OBS_STEPS - 1])),
+        Mode::Official => (
+            states[states.len() - 1].position,
+            velocity(&states[states.len() - 2], &states[states.len() - 1]),
+        ),
+        Mode::Causal => (
+            obs[OBS_STEPS - 1].position,
+            velocity(&obs[OBS_STEPS - 2], &obs[OBS_STEPS - 1]),
+        ),
     };
     let neighbours = tracks
         .iter()
@@ -156,7 +181,11 @@ fn sample(focal: &Track, states: &[TrackState], tracks: &[(&Track, bool, Vec<Tra
         track_id: focal.id.clone(),
         start_timestep: start,
         frame,
-        focal: FocalTrack { observed: obs.iter().map(|s| s.position).collect(), risk_position, risk_velocity },
+        focal: FocalTrack {
+            observed: obs.iter().map(|s| s.position).collect(),
+            risk_position,
+            risk_velocity,
+        },
         neighbours,
         ground_truth: states[OBS_STEPS..].iter().map(|s| s.position).collect(),
     }

@@ -9,7 +9,10 @@ use crate::components::{Bicycle, EgoCommand, Pose, RoutePath, Velocity};
 use crate::world::Clock;
 
 /// Moves pedestrians by their velocity; heading follows the walking direction.
-pub fn move_pedestrians(clock: Res<Clock>, mut peds: Query<(&mut Pose, &Velocity), With<PedestrianBehaviour>>) {
+pub fn move_pedestrians(
+    clock: Res<Clock>,
+    mut peds: Query<(&mut Pose, &Velocity), With<PedestrianBehaviour>>,
+) {
     for (mut pose, vel) in &mut peds {
         pose.position += vel.linear_mps * clock.dt_s;
         if vel.linear_mps.length_squared() > 1e-4 {
@@ -31,12 +34,19 @@ pub fn step_bicycle(pose: &mut Pose, bike: &mut Bicycle, accel: f64, steer: f64,
     (v1 - v0) / dt
 }
 
+/// What the bicycle integrator reads and writes.
+type BicycleQuery<'a> = (
+    &'a mut Pose,
+    &'a mut Velocity,
+    &'a mut Bicycle,
+    &'a mut RoutePath,
+    Option<&'a EgoCommand>,
+    Option<&'a Controls>,
+);
+
 /// Moves the ego (by its `EgoCommand`) and other vehicles (by their `Controls`), and updates
 /// route progress.
-pub fn move_bicycles(
-    clock: Res<Clock>,
-    mut q: Query<(&mut Pose, &mut Velocity, &mut Bicycle, &mut RoutePath, Option<&EgoCommand>, Option<&Controls>)>,
-) {
+pub fn move_bicycles(clock: Res<Clock>, mut q: Query<BicycleQuery>) {
     let dt = clock.dt_s;
     for (mut pose, mut vel, mut bike, mut route, cmd, controls) in &mut q {
         let (accel, steer) = match (cmd, controls) {
@@ -46,7 +56,10 @@ pub fn move_bicycles(
         };
         vel.accel_mps2 = step_bicycle(&mut pose, &mut bike, accel, steer, dt);
         vel.linear_mps = DVec2::from_angle(pose.heading_rad) * bike.speed_mps;
-        let (s, _) = route.path.project_near(pose.position, route.progress_m, 10.0 + bike.speed_mps * dt);
+        let (s, _) =
+            route
+                .path
+                .project_near(pose.position, route.progress_m, 10.0 + bike.speed_mps * dt);
         route.progress_m = s.max(route.progress_m);
     }
 }

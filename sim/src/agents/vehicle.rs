@@ -54,7 +54,9 @@ pub fn idm_accel(p: &IdmDriver, v: f64, obstacle: Option<(f64, f64)>) -> f64 {
         None => p.accel_mps2 * free,
         Some((gap, dv)) => {
             let s_star = p.min_gap_m
-                + (v * p.time_headway_s + v * dv / (2.0 * (p.accel_mps2 * p.comfort_decel_mps2).sqrt())).max(0.0);
+                + (v * p.time_headway_s
+                    + v * dv / (2.0 * (p.accel_mps2 * p.comfort_decel_mps2).sqrt()))
+                .max(0.0);
             p.accel_mps2 * (free - (s_star / gap.max(0.1)).powi(2))
         }
     }
@@ -67,7 +69,9 @@ pub fn pure_pursuit(pose: &Pose, bicycle: &Bicycle, route: &RoutePath) -> f64 {
     let to = target - pose.position;
     let alpha = to.y.atan2(to.x) - pose.heading_rad;
     let ld = to.length().max(1e-3);
-    (2.0 * bicycle.wheelbase_m * alpha.sin() / ld).atan().clamp(-bicycle.max_steer_rad, bicycle.max_steer_rad)
+    (2.0 * bicycle.wheelbase_m * alpha.sin() / ld)
+        .atan()
+        .clamp(-bicycle.max_steer_rad, bicycle.max_steer_rad)
 }
 
 /// Something seen by a driver: position, velocity, footprint and kind.
@@ -102,10 +106,13 @@ pub fn nearest_in_corridor(
         if (o.position - here).dot(heading) < -own_length_m {
             continue;
         }
-        let (s, lat) = route.path.project_near(o.position, s0, range_m + own_length_m);
+        let (s, lat) = route
+            .path
+            .project_near(o.position, s0, range_m + own_length_m);
         let ahead = s - s0;
         let half_other = 0.5 * o.footprint.width_m.max(o.footprint.length_m);
-        if ahead <= 0.0 || ahead > range_m || lat.abs() > 0.5 * own_width_m + margin_m + half_other {
+        if ahead <= 0.0 || ahead > range_m || lat.abs() > 0.5 * own_width_m + margin_m + half_other
+        {
             continue;
         }
         let gap = ahead - 0.5 * own_length_m - half_other;
@@ -120,7 +127,11 @@ pub fn nearest_in_corridor(
 
 /// Agents near the path ahead: disks of 7.5 m every 10 m along `range_m` of the route, so the
 /// cost follows the corridor's area, not the range's square.
-pub fn near_path_ahead<'g>(grid: &'g AgentGrid, route: &RoutePath, range_m: f64) -> Vec<&'g GridEntry> {
+pub fn near_path_ahead<'g>(
+    grid: &'g AgentGrid,
+    route: &RoutePath,
+    range_m: f64,
+) -> Vec<&'g GridEntry> {
     let mut found: Vec<&GridEntry> = Vec::new();
     let steps = (range_m / 10.0).ceil() as usize;
     for k in 0..=steps {
@@ -135,14 +146,27 @@ pub fn near_path_ahead<'g>(grid: &'g AgentGrid, route: &RoutePath, range_m: f64)
 /// Sets each non-ego vehicle's acceleration (IDM) and steering (pure pursuit).
 pub fn drive(
     grid: Res<AgentGrid>,
-    mut vehicles: Query<(&AgentId, &Pose, &Bicycle, &RoutePath, &Footprint, &IdmDriver, &mut Controls)>,
+    mut vehicles: Query<(
+        &AgentId,
+        &Pose,
+        &Bicycle,
+        &RoutePath,
+        &Footprint,
+        &IdmDriver,
+        &mut Controls,
+    )>,
 ) {
     for (id, pose, bike, route, fp, idm, mut controls) in &mut vehicles {
         let range = 60.0;
         let seen = near_path_ahead(&grid, route, range)
             .into_iter()
             .filter(|e| e.id != *id && (idm.attentive || e.kind != AgentKind::Pedestrian))
-            .map(|e| Obstacle { position: e.position, velocity_mps: e.velocity_mps, footprint: e.footprint, kind: e.kind });
+            .map(|e| Obstacle {
+                position: e.position,
+                velocity_mps: e.velocity_mps,
+                footprint: e.footprint,
+                kind: e.kind,
+            });
         let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, range, seen);
         let v = bike.speed_mps;
         let mut a = idm_accel(idm, v, lead.map(|(gap, speed)| (gap, v - speed)));

@@ -11,15 +11,19 @@ use crate::geometry::resample;
 
 /// Loads an AV2 map file.
 pub fn load(path: &FsPath) -> Result<RoadMap, SimError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| SimError::Io { path: path.to_path_buf(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
     parse(&text, path)
 }
 
 /// Parses AV2 map JSON; `path` only names the source in errors.
 pub fn parse(text: &str, path: &FsPath) -> Result<RoadMap, SimError> {
-    let root: Value = serde_json::from_str(text)
-        .map_err(|e| SimError::Json { path: path.to_path_buf(), message: e.to_string() })?;
+    let root: Value = serde_json::from_str(text).map_err(|e| SimError::Json {
+        path: path.to_path_buf(),
+        message: e.to_string(),
+    })?;
     let p = Parser { path };
     let root = p.object(&root, "")?;
     let mut lanes = Vec::new();
@@ -34,7 +38,12 @@ pub fn parse(text: &str, path: &FsPath) -> Result<RoadMap, SimError> {
     for (key, v) in p.section(root, "drivable_areas")? {
         areas.push(p.area(&format!("drivable_areas.{key}"), v)?);
     }
-    Ok(RoadMap::new(path.display().to_string(), lanes, crosswalks, areas))
+    Ok(RoadMap::new(
+        path.display().to_string(),
+        lanes,
+        crosswalks,
+        areas,
+    ))
 }
 
 struct Parser<'a> {
@@ -45,37 +54,61 @@ impl Parser<'_> {
     fn err(&self, element: &str, message: impl Into<String>) -> SimError {
         SimError::MapElement {
             path: self.path.to_path_buf(),
-            element: if element.is_empty() { "(root)".into() } else { element.into() },
+            element: if element.is_empty() {
+                "(root)".into()
+            } else {
+                element.into()
+            },
             message: message.into(),
         }
     }
 
     fn object<'v>(&self, v: &'v Value, at: &str) -> Result<&'v Map<String, Value>, SimError> {
-        v.as_object().ok_or_else(|| self.err(at, "expected an object"))
+        v.as_object()
+            .ok_or_else(|| self.err(at, "expected an object"))
     }
 
-    fn section<'v>(&self, root: &'v Map<String, Value>, name: &str) -> Result<&'v Map<String, Value>, SimError> {
+    fn section<'v>(
+        &self,
+        root: &'v Map<String, Value>,
+        name: &str,
+    ) -> Result<&'v Map<String, Value>, SimError> {
         match root.get(name) {
             None => Err(self.err(name, "missing section")),
             Some(v) => self.object(v, name),
         }
     }
 
-    fn field<'v>(&self, o: &'v Map<String, Value>, at: &str, name: &str) -> Result<&'v Value, SimError> {
-        o.get(name).ok_or_else(|| self.err(&format!("{at}.{name}"), "missing field"))
+    fn field<'v>(
+        &self,
+        o: &'v Map<String, Value>,
+        at: &str,
+        name: &str,
+    ) -> Result<&'v Value, SimError> {
+        o.get(name)
+            .ok_or_else(|| self.err(&format!("{at}.{name}"), "missing field"))
     }
 
     fn id(&self, o: &Map<String, Value>, at: &str, key: &str) -> Result<i64, SimError> {
         match o.get("id") {
-            Some(v) => v.as_i64().ok_or_else(|| self.err(&format!("{at}.id"), "expected an integer id")),
-            None => key.parse().map_err(|_| self.err(at, "no `id` field and the key is not an integer")),
+            Some(v) => v
+                .as_i64()
+                .ok_or_else(|| self.err(&format!("{at}.id"), "expected an integer id")),
+            None => key
+                .parse()
+                .map_err(|_| self.err(at, "no `id` field and the key is not an integer")),
         }
     }
 
     fn points(&self, v: &Value, at: &str, min: usize) -> Result<Vec<DVec2>, SimError> {
-        let arr = v.as_array().ok_or_else(|| self.err(at, "expected an array of points"))?;
+        let arr = v
+            .as_array()
+            .ok_or_else(|| self.err(at, "expected an array of points"))?;
         if arr.len() < min {
-            return Err(self.err(at, format!("expected at least {min} points, found {}", arr.len())));
+            return Err(self.err(
+                at,
+                format!("expected at least {min} points, found {}", arr.len()),
+            ));
         }
         arr.iter()
             .enumerate()
@@ -98,13 +131,21 @@ impl Parser<'_> {
             None | Some(Value::Null) => Ok(Vec::new()),
             Some(Value::Array(a)) => a
                 .iter()
-                .map(|v| v.as_i64().ok_or_else(|| self.err(&here, "expected integer lane ids")))
+                .map(|v| {
+                    v.as_i64()
+                        .ok_or_else(|| self.err(&here, "expected integer lane ids"))
+                })
                 .collect(),
             Some(_) => Err(self.err(&here, "expected an array of lane ids")),
         }
     }
 
-    fn opt_id(&self, o: &Map<String, Value>, at: &str, name: &str) -> Result<Option<i64>, SimError> {
+    fn opt_id(
+        &self,
+        o: &Map<String, Value>,
+        at: &str,
+        name: &str,
+    ) -> Result<Option<i64>, SimError> {
         match o.get(name) {
             None | Some(Value::Null) => Ok(None),
             Some(v) => v
@@ -118,8 +159,16 @@ impl Parser<'_> {
         let o = self.object(v, at)?;
         let key = at.rsplit('.').next().unwrap_or_default();
         let id = self.id(o, at, key)?;
-        let left = self.points(self.field(o, at, "left_lane_boundary")?, &format!("{at}.left_lane_boundary"), 2)?;
-        let right = self.points(self.field(o, at, "right_lane_boundary")?, &format!("{at}.right_lane_boundary"), 2)?;
+        let left = self.points(
+            self.field(o, at, "left_lane_boundary")?,
+            &format!("{at}.left_lane_boundary"),
+            2,
+        )?;
+        let right = self.points(
+            self.field(o, at, "right_lane_boundary")?,
+            &format!("{at}.right_lane_boundary"),
+            2,
+        )?;
         let centerline = match o.get("centerline") {
             Some(c) => self.points(c, &format!("{at}.centerline"), 2)?,
             None => midline(&left, &right),
@@ -137,9 +186,9 @@ impl Parser<'_> {
         };
         let is_intersection = match o.get("is_intersection") {
             None => false,
-            Some(b) => b
-                .as_bool()
-                .ok_or_else(|| self.err(&format!("{at}.is_intersection"), "expected true or false"))?,
+            Some(b) => b.as_bool().ok_or_else(|| {
+                self.err(&format!("{at}.is_intersection"), "expected true or false")
+            })?,
         };
         Ok(Lane {
             id,
@@ -164,17 +213,28 @@ impl Parser<'_> {
             let pts = self.points(self.field(o, at, name)?, &here, 2)?;
             match pts.as_slice() {
                 [a, b] => Ok([*a, *b]),
-                _ => Err(self.err(&here, format!("expected exactly 2 points, found {}", pts.len()))),
+                _ => Err(self.err(
+                    &here,
+                    format!("expected exactly 2 points, found {}", pts.len()),
+                )),
             }
         };
-        Ok(Crosswalk { id, edge1: edge("edge1")?, edge2: edge("edge2")? })
+        Ok(Crosswalk {
+            id,
+            edge1: edge("edge1")?,
+            edge2: edge("edge2")?,
+        })
     }
 
     fn area(&self, at: &str, v: &Value) -> Result<DrivableArea, SimError> {
         let o = self.object(v, at)?;
         let key = at.rsplit('.').next().unwrap_or_default();
         let id = self.id(o, at, key)?;
-        let boundary = self.points(self.field(o, at, "area_boundary")?, &format!("{at}.area_boundary"), 3)?;
+        let boundary = self.points(
+            self.field(o, at, "area_boundary")?,
+            &format!("{at}.area_boundary"),
+            3,
+        )?;
         Ok(DrivableArea { id, boundary })
     }
 }
@@ -188,7 +248,11 @@ fn midline(left: &[DVec2], right: &[DVec2]) -> Vec<DVec2> {
 }
 
 fn points_json(pts: &[DVec2]) -> Value {
-    Value::Array(pts.iter().map(|p| json!({"x": p.x, "y": p.y, "z": 0.0})).collect())
+    Value::Array(
+        pts.iter()
+            .map(|p| json!({"x": p.x, "y": p.y, "z": 0.0}))
+            .collect(),
+    )
 }
 
 /// The map as AV2 static-map JSON (lanes with centre lines, crossings, drivable areas).
@@ -222,7 +286,10 @@ pub fn to_json(map: &RoadMap) -> Value {
     }
     let mut areas = Map::new();
     for d in &map.drivable_areas {
-        areas.insert(d.id.to_string(), json!({"id": d.id, "area_boundary": points_json(&d.boundary)}));
+        areas.insert(
+            d.id.to_string(),
+            json!({"id": d.id, "area_boundary": points_json(&d.boundary)}),
+        );
     }
     json!({"drivable_areas": areas, "lane_segments": lanes, "pedestrian_crossings": crossings})
 }
@@ -247,17 +314,25 @@ mod tests {
     #[test]
     fn malformed_maps_name_the_element() {
         check_err("{", "EOF");
-        check_err(r#"{"lane_segments":{},"pedestrian_crossings":{}}"#, "drivable_areas");
+        check_err(
+            r#"{"lane_segments":{},"pedestrian_crossings":{}}"#,
+            "drivable_areas",
+        );
         check_err(
             r#"{"lane_segments":{"123":{"id":123,"centerline":[{"x":1}],"left_lane_boundary":[],"right_lane_boundary":[],"lane_type":"VEHICLE"}},"pedestrian_crossings":{},"drivable_areas":{}}"#,
             "lane_segments.123.left_lane_boundary",
         );
         check_err(
-            &format!(r#"{{"lane_segments":{{"7":{{"id":7,{LANE_OK},"centerline":[{{"x":1,"y":2}},{{"x":"a","y":2}}]}}}},"pedestrian_crossings":{{}},"drivable_areas":{{}}}}"#),
+            &format!(
+                r#"{{"lane_segments":{{"7":{{"id":7,{LANE_OK},"centerline":[{{"x":1,"y":2}},{{"x":"a","y":2}}]}}}},"pedestrian_crossings":{{}},"drivable_areas":{{}}}}"#
+            ),
             "lane_segments.7.centerline.1",
         );
         check_err(
-            &format!(r#"{{"lane_segments":{{"7":{{"id":7,{}}}}},"pedestrian_crossings":{{}},"drivable_areas":{{}}}}"#, LANE_OK.replace("VEHICLE", "TRAM")),
+            &format!(
+                r#"{{"lane_segments":{{"7":{{"id":7,{}}}}},"pedestrian_crossings":{{}},"drivable_areas":{{}}}}"#,
+                LANE_OK.replace("VEHICLE", "TRAM")
+            ),
             "lane_segments.7.lane_type",
         );
         check_err(
@@ -268,7 +343,9 @@ mod tests {
 
     #[test]
     fn midline_is_used_when_centerline_is_absent() {
-        let text = format!(r#"{{"lane_segments":{{"7":{{"id":7,{LANE_OK}}}}},"pedestrian_crossings":{{}},"drivable_areas":{{}}}}"#);
+        let text = format!(
+            r#"{{"lane_segments":{{"7":{{"id":7,{LANE_OK}}}}},"pedestrian_crossings":{{}},"drivable_areas":{{}}}}"#
+        );
         let map = parse(&text, FsPath::new("m.json")).expect("parses");
         let c = &map.lanes[0].centerline;
         assert!(c.iter().all(|p| p.y.abs() < 1e-12) && c.len() == 2);

@@ -33,7 +33,10 @@ struct LaneBuilder {
 
 impl LaneBuilder {
     fn new() -> Self {
-        Self { lanes: Vec::new(), next_id: 1000 }
+        Self {
+            lanes: Vec::new(),
+            next_id: 1000,
+        }
     }
 
     /// Adds a lane along `centerline` and returns its id.
@@ -111,7 +114,12 @@ fn straight_crosswalk() -> RoadMap {
             DVec2::new(0.0, half),
         ],
     }];
-    RoadMap::new("builtin:straight_crosswalk".into(), b.lanes, crosswalks, areas)
+    RoadMap::new(
+        "builtin:straight_crosswalk".into(),
+        b.lanes,
+        crosswalks,
+        areas,
+    )
 }
 
 fn four_way() -> RoadMap {
@@ -175,7 +183,10 @@ fn four_way() -> RoadMap {
         ring.push(d * end + n * bx);
         ring.push((d + n) * bx);
     }
-    let areas = vec![DrivableArea { id: 1, boundary: ring }];
+    let areas = vec![DrivableArea {
+        id: 1,
+        boundary: ring,
+    }];
     RoadMap::new("builtin:four_way".into(), b.lanes, crosswalks, areas)
 }
 

@@ -47,11 +47,12 @@ impl RoadMap {
             let Some(lane) = self.lane(id) else { continue };
             let len_mm = (polyline_length(&lane.centerline) * 1000.0) as u64;
             let lc_mm = (LANE_CHANGE_COST_M * 1000.0) as u64;
-            let edges = lane
-                .successors
-                .iter()
-                .map(|&s| (s, len_mm))
-                .chain(lane.left_neighbor.iter().chain(&lane.right_neighbor).map(|&n| (n, lc_mm)));
+            let edges = lane.successors.iter().map(|&s| (s, len_mm)).chain(
+                lane.left_neighbor
+                    .iter()
+                    .chain(&lane.right_neighbor)
+                    .map(|&n| (n, lc_mm)),
+            );
             for (next, cost) in edges {
                 if self.lane(next).is_none() {
                     continue;
@@ -75,9 +76,9 @@ impl RoadMap {
         let mut pts: Vec<DVec2> = Vec::new();
         for (i, id) in lanes.iter().enumerate() {
             let lane = self.lane(*id)?;
-            let next_is_neighbor = lanes.get(i + 1).is_some_and(|n| {
-                lane.left_neighbor == Some(*n) || lane.right_neighbor == Some(*n)
-            });
+            let next_is_neighbor = lanes
+                .get(i + 1)
+                .is_some_and(|n| lane.left_neighbor == Some(*n) || lane.right_neighbor == Some(*n));
             if next_is_neighbor {
                 // A lane change: leave this lane at once, continuing on the neighbour.
                 continue;
@@ -99,7 +100,10 @@ impl RoadMap {
                 .map(|(p, _)| *p),
         );
         cut.push(full.sample(s1).0);
-        Some(Route { lanes, path: Path::new(cut) })
+        Some(Route {
+            lanes,
+            path: Path::new(cut),
+        })
     }
 }
 
@@ -116,6 +120,10 @@ mod tests {
         let goal = c + glam::DVec2::new(40.0, -1.75);
         let route = map.route_between(start, goal).expect("route");
         assert!(route.lanes.len() >= 3, "{:?}", route.lanes);
-        assert!((route.path.length() - 80.0).abs() < 2.0, "{}", route.path.length());
+        assert!(
+            (route.path.length() - 80.0).abs() < 2.0,
+            "{}",
+            route.path.length()
+        );
     }
 }

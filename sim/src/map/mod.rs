@@ -11,7 +11,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Path, resample};
-pub use spatial::{MapSegment, SegmentKind, SegmentIndex};
+pub use spatial::{MapSegment, SegmentIndex, SegmentKind};
 
 /// AV2 lane type.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
@@ -161,7 +161,14 @@ impl RoadMap {
     ) -> Self {
         let lane_index = lanes.iter().enumerate().map(|(i, l)| (l.id, i)).collect();
         let index = SegmentIndex::build(&lanes, &crosswalks, &drivable_areas);
-        Self { source, lanes, crosswalks, drivable_areas, lane_index, index }
+        Self {
+            source,
+            lanes,
+            crosswalks,
+            drivable_areas,
+            lane_index,
+            index,
+        }
     }
 
     /// The lane with AV2 id `id`.
@@ -182,7 +189,11 @@ impl RoadMap {
             .lanes
             .iter()
             .flat_map(|l| l.left_boundary.iter().chain(&l.right_boundary))
-            .chain(self.crosswalks.iter().flat_map(|c| c.edge1.iter().chain(&c.edge2)))
+            .chain(
+                self.crosswalks
+                    .iter()
+                    .flat_map(|c| c.edge1.iter().chain(&c.edge2)),
+            )
             .chain(self.drivable_areas.iter().flat_map(|d| &d.boundary));
         for p in pts {
             lo = lo.min(*p);

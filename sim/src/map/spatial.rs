@@ -66,10 +66,20 @@ impl SegmentIndex {
         let mut segs = Vec::new();
         let mut push_line = |pts: &[DVec2], kind, owner, closed: bool| {
             for w in pts.windows(2) {
-                segs.push(MapSegment { a: w[0], b: w[1], kind, owner });
+                segs.push(MapSegment {
+                    a: w[0],
+                    b: w[1],
+                    kind,
+                    owner,
+                });
             }
             if closed && pts.len() > 2 {
-                segs.push(MapSegment { a: pts[pts.len() - 1], b: pts[0], kind, owner });
+                segs.push(MapSegment {
+                    a: pts[pts.len() - 1],
+                    b: pts[0],
+                    kind,
+                    owner,
+                });
             }
         };
         for (i, l) in lanes.iter().enumerate() {
@@ -83,12 +93,15 @@ impl SegmentIndex {
         for (i, d) in areas.iter().enumerate() {
             push_line(&d.boundary, SegmentKind::DrivableArea, i, true);
         }
-        Self { tree: RTree::bulk_load(segs) }
+        Self {
+            tree: RTree::bulk_load(segs),
+        }
     }
 
     /// Every segment within `radius` metres of `p`.
     pub fn within(&self, p: DVec2, radius: f64) -> impl Iterator<Item = &MapSegment> {
-        self.tree.locate_within_distance([p.x, p.y], radius * radius)
+        self.tree
+            .locate_within_distance([p.x, p.y], radius * radius)
     }
 
     /// Segments in increasing distance from `p`.

@@ -17,11 +17,17 @@ pub struct CollisionSummary {
 
 /// Counts collisions by who was involved and takes the largest ego impact speed.
 pub fn summarise(log: &RunLog) -> CollisionSummary {
-    let mut s = CollisionSummary { total: log.collisions.len(), ..Default::default() };
+    let mut s = CollisionSummary {
+        total: log.collisions.len(),
+        ..Default::default()
+    };
     for c in log.collisions.iter().filter(|c| c.ego_involved) {
         s.ego += 1;
         s.ego_pedestrian += usize::from(c.pedestrian_involved);
-        s.max_ego_impact_speed_mps = Some(s.max_ego_impact_speed_mps.map_or(c.relative_speed_mps, |m: f64| m.max(c.relative_speed_mps)));
+        s.max_ego_impact_speed_mps = Some(
+            s.max_ego_impact_speed_mps
+                .map_or(c.relative_speed_mps, |m: f64| m.max(c.relative_speed_mps)),
+        );
     }
     s
 }

@@ -5,13 +5,17 @@ use crate::record::RunLog;
 /// (largest deceleration m/s² as a positive number, largest |jerk| m/s³) of the ego, from the
 /// recorded accelerations (jerk = Δa/Δt between consecutive ticks).
 pub fn ego_decel_and_jerk(log: &RunLog) -> (f64, f64) {
-    let Some(ego) = log.ego() else { return (0.0, 0.0) };
+    let Some(ego) = log.ego() else {
+        return (0.0, 0.0);
+    };
     let accels: Vec<f64> = log
         .ticks
         .iter()
         .filter_map(|t| t.states.iter().find(|s| s.id == ego).map(|s| s.accel_mps2))
         .collect();
     let decel = accels.iter().fold(0.0f64, |m, a| m.max(-a));
-    let jerk = accels.windows(2).fold(0.0f64, |m, w| m.max(((w[1] - w[0]) / log.dt_s).abs()));
+    let jerk = accels
+        .windows(2)
+        .fold(0.0f64, |m, w| m.max(((w[1] - w[0]) / log.dt_s).abs()));
     (decel, jerk)
 }

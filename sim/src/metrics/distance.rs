@@ -8,12 +8,18 @@ use crate::record::{AgentState, RunLog};
 
 /// parry pose of a recorded state.
 pub(crate) fn pose_of(s: &AgentState) -> parry2d::math::Pose {
-    parry2d::math::Pose::new(parry2d::math::Vector::new(s.position.x as f32, s.position.y as f32), s.heading_rad as f32)
+    parry2d::math::Pose::new(
+        parry2d::math::Vector::new(s.position.x as f32, s.position.y as f32),
+        s.heading_rad as f32,
+    )
 }
 
 /// parry box of a footprint.
 pub(crate) fn cuboid_of(f: &Footprint) -> Cuboid {
-    Cuboid::new(parry2d::math::Vector::new(0.5 * f.length_m as f32, 0.5 * f.width_m as f32))
+    Cuboid::new(parry2d::math::Vector::new(
+        0.5 * f.length_m as f32,
+        0.5 * f.width_m as f32,
+    ))
 }
 
 /// Smallest distance between the ego's and any pedestrian's footprint over the run (m; 0 when
@@ -23,10 +29,14 @@ pub fn min_ego_pedestrian_distance(log: &RunLog) -> Option<f64> {
     let ego_box = cuboid_of(&ego.footprint);
     let mut best: Option<f64> = None;
     for tick in &log.ticks {
-        let Some(e) = tick.states.iter().find(|s| s.id == ego.id) else { continue };
+        let Some(e) = tick.states.iter().find(|s| s.id == ego.id) else {
+            continue;
+        };
         let ep = pose_of(e);
         for s in &tick.states {
-            let Some(info) = log.agent(s.id) else { continue };
+            let Some(info) = log.agent(s.id) else {
+                continue;
+            };
             if info.kind != AgentKind::Pedestrian || e.position.distance(s.position) > 60.0 {
                 continue;
             }

@@ -20,10 +20,14 @@ pub fn min_ego_ttc(log: &RunLog, horizon_s: f64) -> Option<f64> {
     let ego_box = cuboid_of(&ego.footprint);
     let mut best: Option<f64> = None;
     for tick in &log.ticks {
-        let Some(e) = tick.states.iter().find(|s| s.id == ego.id) else { continue };
+        let Some(e) = tick.states.iter().find(|s| s.id == ego.id) else {
+            continue;
+        };
         let ev = parry2d::math::Vector::new(e.velocity_mps.x as f32, e.velocity_mps.y as f32);
         for s in tick.states.iter().filter(|s| s.id != ego.id) {
-            let Some(info) = log.agent(s.id) else { continue };
+            let Some(info) = log.agent(s.id) else {
+                continue;
+            };
             if e.position.distance(s.position) > 60.0 {
                 continue;
             }

@@ -99,9 +99,16 @@ pub struct TrackLog {
 
 /// Loads an AV2 scenario parquet file.
 pub fn load(path: &Path) -> Result<TrackLog, SimError> {
-    let perr = |message: String| SimError::Parquet { path: path.to_path_buf(), message };
-    let file = std::fs::File::open(path).map_err(|source| SimError::Io { path: path.to_path_buf(), source })?;
-    let reader = SerializedFileReader::new(file).map_err(|e| perr(format!("not a parquet file: {e}")))?;
+    let perr = |message: String| SimError::Parquet {
+        path: path.to_path_buf(),
+        message,
+    };
+    let file = std::fs::File::open(path).map_err(|source| SimError::Io {
+        path: path.to_path_buf(),
+        source,
+    })?;
+    let reader =
+        SerializedFileReader::new(file).map_err(|e| perr(format!("not a parquet file: {e}")))?;
     let schema = reader.metadata().file_metadata().schema_descr_ptr();
     let col = |name: &str| -> Result<usize, SimError> {
         schema
@@ -110,8 +117,13 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
             .position(|c| c.name() == name)
             .ok_or_else(|| perr(format!("missing column `{name}`")))
     };
-    let (c_obs, c_id, c_type, c_cat, c_ts) =
-        (col("observed")?, col("track_id")?, col("object_type")?, col("object_category")?, col("timestep")?);
+    let (c_obs, c_id, c_type, c_cat, c_ts) = (
+        col("observed")?,
+        col("track_id")?,
+        col("object_type")?,
+        col("object_category")?,
+        col("timestep")?,
+    );
     let (c_x, c_y, c_h, c_vx, c_vy, c_scn) = (
         col("position_x")?,
         col("position_y")?,
@@ -126,11 +138,21 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
     let mut index: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     for (r, row) in rows.enumerate() {
         let row = row.map_err(|e| perr(format!("row {r}: {e}")))?;
-        let field = |what: &str, e: parquet::errors::ParquetError| perr(format!("row {r}: column `{what}`: {e}"));
-        let id = row.get_string(c_id).map_err(|e| field("track_id", e))?.clone();
-        let type_name = row.get_string(c_type).map_err(|e| field("object_type", e))?;
-        let object_type = ObjectType::parse(type_name)
-            .ok_or_else(|| perr(format!("row {r}: column `object_type`: unknown type `{type_name}`")))?;
+        let field = |what: &str, e: parquet::errors::ParquetError| {
+            perr(format!("row {r}: column `{what}`: {e}"))
+        };
+        let id = row
+            .get_string(c_id)
+            .map_err(|e| field("track_id", e))?
+            .clone();
+        let type_name = row
+            .get_string(c_type)
+            .map_err(|e| field("object_type", e))?;
+        let object_type = ObjectType::parse(type_name).ok_or_else(|| {
+            perr(format!(
+                "row {r}: column `object_type`: unknown type `{type_name}`"
+            ))
+        })?;
         let state = TrackState {
             timestep: row.get_long(c_ts).map_err(|e| field("timestep", e))?,
             position: DVec2::new(
@@ -148,11 +170,21 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
             return Err(perr(format!("row {r}: track `{id}`: non-finite position")));
         }
         if scenario_id.is_empty() {
-            scenario_id = row.get_string(c_scn).map_err(|e| field("scenario_id", e))?.clone();
+            scenario_id = row
+                .get_string(c_scn)
+                .map_err(|e| field("scenario_id", e))?
+                .clone();
         }
-        let category = row.get_long(c_cat).map_err(|e| field("object_category", e))?;
+        let category = row
+            .get_long(c_cat)
+            .map_err(|e| field("object_category", e))?;
         let i = *index.entry(id.clone()).or_insert_with(|| {
-            tracks.push(Track { id: id.clone(), object_type, category, states: Vec::new() });
+            tracks.push(Track {
+                id: id.clone(),
+                object_type,
+                category,
+                states: Vec::new(),
+            });
             tracks.len() - 1
         });
         tracks[i].states.push(state);
@@ -160,8 +192,14 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
     for t in &mut tracks {
         t.states.sort_by_key(|s| s.timestep);
         if let Some(w) = t.states.windows(2).find(|w| w[0].timestep == w[1].timestep) {
-            return Err(perr(format!("track `{}`: two states at time step {}", t.id, w[0].timestep)));
+            return Err(perr(format!(
+                "track `{}`: two states at time step {}",
+                t.id, w[0].timestep
+            )));
         }
     }
-    Ok(TrackLog { scenario_id, tracks })
+    Ok(TrackLog {
+        scenario_id,
+        tracks,
+    })
 }

@@ -51,7 +51,11 @@ pub struct SimConfig {
 
 impl Default for SimConfig {
     fn default() -> Self {
-        Self { seed: 0, dt_s: 0.1, record: true }
+        Self {
+            seed: 0,
+            dt_s: 0.1,
+            record: true,
+        }
     }
 }
 
@@ -87,7 +91,10 @@ impl Plugin for SimPlugin {
         schedule.set_executor(SingleThreadedExecutor::new());
         app.add_schedule(schedule);
         app.insert_resource(self.config.clone())
-            .insert_resource(Clock { tick: 0, dt_s: self.config.dt_s })
+            .insert_resource(Clock {
+                tick: 0,
+                dt_s: self.config.dt_s,
+            })
             .insert_resource(SimRng(ChaCha8Rng::seed_from_u64(self.config.seed)))
             .init_resource::<spawn::SpawnQueue>()
             .init_resource::<agents::AgentGrid>()
@@ -109,26 +116,45 @@ impl Plugin for SimPlugin {
             )
                 .chain(),
         );
-        app.add_systems(SimTick, (spawn::spawn_due, ApplyDeferred).chain().in_set(TickSystems::Spawn))
-            .add_systems(SimTick, perception::observe.in_set(TickSystems::Perception))
-            .add_systems(
-                SimTick,
-                (
-                    agents::index_agents,
-                    agents::pedestrian::walk,
-                    agents::vehicle::drive,
-                )
-                    .chain()
-                    .in_set(TickSystems::Behaviours),
+        app.add_systems(
+            SimTick,
+            (spawn::spawn_due, ApplyDeferred)
+                .chain()
+                .in_set(TickSystems::Spawn),
+        )
+        .add_systems(SimTick, perception::observe.in_set(TickSystems::Perception))
+        .add_systems(
+            SimTick,
+            (
+                agents::index_agents,
+                agents::pedestrian::walk,
+                agents::vehicle::drive,
             )
-            .add_systems(
-                SimTick,
-                (agents::kinematics::move_pedestrians, agents::kinematics::move_bicycles)
-                    .in_set(TickSystems::Kinematics),
+                .chain()
+                .in_set(TickSystems::Behaviours),
+        )
+        .add_systems(
+            SimTick,
+            (
+                agents::kinematics::move_pedestrians,
+                agents::kinematics::move_bicycles,
             )
-            .add_systems(SimTick, physics::detect_contacts.in_set(TickSystems::Physics))
-            .add_systems(SimTick, record::collect_collisions.in_set(TickSystems::Metrics))
-            .add_systems(SimTick, (record::record_tick, record::advance_clock).chain().in_set(TickSystems::Record));
+                .in_set(TickSystems::Kinematics),
+        )
+        .add_systems(
+            SimTick,
+            physics::detect_contacts.in_set(TickSystems::Physics),
+        )
+        .add_systems(
+            SimTick,
+            record::collect_collisions.in_set(TickSystems::Metrics),
+        )
+        .add_systems(
+            SimTick,
+            (record::record_tick, record::advance_clock)
+                .chain()
+                .in_set(TickSystems::Record),
+        );
     }
 }
 

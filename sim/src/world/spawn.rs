@@ -27,11 +27,24 @@ pub struct EgoSpec {
 
 impl EgoSpec {
     /// Ego on the map's lane route from `start` to `goal`.
-    pub fn on_route(map: &RoadMap, start: DVec2, goal: DVec2, speed_mps: f64) -> Result<Self, SimError> {
+    pub fn on_route(
+        map: &RoadMap,
+        start: DVec2,
+        goal: DVec2,
+        speed_mps: f64,
+    ) -> Result<Self, SimError> {
         let route = map.route_between(start, goal).ok_or_else(|| {
-            SimError::Spawn(format!("no lane route for the ego from {start} to {goal} on {}", map.source))
+            SimError::Spawn(format!(
+                "no lane route for the ego from {start} to {goal} on {}",
+                map.source
+            ))
         })?;
-        Ok(Self { path: route.path, speed_mps, target_speed_mps: speed_mps, footprint: Footprint::CAR })
+        Ok(Self {
+            path: route.path,
+            speed_mps,
+            target_speed_mps: speed_mps,
+            footprint: Footprint::CAR,
+        })
     }
 }
 
@@ -50,11 +63,24 @@ pub struct VehicleSpec {
 
 impl VehicleSpec {
     /// A vehicle on the map's lane route from `start` to `goal`.
-    pub fn on_route(map: &RoadMap, start: DVec2, goal: DVec2, speed_mps: f64) -> Result<Self, SimError> {
+    pub fn on_route(
+        map: &RoadMap,
+        start: DVec2,
+        goal: DVec2,
+        speed_mps: f64,
+    ) -> Result<Self, SimError> {
         let route = map.route_between(start, goal).ok_or_else(|| {
-            SimError::Spawn(format!("no lane route for a vehicle from {start} to {goal} on {}", map.source))
+            SimError::Spawn(format!(
+                "no lane route for a vehicle from {start} to {goal} on {}",
+                map.source
+            ))
         })?;
-        Ok(Self { path: route.path, speed_mps, attentive: true, footprint: Footprint::CAR })
+        Ok(Self {
+            path: route.path,
+            speed_mps,
+            attentive: true,
+            footprint: Footprint::CAR,
+        })
     }
 }
 
@@ -92,17 +118,28 @@ impl SpawnQueue {
     pub fn push(&mut self, tick: u64, spec: SpawnSpec) -> Result<AgentId, SimError> {
         match &spec {
             SpawnSpec::Ego(e) if e.path.points.len() < 2 => {
-                return Err(SimError::Spawn("the ego route needs at least two points".into()));
+                return Err(SimError::Spawn(
+                    "the ego route needs at least two points".into(),
+                ));
             }
             SpawnSpec::Vehicle(v) if v.path.points.len() < 2 => {
-                return Err(SimError::Spawn("a vehicle route needs at least two points".into()));
+                return Err(SimError::Spawn(
+                    "a vehicle route needs at least two points".into(),
+                ));
             }
             SpawnSpec::Pedestrian(p) if p.waypoints.is_empty() => {
-                return Err(SimError::Spawn("a pedestrian needs at least one waypoint".into()));
+                return Err(SimError::Spawn(
+                    "a pedestrian needs at least one waypoint".into(),
+                ));
             }
             _ => {}
         }
-        if self.pending.iter().any(|(_, _, s)| matches!(s, SpawnSpec::Ego(_))) && matches!(spec, SpawnSpec::Ego(_)) {
+        if self
+            .pending
+            .iter()
+            .any(|(_, _, s)| matches!(s, SpawnSpec::Ego(_)))
+            && matches!(spec, SpawnSpec::Ego(_))
+        {
             return Err(SimError::Spawn("a scenario has at most one ego".into()));
         }
         let id = AgentId(self.next_id);
@@ -137,11 +174,28 @@ pub fn spawn_due(mut commands: Commands, mut queue: ResMut<SpawnQueue>, clock: R
             SpawnSpec::Ego(e) => {
                 let (p, t) = e.path.sample(0.0);
                 commands.spawn((
-                    (id, AgentKind::Ego, e.footprint, Ego, EgoGoal { target_speed_mps: e.target_speed_mps }),
-                    Pose { position: p, heading_rad: heading_of(t) },
-                    Velocity { linear_mps: t * e.speed_mps, accel_mps2: 0.0 },
+                    (
+                        id,
+                        AgentKind::Ego,
+                        e.footprint,
+                        Ego,
+                        EgoGoal {
+                            target_speed_mps: e.target_speed_mps,
+                        },
+                    ),
+                    Pose {
+                        position: p,
+                        heading_rad: heading_of(t),
+                    },
+                    Velocity {
+                        linear_mps: t * e.speed_mps,
+                        accel_mps2: 0.0,
+                    },
                     Bicycle::car(e.speed_mps),
-                    RoutePath { path: e.path, progress_m: 0.0 },
+                    RoutePath {
+                        path: e.path,
+                        progress_m: 0.0,
+                    },
                     EgoCommand::default(),
                     ObservedHistory::default(),
                 ));
@@ -150,22 +204,44 @@ pub fn spawn_due(mut commands: Commands, mut queue: ResMut<SpawnQueue>, clock: R
                 let (p, t) = v.path.sample(0.0);
                 commands.spawn((
                     (id, AgentKind::Vehicle, v.footprint),
-                    Pose { position: p, heading_rad: heading_of(t) },
-                    Velocity { linear_mps: t * v.speed_mps, accel_mps2: 0.0 },
+                    Pose {
+                        position: p,
+                        heading_rad: heading_of(t),
+                    },
+                    Velocity {
+                        linear_mps: t * v.speed_mps,
+                        accel_mps2: 0.0,
+                    },
                     Bicycle::car(v.speed_mps),
-                    RoutePath { path: v.path, progress_m: 0.0 },
-                    IdmDriver { desired_speed_mps: v.speed_mps, attentive: v.attentive, ..IdmDriver::default() },
+                    RoutePath {
+                        path: v.path,
+                        progress_m: 0.0,
+                    },
+                    IdmDriver {
+                        desired_speed_mps: v.speed_mps,
+                        attentive: v.attentive,
+                        ..IdmDriver::default()
+                    },
                     Controls::default(),
                     ObservedHistory::default(),
                 ));
             }
             SpawnSpec::Pedestrian(s) => {
                 let start = s.waypoints[0];
-                let dir = s.waypoints.get(1).map_or(DVec2::X, |w| (*w - start).normalize_or(DVec2::X));
+                let dir = s
+                    .waypoints
+                    .get(1)
+                    .map_or(DVec2::X, |w| (*w - start).normalize_or(DVec2::X));
                 commands.spawn((
                     (id, AgentKind::Pedestrian, Footprint::PEDESTRIAN),
-                    Pose { position: start, heading_rad: heading_of(dir) },
-                    Velocity { linear_mps: dir * s.speed_mps, accel_mps2: 0.0 },
+                    Pose {
+                        position: start,
+                        heading_rad: heading_of(dir),
+                    },
+                    Velocity {
+                        linear_mps: dir * s.speed_mps,
+                        accel_mps2: 0.0,
+                    },
                     PedestrianBehaviour::new(s.waypoints, s.speed_mps, s.kerb_wait),
                     ObservedHistory::default(),
                 ));

@@ -1,0 +1,145 @@
+//! `crossloop eval av2`: open-loop ADE/FDE of Snapshot or CVM on AV2 benchmark windows.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use burn::tensor::Device;
+use clap::{Args, Subcommand, ValueEnum};
+use crossloop_predictor::Snapshot;
+use crossloop_predictor::eval::{Predictor, evaluate};
+use crossloop_predictor::features::windows::{Mode, benchmark_samples};
+use crossloop_predictor::features::{MapVectors, Selection};
+use crossloop_sim::map::av2;
+use crossloop_sim::tracks;
+
+use crate::output::write_atomic;
+
+/// Eval subcommands.
+#[derive(Subcommand, Debug)]
+pub enum EvalCommand {
+    /// Evaluate on an AV2 scenario parquet and its map.
+    Av2(Av2Args),
+}
+
+/// Predictor to evaluate.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum PredictorName {
+    /// Snapshot.
+    Snapshot,
+    /// Constant velocity.
+    Cvm,
+}
+
+/// Neighbour ordering.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum SelectionArg {
+    /// Nearest first.
+    Distance,
+    /// Highest collision risk first.
+    Risk,
+}
+
+/// Feature mode.
+#[derive(Clone, Copy, Debug, ValueEnum)]
+pub enum ModeArg {
+    /// The official preprocessing (uses some future positions; for parity).
+    Official,
+    /// Observed data only.
+    Causal,
+}
+
+/// Arguments of `eval av2`.
+#[derive(Args, Debug)]
+pub struct Av2Args {
+    /// `scenario_*.parquet`.
+    #[arg(long)]
+    pub scenario: PathBuf,
+    /// `log_map_archive_*.json`.
+    #[arg(long)]
+    pub map: PathBuf,
+    /// Weights (`.pth` or burnpack); default: the official file for the selection.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Predictor.
+    #[arg(long, value_enum, default_value = "snapshot")]
+    pub predictor: PredictorName,
+    /// Neighbour ordering.
+    #[arg(long, value_enum, default_value = "distance")]
+    pub selection: SelectionArg,
+    /// Feature mode.
+    #[arg(long, value_enum, default_value = "official")]
+    pub mode: ModeArg,
+    /// Keep only the newest K observations (2…10).
+    #[arg(long, default_value_t = 10)]
+    pub obs_steps: usize,
+    /// Also evaluate K = 2…10 (the observation-length robustness curve).
+    #[arg(long)]
+    pub robustness: bool,
+    /// Output JSON.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Runs the command.
+pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
+    let EvalCommand::Av2(a) = cmd;
+    anyhow::ensure!((2..=10).contains(&a.obs_steps), "--obs-steps must be 2…10");
+    let log = tracks::av2::load(&a.scenario)?;
+    let map = MapVectors::from_map(&av2::load(&a.map)?);
+    let mode = match a.mode {
+        ModeArg::Official => Mode::Official,
+        ModeArg::Causal => Mode::Causal,
+    };
+    let selection = match a.selection {
+        SelectionArg::Distance => Selection::Distance,
+        SelectionArg::Risk => Selection::Risk,
+    };
+    let samples = benchmark_samples(&log, mode);
+    let device = Device::flex();
+    let model;
+    let predictor = match a.predictor {
+        PredictorName::Cvm => Predictor::Cvm,
+        PredictorName::Snapshot => {
+            let w = super::model::resolve_weights(a.weights.clone(), selection == Selection::Risk)?;
+            model = Snapshot::load(&w, &device)?;
+            Predictor::Snapshot(&model, &device)
+        }
+    };
+    let report = evaluate(
+        &log.scenario_id,
+        &predictor,
+        &samples,
+        &map,
+        selection,
+        a.obs_steps,
+    )?;
+    println!(
+        "{} samples  ADE {:.4} m  FDE {:.4} m  ({:?}, {:?}, {:?}, k = {})",
+        report.summary.samples,
+        report.summary.ade,
+        report.summary.fde,
+        a.predictor,
+        selection,
+        mode,
+        a.obs_steps
+    );
+    let mut json = serde_json::to_value(&report)?;
+    if a.robustness {
+        let mut curve = Vec::new();
+        for k in 2..=10 {
+            let r = evaluate(&log.scenario_id, &predictor, &samples, &map, selection, k)?;
+            println!(
+                "  k = {k:>2}  ADE {:.4} m  FDE {:.4} m",
+                r.summary.ade, r.summary.fde
+            );
+            curve.push(
+                serde_json::json!({"obs_steps": k, "ade": r.summary.ade, "fde": r.summary.fde}),
+            );
+        }
+        json["robustness"] = serde_json::Value::Array(curve);
+    }
+    write_atomic(
+        &a.out,
+        &serde_json::to_vec_pretty(&json).context("serialising")?,
+    )
+}

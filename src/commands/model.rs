@@ -1,0 +1,100 @@
+//! `crossloop model info|convert`.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use burn::module::Module;
+use burn::tensor::Device;
+use clap::Subcommand;
+use crossloop_predictor::Snapshot;
+use crossloop_predictor::model::is_unused_leftover;
+use crossloop_predictor::weights::StateDict;
+
+/// Where the official weights sit next to a checkout (tests and defaults read them there).
+pub const OFFICIAL_WEIGHTS_DIR: &str = "../shared/snapshot/weights";
+
+/// Model subcommands.
+#[derive(Subcommand, Debug)]
+pub enum ModelCommand {
+    /// Print the layers and parameter counts (of a weight file, if given).
+    Info {
+        /// `.pth` state dict or burnpack file.
+        #[arg(long)]
+        weights: Option<PathBuf>,
+    },
+    /// Convert a `.pth` state dict to burn's native format (burnpack).
+    Convert {
+        /// `.pth` state dict.
+        #[arg(long)]
+        weights: PathBuf,
+        /// Output burnpack file (`.bpk`).
+        #[arg(long)]
+        out: PathBuf,
+    },
+}
+
+/// The weights to use: the given file, else the official file for the selection next to the
+/// checkout.
+pub fn resolve_weights(weights: Option<PathBuf>, risk: bool) -> anyhow::Result<PathBuf> {
+    if let Some(w) = weights {
+        return Ok(w);
+    }
+    let name = if risk {
+        "snapshot_risk.pth"
+    } else {
+        "snapshot_main.pth"
+    };
+    let p = Path::new(OFFICIAL_WEIGHTS_DIR).join(name);
+    anyhow::ensure!(
+        p.is_file(),
+        "no --weights given and {} does not exist; pass --weights FILE (an official Snapshot .pth or a burnpack file)",
+        p.display()
+    );
+    Ok(p)
+}
+
+const LAYERS: &str = "\
+Snapshot (embedding 64, 8 heads, LeakyReLU 0.01)
+  scenario_encoder   Linear(21→64) → LayerNorm → self-attention block (MHA, LN, FF 64→256→64, LN) → Linear(64→8)   (N,8,21) → (N,1,8,8)
+  map_encoder        Linear(6→64) → LayerNorm → cross-attention block (query: social embedding) → Linear(64→8)    (N,100,6) → (N,1,8,8)
+  scenario_decoder   ConvT(2→16,k4,s2) Conv(16→16,k3)×2 ConvT(16→32,k4,s2,p1) Conv(32→32,k3) Conv(32→16,k5) Conv(16→8,k3) Conv(8→1,k3), each BN+LeakyReLU   (N,2,8,8) → (N,30,30)
+  decoder_post       Linear(30→2), tanh | ReLU   → (N,30,2) = 30 × (heading/π, speed m/s) → 60 positions at 10 Hz
+";
+
+/// Runs the command.
+pub fn run(cmd: ModelCommand) -> anyhow::Result<()> {
+    let device = Device::flex();
+    match cmd {
+        ModelCommand::Info { weights } => {
+            print!("{LAYERS}");
+            let model = match &weights {
+                Some(w) => Snapshot::load(w, &device)?,
+                None => Snapshot::new(&device),
+            };
+            println!(
+                "burn parameter count: {} (includes BatchNorm running statistics)",
+                model.num_params()
+            );
+            if let Some(w) = weights.filter(|w| w.extension().is_some_and(|e| e == "pth")) {
+                let sd = StateDict::load_pth(&w)?;
+                let learnable =
+                    |n: &str| !n.contains("running_") && !n.ends_with("num_batches_tracked");
+                let total = sd.count_values(learnable);
+                let leftovers = sd.count_values(|n| is_unused_leftover(n) && learnable(n));
+                println!(
+                    "learnable parameters in {}: {total}; used by the network: {} ({leftovers} sit in the unused `upsample` leftovers)",
+                    w.display(),
+                    total - leftovers
+                );
+            }
+        }
+        ModelCommand::Convert { weights, out } => {
+            let model = Snapshot::from_pth(&weights, &device)?;
+            model
+                .save_burnpack(&out)
+                .with_context(|| format!("writing {}", out.display()))?;
+            println!("wrote {}", out.display());
+        }
+    }
+    Ok(())
+}
