@@ -9,6 +9,7 @@ pub mod cvm;
 pub mod decode;
 pub mod error;
 pub mod eval;
+pub mod fast;
 pub mod features;
 pub mod model;
 pub mod weights;

@@ -32,12 +32,24 @@ pub struct PredictArgs {
     /// Weights (default: the official main weights next to the checkout).
     #[arg(long)]
     pub weights: Option<std::path::PathBuf>,
+    /// Inference engine: the burn graph (flex backend) or the fused CPU path.
+    #[arg(long, value_enum, default_value = "fast")]
+    pub engine: Engine,
     /// Timed seconds (after one warm-up second).
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
     /// Print one JSON object.
     #[arg(long)]
     pub json: bool,
+}
+
+/// Snapshot inference engine.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum Engine {
+    /// burn tensor graph on the flex CPU backend.
+    Burn,
+    /// Fused CPU path (`crossloop_predictor::fast`).
+    Fast,
 }
 
 /// Forward-pass cost of one sample (FLOP), as in the figure.
@@ -163,6 +175,7 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
     let device = Device::flex();
     let weights = super::model::resolve_weights(args.weights.clone(), false)?;
     let model = Snapshot::load(&weights, &device)?;
+    let fast = crossloop_predictor::fast::FastSnapshot::from_model(&model);
     // Synthetic but realistic inputs: a walking focal, three neighbours, a full map matrix.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let mut input = SnapshotInput::default();
@@ -195,7 +208,10 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
         let t0 = Instant::now();
         let mut n = 0;
         while t0.elapsed().as_secs_f64() < secs || n == 0 {
-            std::hint::black_box(model.forward(&input, &device)?);
+            match args.engine {
+                Engine::Burn => std::hint::black_box(model.forward(&input, &device)?),
+                Engine::Fast => std::hint::black_box(fast.forward(&input)?),
+            };
             n += 1;
         }
         Ok((n, t0.elapsed().as_secs_f64()))
@@ -211,7 +227,8 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
         );
     } else {
         println!(
-            "batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s",
+            "{:?}  batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s",
+            args.engine,
             args.batch,
             args.threads,
             ms_per_batch,

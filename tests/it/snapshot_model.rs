@@ -1,7 +1,10 @@
 //! Model parity against the official PyTorch outputs in ../shared/snapshot/golden/model_cases.json.
 
 use burn::tensor::Device;
-use crossloop_predictor::model::{MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS, SnapshotInput};
+use crossloop_predictor::fast::FastSnapshot;
+use crossloop_predictor::model::{
+    MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS, SnapshotInput, SnapshotOutput,
+};
 use crossloop_predictor::{Snapshot, decode};
 use serde_json::Value;
 
@@ -50,39 +53,52 @@ fn every_golden_case_matches_for_every_weight_file() {
     for (key, file) in WEIGHTS {
         let model = Snapshot::from_pth(&shared(&format!("snapshot/weights/{file}")), &device)
             .expect("weights");
-        let out = model.forward(&input, &device).expect("forward");
-        let (mut worst_raw, mut worst_pos) = (0.0f64, 0.0f64);
-        for (i, c) in cases.iter().enumerate() {
-            let want = &c["outputs"][key];
-            let raw: Vec<f64> = want["raw"]
-                .as_array()
-                .expect("raw")
-                .iter()
-                .flat_map(|p| {
-                    p.as_array()
-                        .expect("pair")
-                        .iter()
-                        .map(|x| x.as_f64().expect("num"))
-                })
-                .collect();
-            let got = out.sample(i);
-            assert_eq!(raw.len(), got.len());
-            for (a, b) in raw.iter().zip(got) {
-                worst_raw = worst_raw.max((a - f64::from(*b)).abs());
-            }
-            let pos = decode::positions(got);
-            for (p, w) in pos
-                .iter()
-                .zip(want["positions"].as_array().expect("positions"))
-            {
-                let w = w.as_array().expect("xy");
-                let d = (p.x - w[0].as_f64().expect("x")).hypot(p.y - w[1].as_f64().expect("y"));
-                worst_pos = worst_pos.max(d);
-            }
+        let burn_out = model.forward(&input, &device).expect("forward");
+        let fast_out = FastSnapshot::from_model(&model)
+            .forward(&input)
+            .expect("fast forward");
+        for (engine, out) in [("burn", &burn_out), ("fast", &fast_out)] {
+            let (raw_err, pos_err) = worst_errors(cases, key, out);
+            assert!(raw_err < 1e-4, "{key} ({engine}): raw max error {raw_err}");
+            assert!(
+                pos_err < 1e-3,
+                "{key} ({engine}): position max error {pos_err}"
+            );
         }
-        assert!(worst_raw < 1e-4, "{key}: raw max error {worst_raw}");
-        assert!(worst_pos < 1e-3, "{key}: position max error {worst_pos}");
     }
+}
+
+/// Largest raw-output and position errors over all cases.
+fn worst_errors(cases: &[Value], key: &str, out: &SnapshotOutput) -> (f64, f64) {
+    let (mut worst_raw, mut worst_pos) = (0.0f64, 0.0f64);
+    for (i, c) in cases.iter().enumerate() {
+        let want = &c["outputs"][key];
+        let raw: Vec<f64> = want["raw"]
+            .as_array()
+            .expect("raw")
+            .iter()
+            .flat_map(|p| {
+                p.as_array()
+                    .expect("pair")
+                    .iter()
+                    .map(|x| x.as_f64().expect("num"))
+            })
+            .collect();
+        let got = out.sample(i);
+        assert_eq!(raw.len(), got.len());
+        for (a, b) in raw.iter().zip(got) {
+            worst_raw = worst_raw.max((a - f64::from(*b)).abs());
+        }
+        for (p, w) in decode::positions(got)
+            .iter()
+            .zip(want["positions"].as_array().expect("positions"))
+        {
+            let w = w.as_array().expect("xy");
+            worst_pos = worst_pos
+                .max((p.x - w[0].as_f64().expect("x")).hypot(p.y - w[1].as_f64().expect("y")));
+        }
+    }
+    (worst_raw, worst_pos)
 }
 
 #[test]
@@ -107,4 +123,27 @@ fn corrupt_and_missing_weight_files_are_errors_naming_the_file() {
         .expect_err("truncated")
         .to_string();
     assert!(err.contains("cut.pth"), "{err}");
+}
+
+#[test]
+fn burnpack_round_trip_gives_identical_outputs() {
+    let device = Device::flex();
+    let model = Snapshot::from_pth(&shared("snapshot/weights/snapshot_main.pth"), &device)
+        .expect("weights");
+    let dir = tempfile::tempdir().expect("tmp");
+    let path = dir.path().join("main.bpk");
+    model.save_burnpack(&path).expect("save");
+    let back = Snapshot::load(&path, &device).expect("load");
+    let mut input = SnapshotInput::default();
+    let mut social = [[0.0f32; SOCIAL_COLS]; SOCIAL_ROWS];
+    social[0] = std::array::from_fn(|i| if i == 0 { -1.0 } else { 0.1 * i as f32 });
+    let map = [[0.3f32, 0.5, 1.0, 2.0, 3.0, 4.0]; MAP_ROWS];
+    input.push(&social, &map);
+    let a = model.forward(&input, &device).expect("a");
+    let b = back.forward(&input, &device).expect("b");
+    assert_eq!(a, b);
+    let err = Snapshot::load(&dir.path().join("absent.bpk"), &device)
+        .expect_err("absent")
+        .to_string();
+    assert!(err.contains("absent.bpk"), "{err}");
 }
