@@ -19,6 +19,8 @@ struct Cli {
 enum Command {
     /// Run a scenario (default: the built-in crossing demo) and report its metrics.
     Run(commands::run::RunArgs),
+    /// Paired runs of one scenario with several predictors and seeds, side by side.
+    Compare(commands::compare::CompareArgs),
     /// Export or inspect maps.
     #[command(subcommand)]
     Map(commands::map::MapCommand),
@@ -40,6 +42,7 @@ fn main() -> ExitCode {
     let result = match cli.command {
         None => commands::run::run(commands::run::RunArgs::default()),
         Some(Command::Run(a)) => commands::run::run(a),
+        Some(Command::Compare(a)) => commands::compare::run(a),
         Some(Command::Map(c)) => commands::map::run(c),
         Some(Command::Render(a)) => commands::render::run(a),
         Some(Command::Eval(c)) => commands::eval::run(c),

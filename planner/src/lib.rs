@@ -3,23 +3,46 @@
 //! Planning phase.
 
 pub mod baseline;
+pub mod predictive;
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::schedule::IntoScheduleConfigs;
 use crossloop_sim::{SimTick, TickSystems};
 
 pub use baseline::BaselinePlanner;
+pub use predictive::PredictivePlanner;
+
+/// Which planner drives the ego.
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlannerKind {
+    /// Pure pursuit + IDM on current observations.
+    Baseline(BaselinePlanner),
+    /// Speed profiles checked against predicted pedestrian positions.
+    Predictive(PredictivePlanner),
+}
+
+impl Default for PlannerKind {
+    fn default() -> Self {
+        PlannerKind::Baseline(BaselinePlanner::default())
+    }
+}
 
 /// Adds the ego planner to the Planning phase.
 #[derive(Clone, Debug, Default)]
 pub struct PlannerPlugin {
-    /// Planner settings.
-    pub baseline: BaselinePlanner,
+    /// Planner and its settings.
+    pub planner: PlannerKind,
 }
 
 impl Plugin for PlannerPlugin {
     fn build(&self, app: &mut App) {
-        app.insert_resource(self.baseline.clone())
-            .add_systems(SimTick, baseline::plan.in_set(TickSystems::Planning));
+        match &self.planner {
+            PlannerKind::Baseline(cfg) => {
+                app.insert_resource(cfg.clone()).add_systems(SimTick, baseline::plan.in_set(TickSystems::Planning));
+            }
+            PlannerKind::Predictive(cfg) => {
+                app.insert_resource(cfg.clone()).add_systems(SimTick, predictive::plan.in_set(TickSystems::Planning));
+            }
+        }
     }
 }

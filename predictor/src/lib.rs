@@ -12,6 +12,7 @@ pub mod eval;
 pub mod fast;
 pub mod features;
 pub mod model;
+pub mod plugin;
 pub mod weights;
 
 pub use error::PredictorError;

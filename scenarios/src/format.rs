@@ -106,6 +106,12 @@ pub struct PedestrianEntry {
     /// Spawn time (s).
     #[serde(default)]
     pub spawn_s: f64,
+    /// Per-seed uniform jitter of the speed, ± this much (km/h).
+    #[serde(default)]
+    pub speed_jitter_kmh: f64,
+    /// Per-seed uniform jitter of the spawn time, ± this much (s).
+    #[serde(default)]
+    pub spawn_jitter_s: f64,
     /// Optional gap acceptance.
     pub kerb_wait: Option<KerbWaitEntry>,
 }
@@ -230,6 +236,9 @@ impl Scenario {
             }
             if !(p.spawn_s.is_finite() && p.spawn_s >= 0.0) {
                 return Err(bad(format!("pedestrian.{i}.spawn_s"), "must be ≥ 0"));
+            }
+            if !(p.speed_jitter_kmh.is_finite() && p.speed_jitter_kmh >= 0.0 && p.spawn_jitter_s.is_finite() && p.spawn_jitter_s >= 0.0) {
+                return Err(bad(format!("pedestrian.{i}"), "speed_jitter_kmh and spawn_jitter_s must be finite and ≥ 0"));
             }
             let bad_wait = p.kerb_wait.is_some_and(|k| {
                 k.at_waypoint + 1 >= p.waypoints.len()

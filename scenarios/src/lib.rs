@@ -1,6 +1,7 @@
 //! crossloop scenarios: the scenario file format, the built-in scenario library and the runner.
 //! The format has no ECS dependency; the runner turns a scenario into spawn requests.
 
+pub mod compare;
 pub mod format;
 pub mod library;
 pub mod runner;

@@ -21,6 +21,8 @@ speed_kmh = 40.0
 waypoints = [[100.0, -8.0], [100.0, 8.0]]
 speed_kmh = 5.0
 spawn_s = 2.0
+speed_jitter_kmh = 1.0
+spawn_jitter_s = 1.0
 "#;
 
 /// Names of the built-in scenarios.

@@ -3,10 +3,12 @@
 use std::path::PathBuf;
 
 use bevy_app::App;
-use crossloop_planner::PlannerPlugin;
+use crossloop_planner::{PlannerKind, PlannerPlugin};
+use rand::{Rng, SeedableRng};
 use crossloop_sim::agents::pedestrian::KerbWait;
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
 use crossloop_sim::map::{RoadMap, av2, builtin};
+use crossloop_sim::metrics::accuracy::{self, AccuracyMetrics};
 use crossloop_sim::metrics::SafetyMetrics;
 use crossloop_sim::record::{CollisionRecord, RunLog};
 use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec};
@@ -16,13 +18,15 @@ use serde::{Deserialize, Serialize};
 
 use crate::format::{Scenario, ScenarioError, kmh_to_mps};
 
-/// Command-line overrides of a scenario.
+/// Command-line overrides of a scenario, and the planner.
 #[derive(Clone, Debug, Default)]
 pub struct RunOptions {
     /// Seed instead of the scenario's.
     pub seed: Option<u64>,
     /// Duration instead of the scenario's (s).
     pub duration_s: Option<f64>,
+    /// The ego planner.
+    pub planner: PlannerKind,
 }
 
 /// One agent's trajectory in the report.
@@ -55,8 +59,10 @@ pub struct RunReport {
     pub dt_s: f64,
     /// Ticks run.
     pub ticks: u64,
-    /// Safety and comfort metrics.
+    /// Safety, comfort and efficiency metrics.
     pub safety: SafetyMetrics,
+    /// Closed-loop prediction accuracy.
+    pub accuracy: AccuracyMetrics,
     /// Collisions.
     pub collisions: Vec<CollisionRecord>,
     /// Every agent's trajectory.
@@ -94,17 +100,21 @@ fn pt(p: [f64; 2]) -> DVec2 {
     DVec2::new(p[0], p[1])
 }
 
-/// Queues every agent of the scenario through the spawn builder API.
+/// Queues every agent of the scenario through the spawn builder API; per-seed jitter is drawn
+/// from a generator seeded with `seed`.
 pub fn queue_agents(
     scenario: &Scenario,
     map: &RoadMap,
+    seed: u64,
     queue: &mut SpawnQueue,
 ) -> Result<(), ScenarioError> {
     let sim_err = |source| ScenarioError::Sim {
         path: scenario.source.clone(),
         source,
     };
-    let tick_of = |s: f64| (s / scenario.dt_s).round() as u64;
+    let tick_of = |s: f64| (s.max(0.0) / scenario.dt_s).round() as u64;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
+    let mut jitter = |j: f64| if j > 0.0 { rng.random_range(-j..=j) } else { 0.0 };
     if let Some(e) = &scenario.ego {
         let spec = EgoSpec::on_route(map, pt(e.start), pt(e.goal), kmh_to_mps(e.speed_kmh))
             .map_err(sim_err)?;
@@ -113,14 +123,15 @@ pub fn queue_agents(
     for p in &scenario.pedestrian {
         let spec = PedestrianSpec {
             waypoints: p.waypoints.iter().copied().map(pt).collect(),
-            speed_mps: kmh_to_mps(p.speed_kmh),
+            speed_mps: kmh_to_mps((p.speed_kmh + jitter(p.speed_jitter_kmh)).max(0.0)),
             kerb_wait: p.kerb_wait.map(|k| KerbWait {
                 at_waypoint: k.at_waypoint,
                 min_gap_s: k.min_gap_s,
             }),
         };
+        let spawn = p.spawn_s + jitter(p.spawn_jitter_s);
         queue
-            .push(tick_of(p.spawn_s), SpawnSpec::Pedestrian(spec))
+            .push(tick_of(spawn), SpawnSpec::Pedestrian(spec))
             .map_err(sim_err)?;
     }
     for v in &scenario.vehicle {
@@ -142,15 +153,16 @@ pub fn build(
 ) -> Result<Simulation, ScenarioError> {
     let map = load_map(scenario)?;
     let mut queue = SpawnQueue::default();
-    queue_agents(scenario, &map, &mut queue)?;
+    let seed = opts.seed.unwrap_or(scenario.seed);
+    queue_agents(scenario, &map, seed, &mut queue)?;
     let config = SimConfig {
-        seed: opts.seed.unwrap_or(scenario.seed),
+        seed,
         dt_s: scenario.dt_s,
         record: true,
     };
     let mut sim = Simulation::new(map, config);
     sim.app.insert_resource(queue);
-    sim.app.add_plugins(PlannerPlugin::default());
+    sim.app.add_plugins(PlannerPlugin { planner: opts.planner.clone() });
     extend(&mut sim.app);
     Ok(sim)
 }
@@ -173,16 +185,21 @@ pub fn run_with(
         sim.step();
     }
     let seed = opts.seed.unwrap_or(scenario.seed);
-    let map = sim.world().resource::<RoadMap>().source.clone();
-    let log = sim
+    let map = sim.world().resource::<RoadMap>();
+    let source = map.source.clone();
+    let crossings: Vec<[DVec2; 4]> = map.crosswalks.iter().map(|c| c.polygon()).collect();
+    let mut log = sim
         .world_mut()
         .remove_resource::<RunLog>()
         .unwrap_or_default();
-    let report = report(scenario, &map, seed, ticks, &log);
+    if log.predictor.is_empty() {
+        log.predictor = "none".into();
+    }
+    let report = report(scenario, &source, &crossings, seed, ticks, &log);
     Ok(RunOutput { report, log })
 }
 
-fn report(scenario: &Scenario, map: &str, seed: u64, ticks: u64, log: &RunLog) -> RunReport {
+fn report(scenario: &Scenario, map: &str, crossings: &[[DVec2; 4]], seed: u64, ticks: u64, log: &RunLog) -> RunReport {
     let agents = log
         .agents
         .iter()
@@ -212,7 +229,8 @@ fn report(scenario: &Scenario, map: &str, seed: u64, ticks: u64, log: &RunLog) -
         seed,
         dt_s: log.dt_s,
         ticks,
-        safety: SafetyMetrics::compute(log),
+        safety: SafetyMetrics::compute(log, crossings),
+        accuracy: accuracy::compute(log),
         collisions: log.collisions.clone(),
         agents,
     }

@@ -11,6 +11,7 @@ pub mod map;
 pub mod metrics;
 pub mod perception;
 pub mod physics;
+pub mod profile;
 pub mod record;
 pub mod tracks;
 pub mod world;

@@ -73,6 +73,18 @@ pub struct CollisionRecord {
     pub pedestrian_involved: bool,
 }
 
+/// One prediction as it was made.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PredictionRecord {
+    /// Tick at which it was made.
+    pub tick: u64,
+    /// Agent predicted.
+    pub id: AgentId,
+    /// Future positions (world, m); entry k − 1 is the prediction for the state recorded at tick
+    /// `tick − 1 + k` (the observation made at `tick` is the state recorded at `tick − 1`).
+    pub positions: Vec<DVec2>,
+}
+
 /// The recorded run.
 #[derive(Resource, Clone, Debug, Default, Serialize, Deserialize)]
 pub struct RunLog {
@@ -84,6 +96,10 @@ pub struct RunLog {
     pub ticks: Vec<TickRecord>,
     /// Collisions in tick order.
     pub collisions: Vec<CollisionRecord>,
+    /// Every pedestrian prediction, in tick then id order.
+    pub predictions: Vec<PredictionRecord>,
+    /// Name of the predictor in the loop (`none` when there was none).
+    pub predictor: String,
 }
 
 impl RunLog {
@@ -93,6 +109,12 @@ impl RunLog {
             .binary_search_by_key(&id, |a| a.id)
             .ok()
             .map(|i| &self.agents[i])
+    }
+
+    /// The state of `id` at `tick`, if it was alive then.
+    pub fn state(&self, tick: u64, id: AgentId) -> Option<&AgentState> {
+        let t = self.ticks.get(usize::try_from(tick.checked_sub(self.ticks.first()?.tick)?).ok()?)?;
+        t.states.binary_search_by_key(&id, |s| s.id).ok().map(|i| &t.states[i])
     }
 
     /// The ego's id, if there is one.
@@ -176,6 +198,29 @@ pub fn record_tick(
         tick: clock.tick,
         states,
     });
+}
+
+/// Name a predictor gives the stationary guess for a pedestrian seen only once; not scored.
+pub const FALLBACK: &str = "stationary-fallback";
+
+/// Appends the pedestrian predictions made this tick (not the single-observation fallbacks).
+pub fn record_predictions(
+    clock: Res<Clock>,
+    mut log: ResMut<RunLog>,
+    preds: Query<(&AgentId, &AgentKind, &crate::components::Prediction)>,
+) {
+    let mut new: Vec<PredictionRecord> = preds
+        .iter()
+        .filter(|(_, k, p)| {
+            **k == AgentKind::Pedestrian && p.made_at_tick == clock.tick && !p.positions.is_empty() && p.predictor != FALLBACK
+        })
+        .map(|(id, _, p)| PredictionRecord { tick: clock.tick, id: *id, positions: p.positions.clone() })
+        .collect();
+    if let Some((_, _, p)) = preds.iter().find(|(_, k, p)| **k == AgentKind::Pedestrian && p.predictor != FALLBACK && !p.predictor.is_empty()) {
+        log.predictor.clone_from(&p.predictor);
+    }
+    new.sort_by_key(|r| r.id);
+    log.predictions.extend(new);
 }
 
 /// Advances the clock by one tick.

@@ -46,6 +46,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let opts = RunOptions {
         seed: args.seed,
         duration_s: args.duration,
+        ..RunOptions::default()
     };
     let out = run_with(&scenario, &opts, |_| {})?;
     print!("{}", summary(&out.report));
@@ -86,7 +87,7 @@ pub fn summary(r: &RunReport) -> String {
                 s.collisions, s.ego_collisions, s.ego_pedestrian_collisions
             ),
         ),
-        ("max impact speed", opt(s.max_impact_speed_mps, "m/s")),
+        ("max impact speed", opt(s.impact_speed_mps, "m/s")),
         ("min ego–pedestrian distance", opt(s.min_distance_m, "m")),
         ("min TTC", opt(s.min_ttc_s, "s")),
         ("max deceleration", format!("{:.2} m/s²", s.max_decel_mps2)),

@@ -16,6 +16,7 @@ fn same_seed_gives_byte_identical_reports() {
     let opts = RunOptions {
         seed: Some(7),
         duration_s: None,
+        ..RunOptions::default()
     };
     let a = serde_json::to_vec(&run(&s, &opts).expect("run").report).expect("json");
     let b = serde_json::to_vec(&run(&s, &opts).expect("run").report).expect("json");

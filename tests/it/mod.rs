@@ -3,5 +3,6 @@
 mod av2_data;
 mod closed_loop;
 mod helpers;
+mod prediction_loop;
 mod snapshot_golden;
 mod snapshot_model;

@@ -19,3 +19,21 @@ pub fn ego_decel_and_jerk(log: &RunLog) -> (f64, f64) {
         .fold(0.0f64, |m, w| m.max(((w[1] - w[0]) / log.dt_s).abs()));
     (decel, jerk)
 }
+
+/// Deceleration beyond which a braking counts as hard (m/s²).
+pub const HARD_BRAKE_MPS2: f64 = 4.0;
+
+/// Number of braking episodes with acceleration below −`threshold` (entries into that regime).
+pub fn hard_brakes(log: &RunLog, threshold: f64) -> usize {
+    let Some(ego) = log.ego() else { return 0 };
+    let mut count = 0;
+    let mut braking = false;
+    for t in &log.ticks {
+        if let Some(s) = log.state(t.tick, ego) {
+            let now = s.accel_mps2 < -threshold;
+            count += usize::from(now && !braking);
+            braking = now;
+        }
+    }
+    count
+}

@@ -1,8 +1,10 @@
 //! Metrics: pure functions of the [`RunLog`](crate::record::RunLog); they never read the world.
 //! Each documents its value, unit and which direction is better.
 
+pub mod accuracy;
 pub mod collisions;
 pub mod comfort;
+pub mod crossing;
 pub mod distance;
 pub mod progress;
 pub mod ttc;
@@ -11,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::record::RunLog;
 
-/// Safety and comfort summary of one run (ego-centred).
+/// Safety, comfort and efficiency summary of one run (ego-centred).
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct SafetyMetrics {
     /// Collisions of any two agents.
@@ -20,38 +22,63 @@ pub struct SafetyMetrics {
     pub ego_collisions: usize,
     /// Collisions between the ego and a pedestrian.
     pub ego_pedestrian_collisions: usize,
+    /// Ego collisions where the ego was at fault (moving, the other in front of it or on a crossing).
+    pub at_fault_collisions: usize,
     /// Largest relative speed at first contact over ego collisions (m/s; lower is better).
-    pub max_impact_speed_mps: Option<f64>,
+    pub impact_speed_mps: Option<f64>,
     /// Smallest ego–pedestrian footprint distance (m; higher is better).
     pub min_distance_m: Option<f64>,
-    /// Smallest ego time-to-collision under constant velocity (s; higher is better).
+    /// Smallest ego time-to-collision with any agent under constant velocity (s; higher is better).
     pub min_ttc_s: Option<f64>,
+    /// Time exposed to ego–pedestrian TTC below τ = 1.5 s (s; lower is better).
+    pub tet_s: f64,
+    /// Time-integrated ego–pedestrian TTC deficit below τ = 1.5 s (s²; lower is better).
+    pub tit_s2: f64,
+    /// Smallest post-encroachment time on a crossing between the ego and a pedestrian (s; higher is better).
+    pub pet_s: Option<f64>,
+    /// Times the ego entered a crossing occupied by a pedestrian (lower is better).
+    pub yield_violations: usize,
+    /// Braking episodes harder than −4 m/s² (lower is better).
+    pub hard_brakes: usize,
     /// Largest ego deceleration (m/s², positive; lower is more comfortable).
     pub max_decel_mps2: f64,
     /// Largest |jerk| of the ego (m/s³; lower is more comfortable).
     pub max_jerk_mps3: f64,
     /// Time until the ego reached the end of its route (s; lower is better), if it did.
     pub time_to_goal_s: Option<f64>,
+    /// Time the ego stood still (s).
+    pub time_stopped_s: f64,
+    /// Stops with no pedestrian within 15 m (over-cautious braking; lower is better).
+    pub stops_without_conflict: usize,
     /// Distance the ego covered along its route (m).
     pub progress_m: f64,
 }
 
 impl SafetyMetrics {
-    /// Computes every metric from the log.
-    pub fn compute(log: &RunLog) -> Self {
-        let c = collisions::summarise(log);
+    /// Computes every metric from the log; `crossings` are the map's crossing polygons.
+    pub fn compute(log: &RunLog, crossings: &[[glam::DVec2; 4]]) -> Self {
+        let c = collisions::summarise(log, crossings);
         let (max_decel, max_jerk) = comfort::ego_decel_and_jerk(log);
         let (time_to_goal_s, progress_m) = progress::ego_progress(log);
+        let (tet_s, tit_s2) = ttc::ego_pedestrian_tet_tit(log, ttc::TAU_S);
         Self {
             collisions: c.total,
             ego_collisions: c.ego,
             ego_pedestrian_collisions: c.ego_pedestrian,
-            max_impact_speed_mps: c.max_ego_impact_speed_mps,
+            at_fault_collisions: c.at_fault,
+            impact_speed_mps: c.max_ego_impact_speed_mps,
             min_distance_m: distance::min_ego_pedestrian_distance(log),
             min_ttc_s: ttc::min_ego_ttc(log, ttc::HORIZON_S),
+            tet_s,
+            tit_s2,
+            pet_s: crossing::min_pet(log, crossings),
+            yield_violations: crossing::yield_violations(log, crossings),
+            hard_brakes: comfort::hard_brakes(log, comfort::HARD_BRAKE_MPS2),
             max_decel_mps2: max_decel,
             max_jerk_mps3: max_jerk,
             time_to_goal_s,
+            time_stopped_s: progress::time_stopped(log),
+            stops_without_conflict: progress::stops_without_conflict(log, 15.0),
             progress_m,
         }
     }
@@ -113,7 +140,7 @@ pub(crate) mod test_logs {
             dt_s: 0.1,
             agents,
             ticks,
-            collisions: Vec::new(),
+            ..RunLog::default()
         }
     }
 }

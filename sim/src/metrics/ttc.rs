@@ -13,13 +13,28 @@ use crate::record::RunLog;
 
 /// Projection horizon (s).
 pub const HORIZON_S: f64 = 10.0;
+/// TET/TIT threshold τ (s) (Minderhoud & Bovy 2001).
+pub const TAU_S: f64 = 1.5;
 
 /// Smallest constant-velocity TTC between the ego and any other agent (s).
 pub fn min_ego_ttc(log: &RunLog, horizon_s: f64) -> Option<f64> {
-    let ego = log.agent(log.ego()?)?.clone();
+    ttc_series(log, horizon_s, |_| true).into_iter().flatten().reduce(f64::min)
+}
+
+/// Time exposed (TET, s) and time integrated (TIT, s²) below `tau` of the per-tick minimum
+/// ego–pedestrian TTC: TET = Σ Δt·[TTC < τ], TIT = Σ Δt·(τ − TTC)·[TTC < τ].
+pub fn ego_pedestrian_tet_tit(log: &RunLog, tau: f64) -> (f64, f64) {
+    let series = ttc_series(log, tau, |k| k == crate::components::AgentKind::Pedestrian);
+    series.iter().flatten().filter(|t| **t < tau).fold((0.0, 0.0), |(tet, tit), t| (tet + log.dt_s, tit + log.dt_s * (tau - t)))
+}
+
+/// Per tick, the smallest TTC between the ego and agents whose kind passes `keep`.
+pub fn ttc_series(log: &RunLog, horizon_s: f64, keep: impl Fn(crate::components::AgentKind) -> bool) -> Vec<Option<f64>> {
+    let Some(ego) = log.ego().and_then(|id| log.agent(id)).cloned() else { return Vec::new() };
     let ego_box = cuboid_of(&ego.footprint);
-    let mut best: Option<f64> = None;
+    let mut series = Vec::with_capacity(log.ticks.len());
     for tick in &log.ticks {
+        let mut best: Option<f64> = None;
         let Some(e) = tick.states.iter().find(|s| s.id == ego.id) else {
             continue;
         };
@@ -28,7 +43,7 @@ pub fn min_ego_ttc(log: &RunLog, horizon_s: f64) -> Option<f64> {
             let Some(info) = log.agent(s.id) else {
                 continue;
             };
-            if e.position.distance(s.position) > 60.0 {
+            if !keep(info.kind) || e.position.distance(s.position) > 60.0 {
                 continue;
             }
             let other = cuboid_of(&info.footprint);
@@ -43,8 +58,9 @@ pub fn min_ego_ttc(log: &RunLog, horizon_s: f64) -> Option<f64> {
                 best = Some(best.map_or(t, |b| b.min(t)));
             }
         }
+        series.push(best);
     }
-    best
+    series
 }
 
 #[cfg(test)]

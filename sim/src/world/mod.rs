@@ -9,6 +9,7 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::map::RoadMap;
+use crate::profile::{SETS, stamp};
 use crate::{agents, perception, physics, record};
 
 /// The schedule that runs one fixed tick of the simulation.
@@ -116,6 +117,16 @@ impl Plugin for SimPlugin {
             )
                 .chain(),
         );
+        app.add_systems(SimTick, stamp::<0>.before(SETS[0]))
+            .add_systems(SimTick, stamp::<1>.after(SETS[0]).before(SETS[1]))
+            .add_systems(SimTick, stamp::<2>.after(SETS[1]).before(SETS[2]))
+            .add_systems(SimTick, stamp::<3>.after(SETS[2]).before(SETS[3]))
+            .add_systems(SimTick, stamp::<4>.after(SETS[3]).before(SETS[4]))
+            .add_systems(SimTick, stamp::<5>.after(SETS[4]).before(SETS[5]))
+            .add_systems(SimTick, stamp::<6>.after(SETS[5]).before(SETS[6]))
+            .add_systems(SimTick, stamp::<7>.after(SETS[6]).before(SETS[7]))
+            .add_systems(SimTick, stamp::<8>.after(SETS[7]).before(SETS[8]))
+            .add_systems(SimTick, stamp::<9>.after(SETS[8]));
         app.add_systems(
             SimTick,
             (spawn::spawn_due, ApplyDeferred)
@@ -151,7 +162,7 @@ impl Plugin for SimPlugin {
         )
         .add_systems(
             SimTick,
-            (record::record_tick, record::advance_clock)
+            (record::record_tick, record::record_predictions, record::advance_clock)
                 .chain()
                 .in_set(TickSystems::Record),
         );

@@ -198,6 +198,7 @@ pub fn spawn_due(mut commands: Commands, mut queue: ResMut<SpawnQueue>, clock: R
                     },
                     EgoCommand::default(),
                     ObservedHistory::default(),
+                    Prediction::default(),
                 ));
             }
             SpawnSpec::Vehicle(v) => {
@@ -224,6 +225,7 @@ pub fn spawn_due(mut commands: Commands, mut queue: ResMut<SpawnQueue>, clock: R
                     },
                     Controls::default(),
                     ObservedHistory::default(),
+                    Prediction::default(),
                 ));
             }
             SpawnSpec::Pedestrian(s) => {
@@ -244,6 +246,7 @@ pub fn spawn_due(mut commands: Commands, mut queue: ResMut<SpawnQueue>, clock: R
                     },
                     PedestrianBehaviour::new(s.waypoints, s.speed_mps, s.kerb_wait),
                     ObservedHistory::default(),
+                    Prediction::default(),
                 ));
             }
         }

@@ -1,0 +1,223 @@
+//! Prediction-aware planner. Along its route the ego evaluates candidate speed profiles over the
+//! 6 s horizon — keep (IDM toward cruise speed), brake at −1.5 / −3 / −6 / −8 m/s², stop before the
+//! next crossing, creep at 1.5 m/s — and checks its swept footprint against every pedestrian's
+//! predicted position at the same time, with a safety margin. It takes the most progressive
+//! profile with no predicted conflict (never beyond −8 m/s²), and yields to a pedestrian on, or
+//! predicted within 2 s to enter, a crossing on its route. Without predictions (`none`) it
+//! treats each pedestrian as standing where it is seen now. Other vehicles and the route end are
+//! followed with IDM as in the baseline. Commands take effect after `reaction_latency_s`.
+
+use std::collections::{BTreeMap, VecDeque};
+
+use bevy_ecs::prelude::*;
+use crossloop_sim::agents::vehicle::{IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit};
+use crossloop_sim::components::*;
+use crossloop_sim::map::{RoadMap, polygon_contains};
+use crossloop_sim::world::Clock;
+use glam::DVec2;
+
+/// Settings of the prediction-aware planner.
+#[derive(Resource, Clone, Debug, PartialEq)]
+pub struct PredictivePlanner {
+    /// Clearance kept between the ego's footprint and a predicted pedestrian centre (m).
+    pub margin_m: f64,
+    /// Largest deceleration (m/s², positive).
+    pub max_decel_mps2: f64,
+    /// Comfortable deceleration (m/s²).
+    pub comfort_decel_mps2: f64,
+    /// Creep speed (m/s).
+    pub creep_mps: f64,
+    /// Delay before a command takes effect (s).
+    pub reaction_latency_s: f64,
+    /// How far ahead a pedestrian's predicted entry onto a crossing makes the ego yield (s).
+    pub yield_lookahead_s: f64,
+}
+
+impl Default for PredictivePlanner {
+    fn default() -> Self {
+        Self {
+            margin_m: 0.8,
+            max_decel_mps2: 8.0,
+            comfort_decel_mps2: 3.0,
+            creep_mps: 1.5,
+            reaction_latency_s: 0.0,
+            yield_lookahead_s: 2.0,
+        }
+    }
+}
+
+const DT: f64 = PREDICTION_DT_S;
+const PED_RADIUS_M: f64 = 0.3;
+
+/// A candidate speed profile.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Profile {
+    Keep,
+    Brake(f64),
+    StopAt(f64),
+    Creep,
+}
+
+/// Arc lengths (from the route start) where the route enters and leaves each crossing.
+fn route_crossings(route: &RoutePath, map: &RoadMap) -> Vec<(usize, f64, f64)> {
+    let mut out = Vec::new();
+    for (ci, c) in map.crosswalks.iter().enumerate() {
+        let poly = c.polygon();
+        let mut entry = None;
+        let mut s = 0.0;
+        while s <= route.path.length() {
+            let inside = polygon_contains(&poly, route.path.sample(s).0);
+            match (inside, entry) {
+                (true, None) => entry = Some(s),
+                (false, Some(e)) => {
+                    out.push((ci, e, s));
+                    entry = None;
+                }
+                _ => {}
+            }
+            s += 0.25;
+        }
+        if let Some(e) = entry {
+            out.push((ci, e, route.path.length()));
+        }
+    }
+    out
+}
+
+/// Speed and arc length at each 0.1 s step of a profile (60 steps).
+fn rollout(profile: Profile, v0: f64, s0: f64, target: f64, cfg: &PredictivePlanner) -> Vec<(f64, f64)> {
+    let idm = IdmDriver { desired_speed_mps: target, ..IdmDriver::default() };
+    let (mut v, mut s) = (v0, s0);
+    let mut out = Vec::with_capacity(PREDICTION_STEPS);
+    for _ in 0..PREDICTION_STEPS {
+        let a = match profile {
+            Profile::Keep => idm_accel(&idm, v, None),
+            Profile::Brake(b) => -b,
+            Profile::StopAt(stop) => {
+                let d = stop - s;
+                if d <= 0.05 { -cfg.max_decel_mps2 } else { -(v * v / (2.0 * d)).min(cfg.max_decel_mps2) }
+            }
+            Profile::Creep => {
+                if v > cfg.creep_mps { -cfg.comfort_decel_mps2 } else { (cfg.creep_mps - v) / DT }
+            }
+        };
+        let v1 = (v + a.clamp(-cfg.max_decel_mps2, 3.0) * DT).max(0.0);
+        s += 0.5 * (v + v1) * DT;
+        v = v1;
+        out.push((v, s));
+    }
+    out
+}
+
+/// Whether the ego's footprint along `roll` comes within the margin of a predicted pedestrian.
+fn conflicts(route: &RoutePath, fp: &Footprint, roll: &[(f64, f64)], peds: &[Vec<DVec2>], cfg: &PredictivePlanner) -> bool {
+    let (hl, hw) = (0.5 * fp.length_m + cfg.margin_m + PED_RADIUS_M, 0.5 * fp.width_m + cfg.margin_m + PED_RADIUS_M);
+    roll.iter().enumerate().any(|(k, &(_, s))| {
+        let (p, t) = route.path.sample(s);
+        peds.iter().any(|traj| {
+            let q = traj[k.min(traj.len() - 1)] - p;
+            q.dot(t).abs() <= hl && q.perp_dot(t).abs() <= hw
+        })
+    })
+}
+
+/// The ego's command queue (reaction latency) and the crossings on its route.
+#[derive(Default)]
+pub struct PlannerMemory {
+    crossings: BTreeMap<Entity, Vec<(usize, f64, f64)>>,
+    pending: BTreeMap<Entity, VecDeque<f64>>,
+}
+
+/// Pedestrian futures at steps 1…60 from now, as the planner sees them.
+fn pedestrian_futures<'a>(
+    tick: u64,
+    others: impl Iterator<Item = (&'a ObservedHistory, &'a AgentKind, &'a Prediction)>,
+) -> Vec<Vec<DVec2>> {
+    others
+        .filter(|(_, k, _)| **k == AgentKind::Pedestrian)
+        .filter_map(|(h, _, p)| {
+            let now = h.latest()?.position;
+            let fresh = !p.positions.is_empty() && p.made_at_tick == tick;
+            Some(if fresh { p.positions.clone() } else { vec![now; PREDICTION_STEPS] })
+        })
+        .collect()
+}
+
+/// Picks the profile and writes the ego command.
+#[allow(clippy::too_many_arguments)]
+pub fn plan(
+    cfg: Res<PredictivePlanner>,
+    clock: Res<Clock>,
+    map: Res<RoadMap>,
+    mut memory: Local<PlannerMemory>,
+    mut ego: Query<(Entity, &Pose, &Bicycle, &RoutePath, &Footprint, &EgoGoal, &mut EgoCommand), With<Ego>>,
+    others: Query<(&ObservedHistory, &AgentKind, &Prediction, &Footprint), Without<Ego>>,
+) {
+    for (entity, pose, bike, route, fp, goal, mut cmd) in &mut ego {
+        let crossings = memory.crossings.entry(entity).or_insert_with(|| route_crossings(route, &map)).clone();
+        let peds = pedestrian_futures(clock.tick, others.iter().map(|(h, k, p, _)| (h, k, p)));
+        let (v, s0) = (bike.speed_mps, route.progress_m);
+        let front = s0 + 0.5 * fp.length_m;
+        // Yield: a pedestrian on, or about to step onto, a crossing still ahead of the ego's front.
+        let look = ((cfg.yield_lookahead_s / DT) as usize).min(PREDICTION_STEPS);
+        let must_yield = crossings.iter().find(|(ci, entry, _)| {
+            *entry > front - 0.1 && {
+                let poly = map.crosswalks[*ci].polygon();
+                peds.iter().any(|traj| {
+                    let occupied_now = traj.first().is_some_and(|p| polygon_contains(&poly, *p));
+                    occupied_now || traj[..look].iter().any(|p| polygon_contains(&poly, *p))
+                })
+            }
+        });
+        let next_crossing = crossings.iter().find(|(_, entry, _)| *entry > front).map(|(_, e, _)| *e - 0.5 * fp.length_m - 1.0);
+        let mut candidates = vec![Profile::Keep, Profile::Creep, Profile::Brake(1.5), Profile::Brake(cfg.comfort_decel_mps2), Profile::Brake(6.0), Profile::Brake(cfg.max_decel_mps2)];
+        if let Some(stop) = next_crossing {
+            candidates.push(Profile::StopAt(stop));
+        }
+        let feasible_yield = must_yield.and_then(|(_, entry, _)| {
+            let stop = entry - 0.5 * fp.length_m - 1.0;
+            let d = stop - s0;
+            (d > 0.0 && v * v / (2.0 * d) <= cfg.max_decel_mps2).then_some(stop)
+        });
+        if let Some(stop) = feasible_yield {
+            candidates.retain(|p| matches!(p, Profile::StopAt(_) | Profile::Brake(_)));
+            candidates.push(Profile::StopAt(stop));
+        }
+        let mut best: Option<(f64, f64)> = None;
+        for p in candidates {
+            let roll = rollout(p, v, s0, goal.target_speed_mps, &cfg);
+            if conflicts(route, fp, &roll, &peds, &cfg) {
+                continue;
+            }
+            let progress = roll.last().map_or(s0, |r| r.1);
+            let a0 = (roll[0].0 - v) / DT;
+            if best.is_none_or(|(bp, _)| progress > bp + 1e-9) {
+                best = Some((progress, a0));
+            }
+        }
+        let mut accel = best.map_or(-cfg.max_decel_mps2, |(_, a)| a);
+        // Other vehicles and the route end: IDM as in the baseline.
+        let vehicles = others.iter().filter(|(_, k, _, _)| k.is_vehicle()).filter_map(|(h, k, _, f)| {
+            h.latest().map(|s| Obstacle { position: s.position, velocity_mps: s.velocity_mps, footprint: *f, kind: *k })
+        });
+        let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.5, 80.0, vehicles);
+        let remaining = route.path.length() - s0;
+        let idm = IdmDriver { desired_speed_mps: goal.target_speed_mps, min_gap_m: 2.5, comfort_decel_mps2: 3.0, ..IdmDriver::default() };
+        let end = (remaining + idm.min_gap_m, v);
+        let obstacle = match lead {
+            Some((gap, speed)) if gap < end.0 => Some((gap, v - speed)),
+            _ if remaining < 80.0 => Some(end),
+            _ => None,
+        };
+        if obstacle.is_some() {
+            accel = accel.min(idm_accel(&idm, v, obstacle));
+        }
+        let accel = accel.clamp(-cfg.max_decel_mps2.min(bike.max_decel_mps2), bike.max_accel_mps2);
+        let delay = (cfg.reaction_latency_s / clock.dt_s).round() as usize;
+        let queue = memory.pending.entry(entity).or_default();
+        queue.push_back(accel);
+        let applied = if queue.len() > delay { queue.pop_front().unwrap_or(accel) } else { cmd.accel_mps2 };
+        cmd.accel_mps2 = applied;
+        cmd.steer_rad = pure_pursuit(pose, bike, route);
+    }
+}

@@ -1,0 +1,116 @@
+//! Prediction in the loop: closed-loop accuracy, earlier braking, fewer or softer collisions, and
+//! deterministic paired comparisons.
+
+use std::path::Path;
+use std::sync::Arc;
+
+use burn::tensor::Device;
+use crossloop_predictor::Snapshot;
+use crossloop_scenarios::Scenario;
+use crossloop_scenarios::compare::{PredictorChoice, compare, run_with_predictor};
+use crossloop_scenarios::runner::RunOutput;
+use crossloop_sim::components::AgentKind;
+
+use super::helpers::shared;
+
+fn scenario(text: &str) -> Scenario {
+    Scenario::parse(text, Path::new("loop.toml")).expect("valid scenario")
+}
+
+fn snapshot() -> PredictorChoice {
+    let m = Snapshot::from_pth(&shared("snapshot/weights/snapshot_main.pth"), &Device::flex()).expect("weights");
+    PredictorChoice::Snapshot(Arc::new(m))
+}
+
+/// First tick at which the ego brakes harder than 0.5 m/s².
+fn first_brake(out: &RunOutput) -> Option<u64> {
+    let ego = out.log.ego()?;
+    out.log.ticks.iter().find(|t| out.log.state(t.tick, ego).is_some_and(|s| s.accel_mps2 < -0.5)).map(|t| t.tick)
+}
+
+const CONSTANT_CROSSING: &str = r#"
+name = "constant_crossing"
+map = "builtin:straight_crosswalk"
+duration_s = 12.0
+
+[ego]
+start = [20.0, -1.75]
+goal = [190.0, -1.75]
+speed_kmh = 40.0
+
+[[pedestrian]]
+waypoints = [[100.0, -12.0], [100.0, 60.0]]
+speed_kmh = 5.0
+"#;
+
+#[test]
+fn constant_velocity_crossing_cvm_is_exact_snapshot_is_scored_alike_and_prediction_brakes_earlier() {
+    let s = scenario(CONSTANT_CROSSING);
+    let none = run_with_predictor(&s, 1, &PredictorChoice::None).expect("none");
+    let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
+    let snap = run_with_predictor(&s, 1, &snapshot()).expect("snapshot");
+    let a = &cvm.report.accuracy;
+    assert_eq!(a.predictor, "cvm");
+    assert!(a.predictions > 30, "{a:?}");
+    let ade = a.ade.expect("complete predictions");
+    assert!(ade < 0.05, "CVM closed-loop ADE {ade}");
+    let b = &snap.report.accuracy;
+    assert_eq!(b.predictor, "snapshot");
+    assert_eq!(b.predictions, a.predictions, "same set of predictions");
+    assert!(b.ade.is_some_and(f64::is_finite) && b.fde.is_some_and(f64::is_finite));
+    assert_eq!(none.report.accuracy.predictions, 0);
+    let (tn, tc) = (first_brake(&none).expect("none brakes"), first_brake(&cvm).expect("cvm brakes"));
+    assert!(tc < tn, "cvm brakes at tick {tc}, none at {tn}");
+    for out in [&none, &cvm, &snap] {
+        assert_eq!(out.report.safety.ego_pedestrian_collisions, 0);
+    }
+}
+
+const DART_OUT: &str = r#"
+name = "dart_out"
+map = "builtin:straight_crosswalk"
+duration_s = 8.0
+
+[ego]
+start = [20.0, -1.75]
+goal = [190.0, -1.75]
+speed_kmh = 40.0
+
+[[pedestrian]]
+waypoints = [[60.0, -5.0], [60.0, 8.0]]
+speed_kmh = 14.0
+spawn_s = SPAWN
+"#;
+
+#[test]
+fn a_pedestrian_darting_out_hits_the_non_predicting_ego_harder() {
+    let s = scenario(&DART_OUT.replace("SPAWN", "2.5"));
+    let none = run_with_predictor(&s, 1, &PredictorChoice::None).expect("none");
+    let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
+    let impact = |o: &RunOutput| o.report.safety.impact_speed_mps.unwrap_or(0.0);
+    assert!(none.report.safety.ego_pedestrian_collisions >= 1, "the scenario must be critical without prediction: {:?}", none.report.safety);
+    assert!(
+        cvm.report.safety.ego_pedestrian_collisions == 0 || impact(&cvm) < impact(&none),
+        "none {:?} vs cvm {:?}",
+        none.report.safety,
+        cvm.report.safety
+    );
+    assert!(impact(&cvm) < impact(&none));
+    let ped = none.report.agents.iter().find(|a| a.kind == AgentKind::Pedestrian).expect("pedestrian");
+    assert_eq!(ped.spawn_tick, 25);
+}
+
+#[test]
+fn compare_is_deterministic_across_runs_and_jobs() {
+    let s = crossloop_scenarios::library::load("crossing_demo").expect("builtin");
+    let choices = [PredictorChoice::None, PredictorChoice::Cvm, snapshot()];
+    let seeds = [1, 2, 3];
+    let one = serde_json::to_vec(&compare(&s, &choices, &seeds, 1).expect("jobs 1")).expect("json");
+    let two = serde_json::to_vec(&compare(&s, &choices, &seeds, 2).expect("jobs 2")).expect("json");
+    let again = serde_json::to_vec(&compare(&s, &choices, &seeds, 2).expect("jobs 2 again")).expect("json");
+    assert_eq!(one, two);
+    assert_eq!(two, again);
+    // Seeds jitter the pedestrian, so runs differ between seeds.
+    let cmp = compare(&s, &[PredictorChoice::None], &seeds, 1).expect("none");
+    assert!(cmp.runs.windows(2).any(|w| w[0].safety != w[1].safety));
+}
