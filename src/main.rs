@@ -18,6 +18,7 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run a scenario (default: the built-in crossing demo) and report its metrics.
+    /// Without a subcommand, crossloop compares none / cvm / snapshot on the crossing demo.
     Run(commands::run::RunArgs),
     /// Paired runs of one scenario with several predictors and seeds, side by side.
     Compare(commands::compare::CompareArgs),
@@ -40,7 +41,7 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => commands::run::run(commands::run::RunArgs::default()),
+        None => commands::compare::default_suite(),
         Some(Command::Run(a)) => commands::run::run(a),
         Some(Command::Compare(a)) => commands::compare::run(a),
         Some(Command::Map(c)) => commands::map::run(c),

@@ -38,10 +38,12 @@ impl Plugin for PlannerPlugin {
     fn build(&self, app: &mut App) {
         match &self.planner {
             PlannerKind::Baseline(cfg) => {
-                app.insert_resource(cfg.clone()).add_systems(SimTick, baseline::plan.in_set(TickSystems::Planning));
+                app.insert_resource(cfg.clone())
+                    .add_systems(SimTick, baseline::plan.in_set(TickSystems::Planning));
             }
             PlannerKind::Predictive(cfg) => {
-                app.insert_resource(cfg.clone()).add_systems(SimTick, predictive::plan.in_set(TickSystems::Planning));
+                app.insert_resource(cfg.clone())
+                    .add_systems(SimTick, predictive::plan.in_set(TickSystems::Planning));
             }
         }
     }

@@ -10,10 +10,14 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use bevy_ecs::prelude::*;
-use crossloop_sim::agents::vehicle::{IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit};
+use crossloop_sim::agents::vehicle::{
+    IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit,
+};
 use crossloop_sim::components::*;
 use crossloop_sim::map::{RoadMap, polygon_contains};
 use crossloop_sim::world::Clock;
+
+use crate::baseline::EgoQuery;
 use glam::DVec2;
 
 /// Settings of the prediction-aware planner.
@@ -85,8 +89,17 @@ fn route_crossings(route: &RoutePath, map: &RoadMap) -> Vec<(usize, f64, f64)> {
 }
 
 /// Speed and arc length at each 0.1 s step of a profile (60 steps).
-fn rollout(profile: Profile, v0: f64, s0: f64, target: f64, cfg: &PredictivePlanner) -> Vec<(f64, f64)> {
-    let idm = IdmDriver { desired_speed_mps: target, ..IdmDriver::default() };
+fn rollout(
+    profile: Profile,
+    v0: f64,
+    s0: f64,
+    target: f64,
+    cfg: &PredictivePlanner,
+) -> Vec<(f64, f64)> {
+    let idm = IdmDriver {
+        desired_speed_mps: target,
+        ..IdmDriver::default()
+    };
     let (mut v, mut s) = (v0, s0);
     let mut out = Vec::with_capacity(PREDICTION_STEPS);
     for _ in 0..PREDICTION_STEPS {
@@ -95,10 +108,18 @@ fn rollout(profile: Profile, v0: f64, s0: f64, target: f64, cfg: &PredictivePlan
             Profile::Brake(b) => -b,
             Profile::StopAt(stop) => {
                 let d = stop - s;
-                if d <= 0.05 { -cfg.max_decel_mps2 } else { -(v * v / (2.0 * d)).min(cfg.max_decel_mps2) }
+                if d <= 0.05 {
+                    -cfg.max_decel_mps2
+                } else {
+                    -(v * v / (2.0 * d)).min(cfg.max_decel_mps2)
+                }
             }
             Profile::Creep => {
-                if v > cfg.creep_mps { -cfg.comfort_decel_mps2 } else { (cfg.creep_mps - v) / DT }
+                if v > cfg.creep_mps {
+                    -cfg.comfort_decel_mps2
+                } else {
+                    (cfg.creep_mps - v) / DT
+                }
             }
         };
         let v1 = (v + a.clamp(-cfg.max_decel_mps2, 3.0) * DT).max(0.0);
@@ -110,8 +131,17 @@ fn rollout(profile: Profile, v0: f64, s0: f64, target: f64, cfg: &PredictivePlan
 }
 
 /// Whether the ego's footprint along `roll` comes within the margin of a predicted pedestrian.
-fn conflicts(route: &RoutePath, fp: &Footprint, roll: &[(f64, f64)], peds: &[Vec<DVec2>], cfg: &PredictivePlanner) -> bool {
-    let (hl, hw) = (0.5 * fp.length_m + cfg.margin_m + PED_RADIUS_M, 0.5 * fp.width_m + cfg.margin_m + PED_RADIUS_M);
+fn conflicts(
+    route: &RoutePath,
+    fp: &Footprint,
+    roll: &[(f64, f64)],
+    peds: &[Vec<DVec2>],
+    cfg: &PredictivePlanner,
+) -> bool {
+    let (hl, hw) = (
+        0.5 * fp.length_m + cfg.margin_m + PED_RADIUS_M,
+        0.5 * fp.width_m + cfg.margin_m + PED_RADIUS_M,
+    );
     roll.iter().enumerate().any(|(k, &(_, s))| {
         let (p, t) = route.path.sample(s);
         peds.iter().any(|traj| {
@@ -138,7 +168,11 @@ fn pedestrian_futures<'a>(
         .filter_map(|(h, _, p)| {
             let now = h.latest()?.position;
             let fresh = !p.positions.is_empty() && p.made_at_tick == tick;
-            Some(if fresh { p.positions.clone() } else { vec![now; PREDICTION_STEPS] })
+            Some(if fresh {
+                p.positions.clone()
+            } else {
+                vec![now; PREDICTION_STEPS]
+            })
         })
         .collect()
 }
@@ -150,11 +184,15 @@ pub fn plan(
     clock: Res<Clock>,
     map: Res<RoadMap>,
     mut memory: Local<PlannerMemory>,
-    mut ego: Query<(Entity, &Pose, &Bicycle, &RoutePath, &Footprint, &EgoGoal, &mut EgoCommand), With<Ego>>,
+    mut ego: Query<(Entity, EgoQuery), With<Ego>>,
     others: Query<(&ObservedHistory, &AgentKind, &Prediction, &Footprint), Without<Ego>>,
 ) {
-    for (entity, pose, bike, route, fp, goal, mut cmd) in &mut ego {
-        let crossings = memory.crossings.entry(entity).or_insert_with(|| route_crossings(route, &map)).clone();
+    for (entity, (pose, bike, route, fp, goal, mut cmd)) in &mut ego {
+        let crossings = memory
+            .crossings
+            .entry(entity)
+            .or_insert_with(|| route_crossings(route, &map))
+            .clone();
         let peds = pedestrian_futures(clock.tick, others.iter().map(|(h, k, p, _)| (h, k, p)));
         let (v, s0) = (bike.speed_mps, route.progress_m);
         let front = s0 + 0.5 * fp.length_m;
@@ -169,8 +207,18 @@ pub fn plan(
                 })
             }
         });
-        let next_crossing = crossings.iter().find(|(_, entry, _)| *entry > front).map(|(_, e, _)| *e - 0.5 * fp.length_m - 1.0);
-        let mut candidates = vec![Profile::Keep, Profile::Creep, Profile::Brake(1.5), Profile::Brake(cfg.comfort_decel_mps2), Profile::Brake(6.0), Profile::Brake(cfg.max_decel_mps2)];
+        let next_crossing = crossings
+            .iter()
+            .find(|(_, entry, _)| *entry > front)
+            .map(|(_, e, _)| *e - 0.5 * fp.length_m - 1.0);
+        let mut candidates = vec![
+            Profile::Keep,
+            Profile::Creep,
+            Profile::Brake(1.5),
+            Profile::Brake(cfg.comfort_decel_mps2),
+            Profile::Brake(6.0),
+            Profile::Brake(cfg.max_decel_mps2),
+        ];
         if let Some(stop) = next_crossing {
             candidates.push(Profile::StopAt(stop));
         }
@@ -197,12 +245,25 @@ pub fn plan(
         }
         let mut accel = best.map_or(-cfg.max_decel_mps2, |(_, a)| a);
         // Other vehicles and the route end: IDM as in the baseline.
-        let vehicles = others.iter().filter(|(_, k, _, _)| k.is_vehicle()).filter_map(|(h, k, _, f)| {
-            h.latest().map(|s| Obstacle { position: s.position, velocity_mps: s.velocity_mps, footprint: *f, kind: *k })
-        });
+        let vehicles = others
+            .iter()
+            .filter(|(_, k, _, _)| k.is_vehicle())
+            .filter_map(|(h, k, _, f)| {
+                h.latest().map(|s| Obstacle {
+                    position: s.position,
+                    velocity_mps: s.velocity_mps,
+                    footprint: *f,
+                    kind: *k,
+                })
+            });
         let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.5, 80.0, vehicles);
         let remaining = route.path.length() - s0;
-        let idm = IdmDriver { desired_speed_mps: goal.target_speed_mps, min_gap_m: 2.5, comfort_decel_mps2: 3.0, ..IdmDriver::default() };
+        let idm = IdmDriver {
+            desired_speed_mps: goal.target_speed_mps,
+            min_gap_m: 2.5,
+            comfort_decel_mps2: 3.0,
+            ..IdmDriver::default()
+        };
         let end = (remaining + idm.min_gap_m, v);
         let obstacle = match lead {
             Some((gap, speed)) if gap < end.0 => Some((gap, v - speed)),
@@ -212,11 +273,18 @@ pub fn plan(
         if obstacle.is_some() {
             accel = accel.min(idm_accel(&idm, v, obstacle));
         }
-        let accel = accel.clamp(-cfg.max_decel_mps2.min(bike.max_decel_mps2), bike.max_accel_mps2);
+        let accel = accel.clamp(
+            -cfg.max_decel_mps2.min(bike.max_decel_mps2),
+            bike.max_accel_mps2,
+        );
         let delay = (cfg.reaction_latency_s / clock.dt_s).round() as usize;
         let queue = memory.pending.entry(entity).or_default();
         queue.push_back(accel);
-        let applied = if queue.len() > delay { queue.pop_front().unwrap_or(accel) } else { cmd.accel_mps2 };
+        let applied = if queue.len() > delay {
+            queue.pop_front().unwrap_or(accel)
+        } else {
+            cmd.accel_mps2
+        };
         cmd.accel_mps2 = applied;
         cmd.steer_rad = pure_pursuit(pose, bike, route);
     }

@@ -31,15 +31,17 @@ use std::time::{Duration, Instant};
 
 use bevy_app::{App, Plugin};
 use bevy_ecs::prelude::*;
-use crossloop_sim::components::{AgentId, AgentKind, ObservedHistory, PREDICTION_STEPS, Prediction};
+use crossloop_sim::components::{
+    AgentId, AgentKind, ObservedHistory, PREDICTION_STEPS, Prediction,
+};
 use crossloop_sim::map::RoadMap;
 use crossloop_sim::world::Clock;
 use crossloop_sim::{SimTick, TickSystems};
 use glam::DVec2;
 
+use crate::fast::FastSnapshot;
 use crate::features::social::{FocalTrack, Neighbour, keep_newest, social_matrix};
 use crate::features::{AgentFrame, MapVectors, Selection};
-use crate::fast::FastSnapshot;
 use crate::model::SnapshotInput;
 use crate::{cvm, decode};
 
@@ -105,7 +107,11 @@ pub struct SnapshotPredictor {
 impl SnapshotPredictor {
     /// Wraps loaded weights; `selection` must match how the weights were trained.
     pub fn new(model: &crate::Snapshot, selection: Selection) -> Self {
-        Self { engine: FastSnapshot::from_model(model), selection, timings: Default::default() }
+        Self {
+            engine: FastSnapshot::from_model(model),
+            selection,
+            timings: Default::default(),
+        }
     }
 
     /// (feature building, network) time accumulated so far.
@@ -121,16 +127,30 @@ impl SnapshotPredictor {
             let h = &t.history;
             let (prev, last) = (h[h.len() - 2], h[h.len() - 1]);
             let frame = AgentFrame::from_last_two(prev, last);
-            let focal = FocalTrack { observed: h.clone(), risk_position: last, risk_velocity: (last - prev) / 0.1 };
+            let focal = FocalTrack {
+                observed: h.clone(),
+                risk_position: last,
+                risk_velocity: (last - prev) / 0.1,
+            };
             let neighbours: Vec<Neighbour> = scene
                 .tracks
                 .iter()
-                .filter(|o| o.id != t.id && o.history.last().is_some_and(|p| p.distance(last) <= 20.0))
+                .filter(|o| {
+                    o.id != t.id && o.history.last().is_some_and(|p| p.distance(last) <= 20.0)
+                })
                 .map(|o| {
                     let newest = o.history[o.history.len() - 1];
-                    let v = if o.history.len() >= 2 { (newest - o.history[o.history.len() - 2]) / 0.1 } else { DVec2::ZERO };
+                    let v = if o.history.len() >= 2 {
+                        (newest - o.history[o.history.len() - 2]) / 0.1
+                    } else {
+                        DVec2::ZERO
+                    };
                     Neighbour {
-                        type_code: if o.kind == AgentKind::Pedestrian { -0.6 } else { 0.6 },
+                        type_code: if o.kind == AgentKind::Pedestrian {
+                            -0.6
+                        } else {
+                            0.6
+                        },
                         positions_newest_first: o.history.iter().rev().copied().collect(),
                         reference_position: newest,
                         risk_velocity: v,
@@ -158,12 +178,23 @@ impl TrajectoryPredictor for SnapshotPredictor {
         let out = match self.engine.forward(&input) {
             Ok(o) => o,
             // Features are finite by construction; an error here would be a bug, not bad input.
-            Err(_) => return scene.pedestrians.iter().map(|&i| stationary(&scene.tracks[i].history)).collect(),
+            Err(_) => {
+                return scene
+                    .pedestrians
+                    .iter()
+                    .map(|&i| stationary(&scene.tracks[i].history))
+                    .collect();
+            }
         };
         let preds = frames
             .iter()
             .enumerate()
-            .map(|(i, f)| decode::positions(out.sample(i)).into_iter().map(|q| f.to_world(q)).collect())
+            .map(|(i, f)| {
+                decode::positions(out.sample(i))
+                    .into_iter()
+                    .map(|q| f.to_world(q))
+                    .collect()
+            })
             .collect();
         if let Ok(mut t) = self.timings.lock() {
             t.0 += t1 - t0;
@@ -241,18 +272,26 @@ pub struct PredictorPlugin {
 impl PredictorPlugin {
     /// A plugin running `predictor`.
     pub fn new(predictor: Box<dyn TrajectoryPredictor>) -> Self {
-        Self { predictor: std::sync::Mutex::new(Some(predictor)) }
+        Self {
+            predictor: std::sync::Mutex::new(Some(predictor)),
+        }
     }
 }
 
 impl Plugin for PredictorPlugin {
     fn build(&self, app: &mut App) {
-        let Some(p) = self.predictor.lock().ok().and_then(|mut p| p.take()) else { return };
-        let vectors = app.world().get_resource::<RoadMap>().map(MapVectors::from_map);
+        let Some(p) = self.predictor.lock().ok().and_then(|mut p| p.take()) else {
+            return;
+        };
+        let vectors = app
+            .world()
+            .get_resource::<RoadMap>()
+            .map(MapVectors::from_map);
         if let Some(v) = vectors {
             app.insert_resource(MapFeatures(v));
         }
-        app.insert_resource(ActivePredictor(p)).add_systems(SimTick, predict.in_set(TickSystems::Prediction));
+        app.insert_resource(ActivePredictor(p))
+            .add_systems(SimTick, predict.in_set(TickSystems::Prediction));
     }
 }
 
@@ -267,27 +306,53 @@ pub fn predict(
     let mut tracks: Vec<ObservedTrack> = agents
         .iter()
         .filter(|(_, _, h, _)| !h.states.is_empty())
-        .map(|(id, kind, h, _)| ObservedTrack { id: *id, kind: *kind, history: h.states.iter().map(|s| s.position).collect() })
+        .map(|(id, kind, h, _)| ObservedTrack {
+            id: *id,
+            kind: *kind,
+            history: h.states.iter().map(|s| s.position).collect(),
+        })
         .collect();
     tracks.sort_by_key(|t| t.id);
-    let pedestrians: Vec<usize> =
-        (0..tracks.len()).filter(|&i| tracks[i].kind == AgentKind::Pedestrian && tracks[i].history.len() >= 2).collect();
-    let scene = Scene { tick: clock.tick, tracks: &tracks, pedestrians: &pedestrians, map: &map.0 };
-    let predicted = if pedestrians.is_empty() { Vec::new() } else { predictor.0.predict(&scene) };
-    let mut by_id: BTreeMap<AgentId, Vec<DVec2>> =
-        pedestrians.iter().zip(predicted).map(|(&i, p)| (tracks[i].id, p)).collect();
+    let pedestrians: Vec<usize> = (0..tracks.len())
+        .filter(|&i| tracks[i].kind == AgentKind::Pedestrian && tracks[i].history.len() >= 2)
+        .collect();
+    let scene = Scene {
+        tick: clock.tick,
+        tracks: &tracks,
+        pedestrians: &pedestrians,
+        map: &map.0,
+    };
+    let predicted = if pedestrians.is_empty() {
+        Vec::new()
+    } else {
+        predictor.0.predict(&scene)
+    };
+    let mut by_id: BTreeMap<AgentId, Vec<DVec2>> = pedestrians
+        .iter()
+        .zip(predicted)
+        .map(|(&i, p)| (tracks[i].id, p))
+        .collect();
     let name = predictor.0.name().to_string();
     for (id, kind, hist, mut pred) in &mut agents {
-        let Some(h) = hist.states.back() else { continue };
+        let Some(h) = hist.states.back() else {
+            continue;
+        };
         let (who, positions) = match kind {
             AgentKind::Pedestrian => match by_id.remove(id) {
                 Some(p) => (name.as_str(), p),
                 None => (FALLBACK, vec![h.position; PREDICTION_STEPS]),
             },
-            AgentKind::Vehicle | AgentKind::Ego => {
-                ("cvm", (1..=PREDICTION_STEPS).map(|k| h.position + h.velocity_mps * 0.1 * k as f64).collect())
-            }
+            AgentKind::Vehicle | AgentKind::Ego => (
+                "cvm",
+                (1..=PREDICTION_STEPS)
+                    .map(|k| h.position + h.velocity_mps * 0.1 * k as f64)
+                    .collect(),
+            ),
         };
-        *pred = Prediction { made_at_tick: clock.tick, predictor: who.to_string(), positions };
+        *pred = Prediction {
+            made_at_tick: clock.tick,
+            predictor: who.to_string(),
+            positions,
+        };
     }
 }

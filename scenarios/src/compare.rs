@@ -6,7 +6,9 @@ use std::sync::Arc;
 use crossloop_planner::{PlannerKind, PredictivePlanner};
 use crossloop_predictor::Snapshot;
 use crossloop_predictor::features::Selection;
-use crossloop_predictor::plugin::{CvmPredictor, OraclePredictor, PredictorPlugin, SnapshotPredictor, TrajectoryPredictor};
+use crossloop_predictor::plugin::{
+    CvmPredictor, OraclePredictor, PredictorPlugin, SnapshotPredictor, TrajectoryPredictor,
+};
 use crossloop_sim::metrics::SafetyMetrics;
 use crossloop_sim::metrics::accuracy::AccuracyMetrics;
 use rayon::prelude::*;
@@ -63,8 +65,26 @@ pub struct Comparison {
 }
 
 /// Runs one scenario with `choice` in the loop and the prediction-aware planner.
-pub fn run_with_predictor(scenario: &Scenario, seed: u64, choice: &PredictorChoice) -> Result<RunOutput, ScenarioError> {
-    let opts = RunOptions { seed: Some(seed), duration_s: None, planner: PlannerKind::Predictive(PredictivePlanner::default()) };
+pub fn run_with_predictor(
+    scenario: &Scenario,
+    seed: u64,
+    choice: &PredictorChoice,
+) -> Result<RunOutput, ScenarioError> {
+    run_predicting(scenario, seed, None, choice)
+}
+
+/// Like [`run_with_predictor`], with an optional duration override (s).
+pub fn run_predicting(
+    scenario: &Scenario,
+    seed: u64,
+    duration_s: Option<f64>,
+    choice: &PredictorChoice,
+) -> Result<RunOutput, ScenarioError> {
+    let opts = RunOptions {
+        seed: Some(seed),
+        duration_s,
+        planner: PlannerKind::Predictive(PredictivePlanner::default()),
+    };
     if !matches!(choice, PredictorChoice::None) && (scenario.dt_s - 0.1).abs() > 1e-9 {
         return Err(ScenarioError::Invalid {
             path: scenario.source.clone(),
@@ -75,9 +95,11 @@ pub fn run_with_predictor(scenario: &Scenario, seed: u64, choice: &PredictorChoi
     let predictor: Option<Box<dyn TrajectoryPredictor>> = match choice {
         PredictorChoice::None => None,
         PredictorChoice::Cvm => Some(Box::new(CvmPredictor)),
-        PredictorChoice::Snapshot(m) => Some(Box::new(SnapshotPredictor::new(m, Selection::Distance))),
+        PredictorChoice::Snapshot(m) => {
+            Some(Box::new(SnapshotPredictor::new(m, Selection::Distance)))
+        }
         PredictorChoice::Oracle => {
-            let first = run_with_predictor(scenario, seed, &PredictorChoice::None)?;
+            let first = run_predicting(scenario, seed, duration_s, &PredictorChoice::None)?;
             Some(Box::new(OraclePredictor::from_log(&first.log)))
         }
     };
@@ -89,21 +111,40 @@ pub fn run_with_predictor(scenario: &Scenario, seed: u64, choice: &PredictorChoi
 }
 
 /// Runs every (predictor, seed) pair on `jobs` threads; the result does not depend on `jobs`.
-pub fn compare(scenario: &Scenario, choices: &[PredictorChoice], seeds: &[u64], jobs: usize) -> Result<Comparison, ScenarioError> {
-    let pairs: Vec<(&PredictorChoice, u64)> = choices.iter().flat_map(|c| seeds.iter().map(move |s| (c, *s))).collect();
-    let pool = rayon::ThreadPoolBuilder::new().num_threads(jobs.max(1)).build().map_err(|e| ScenarioError::Invalid {
-        path: scenario.source.clone(),
-        field: "jobs".into(),
-        message: e.to_string(),
-    })?;
+pub fn compare(
+    scenario: &Scenario,
+    choices: &[PredictorChoice],
+    seeds: &[u64],
+    jobs: usize,
+) -> Result<Comparison, ScenarioError> {
+    let pairs: Vec<(&PredictorChoice, u64)> = choices
+        .iter()
+        .flat_map(|c| seeds.iter().map(move |s| (c, *s)))
+        .collect();
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(jobs.max(1))
+        .build()
+        .map_err(|e| ScenarioError::Invalid {
+            path: scenario.source.clone(),
+            field: "jobs".into(),
+            message: e.to_string(),
+        })?;
     let runs: Result<Vec<CompareRun>, ScenarioError> = pool.install(|| {
         pairs
             .par_iter()
             .map(|(c, seed)| {
                 let out = run_with_predictor(scenario, *seed, c)?;
-                Ok(CompareRun { predictor: c.name().into(), seed: *seed, accuracy: out.report.accuracy, safety: out.report.safety })
+                Ok(CompareRun {
+                    predictor: c.name().into(),
+                    seed: *seed,
+                    accuracy: out.report.accuracy,
+                    safety: out.report.safety,
+                })
             })
             .collect()
     });
-    Ok(Comparison { scenario: scenario.name.clone(), runs: runs? })
+    Ok(Comparison {
+        scenario: scenario.name.clone(),
+        runs: runs?,
+    })
 }

@@ -237,8 +237,15 @@ impl Scenario {
             if !(p.spawn_s.is_finite() && p.spawn_s >= 0.0) {
                 return Err(bad(format!("pedestrian.{i}.spawn_s"), "must be ≥ 0"));
             }
-            if !(p.speed_jitter_kmh.is_finite() && p.speed_jitter_kmh >= 0.0 && p.spawn_jitter_s.is_finite() && p.spawn_jitter_s >= 0.0) {
-                return Err(bad(format!("pedestrian.{i}"), "speed_jitter_kmh and spawn_jitter_s must be finite and ≥ 0"));
+            if !(p.speed_jitter_kmh.is_finite()
+                && p.speed_jitter_kmh >= 0.0
+                && p.spawn_jitter_s.is_finite()
+                && p.spawn_jitter_s >= 0.0)
+            {
+                return Err(bad(
+                    format!("pedestrian.{i}"),
+                    "speed_jitter_kmh and spawn_jitter_s must be finite and ≥ 0",
+                ));
             }
             let bad_wait = p.kerb_wait.is_some_and(|k| {
                 k.at_waypoint + 1 >= p.waypoints.len()

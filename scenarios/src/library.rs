@@ -9,7 +9,7 @@ use crate::format::{Scenario, ScenarioError};
 pub const CROSSING_DEMO: &str = r#"
 name = "crossing_demo"
 map = "builtin:straight_crosswalk"
-duration_s = 25.0
+duration_s = 30.0
 seed = 1
 
 [ego]

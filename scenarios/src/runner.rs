@@ -4,16 +4,16 @@ use std::path::PathBuf;
 
 use bevy_app::App;
 use crossloop_planner::{PlannerKind, PlannerPlugin};
-use rand::{Rng, SeedableRng};
 use crossloop_sim::agents::pedestrian::KerbWait;
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
 use crossloop_sim::map::{RoadMap, av2, builtin};
-use crossloop_sim::metrics::accuracy::{self, AccuracyMetrics};
 use crossloop_sim::metrics::SafetyMetrics;
+use crossloop_sim::metrics::accuracy::{self, AccuracyMetrics};
 use crossloop_sim::record::{CollisionRecord, RunLog};
 use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec};
 use crossloop_sim::{SimConfig, Simulation};
 use glam::DVec2;
+use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::format::{Scenario, ScenarioError, kmh_to_mps};
@@ -114,7 +114,13 @@ pub fn queue_agents(
     };
     let tick_of = |s: f64| (s.max(0.0) / scenario.dt_s).round() as u64;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut jitter = |j: f64| if j > 0.0 { rng.random_range(-j..=j) } else { 0.0 };
+    let mut jitter = |j: f64| {
+        if j > 0.0 {
+            rng.random_range(-j..=j)
+        } else {
+            0.0
+        }
+    };
     if let Some(e) = &scenario.ego {
         let spec = EgoSpec::on_route(map, pt(e.start), pt(e.goal), kmh_to_mps(e.speed_kmh))
             .map_err(sim_err)?;
@@ -162,7 +168,9 @@ pub fn build(
     };
     let mut sim = Simulation::new(map, config);
     sim.app.insert_resource(queue);
-    sim.app.add_plugins(PlannerPlugin { planner: opts.planner.clone() });
+    sim.app.add_plugins(PlannerPlugin {
+        planner: opts.planner.clone(),
+    });
     extend(&mut sim.app);
     Ok(sim)
 }
@@ -199,7 +207,14 @@ pub fn run_with(
     Ok(RunOutput { report, log })
 }
 
-fn report(scenario: &Scenario, map: &str, crossings: &[[DVec2; 4]], seed: u64, ticks: u64, log: &RunLog) -> RunReport {
+fn report(
+    scenario: &Scenario,
+    map: &str,
+    crossings: &[[DVec2; 4]],
+    seed: u64,
+    ticks: u64,
+    log: &RunLog,
+) -> RunReport {
     let agents = log
         .agents
         .iter()

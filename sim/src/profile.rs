@@ -8,8 +8,17 @@ use bevy_ecs::prelude::*;
 use crate::world::TickSystems;
 
 /// Phase names in tick order.
-pub const PHASES: [&str; 9] =
-    ["spawn", "perception", "prediction", "planning", "behaviours", "kinematics", "physics", "metrics", "record"];
+pub const PHASES: [&str; 9] = [
+    "spawn",
+    "perception",
+    "prediction",
+    "planning",
+    "behaviours",
+    "kinematics",
+    "physics",
+    "metrics",
+    "record",
+];
 
 /// Accumulated wall time per phase.
 #[derive(Resource, Debug, Default)]
@@ -25,10 +34,8 @@ pub struct TickProfile {
 pub fn stamp<const I: usize>(profile: Option<ResMut<TickProfile>>) {
     let Some(mut p) = profile else { return };
     let now = Instant::now();
-    if I > 0 {
-        if let Some(last) = p.last {
-            p.phases[I - 1] += now - last;
-        }
+    if let (true, Some(last)) = (I > 0, p.last) {
+        p.phases[I - 1] += now - last;
     }
     if I == 9 {
         p.ticks += 1;

@@ -113,8 +113,13 @@ impl RunLog {
 
     /// The state of `id` at `tick`, if it was alive then.
     pub fn state(&self, tick: u64, id: AgentId) -> Option<&AgentState> {
-        let t = self.ticks.get(usize::try_from(tick.checked_sub(self.ticks.first()?.tick)?).ok()?)?;
-        t.states.binary_search_by_key(&id, |s| s.id).ok().map(|i| &t.states[i])
+        let t = self
+            .ticks
+            .get(usize::try_from(tick.checked_sub(self.ticks.first()?.tick)?).ok()?)?;
+        t.states
+            .binary_search_by_key(&id, |s| s.id)
+            .ok()
+            .map(|i| &t.states[i])
     }
 
     /// The ego's id, if there is one.
@@ -212,11 +217,20 @@ pub fn record_predictions(
     let mut new: Vec<PredictionRecord> = preds
         .iter()
         .filter(|(_, k, p)| {
-            **k == AgentKind::Pedestrian && p.made_at_tick == clock.tick && !p.positions.is_empty() && p.predictor != FALLBACK
+            **k == AgentKind::Pedestrian
+                && p.made_at_tick == clock.tick
+                && !p.positions.is_empty()
+                && p.predictor != FALLBACK
         })
-        .map(|(id, _, p)| PredictionRecord { tick: clock.tick, id: *id, positions: p.positions.clone() })
+        .map(|(id, _, p)| PredictionRecord {
+            tick: clock.tick,
+            id: *id,
+            positions: p.positions.clone(),
+        })
         .collect();
-    if let Some((_, _, p)) = preds.iter().find(|(_, k, p)| **k == AgentKind::Pedestrian && p.predictor != FALLBACK && !p.predictor.is_empty()) {
+    if let Some((_, _, p)) = preds.iter().find(|(_, k, p)| {
+        **k == AgentKind::Pedestrian && p.predictor != FALLBACK && !p.predictor.is_empty()
+    }) {
         log.predictor.clone_from(&p.predictor);
     }
     new.sort_by_key(|r| r.id);

@@ -18,6 +18,22 @@ pub enum BenchCommand {
     Tick(TickArgs),
     /// Snapshot inference throughput on real feature matrices.
     Predict(PredictArgs),
+    /// Closed loop with Snapshot on every pedestrian every tick (single thread).
+    Loop(LoopArgs),
+}
+
+/// Arguments of `bench loop`.
+#[derive(Args, Debug)]
+pub struct LoopArgs {
+    /// Pedestrian counts to measure.
+    #[arg(long, value_delimiter = ',', default_value = "1,20")]
+    pub pedestrians: Vec<usize>,
+    /// Simulated seconds per count.
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds: f64,
+    /// Weights (default: the official main weights next to the checkout).
+    #[arg(long)]
+    pub weights: Option<std::path::PathBuf>,
 }
 
 /// Arguments of `bench predict`.
@@ -74,6 +90,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Tick(a) => tick(a),
         BenchCommand::Predict(a) => predict(a),
+        BenchCommand::Loop(a) => closed_loop(a),
     }
 }
 
@@ -237,4 +254,98 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
+}
+
+/// A crossing with `n` pedestrians walking over the crosswalk and its kerbs in both directions.
+fn crowd_scenario(n: usize, seconds: f64) -> String {
+    let mut s = format!(
+        "name = \"crowd_{n}\"\nmap = \"builtin:straight_crosswalk\"\nduration_s = {seconds}\n\n[ego]\nstart = [20.0, -1.75]\ngoal = [190.0, -1.75]\nspeed_kmh = 40.0\n"
+    );
+    for i in 0..n {
+        let x = 98.5 + 3.0 * (i % 2) as f64 + 0.1 * (i / 2) as f64;
+        let (y0, y1) = if i % 2 == 0 {
+            (-9.0 - 0.8 * (i / 2) as f64, 9.0)
+        } else {
+            (9.0 + 0.8 * (i / 2) as f64, -9.0)
+        };
+        s.push_str(&format!("\n[[pedestrian]]\nwaypoints = [[{x}, {y0}], [{x}, {y1}], [{x}, {y0}]]\nspeed_kmh = 4.5\n"));
+    }
+    s
+}
+
+fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
+    use burn::tensor::Device;
+    use crossloop_predictor::Snapshot;
+    use crossloop_predictor::features::Selection;
+    use crossloop_predictor::plugin::{PredictorPlugin, SnapshotPredictor};
+    use crossloop_scenarios::runner::{RunOptions, build};
+    use crossloop_sim::profile::{PHASES, TickProfile};
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build_global()?;
+    let weights = super::model::resolve_weights(args.weights.clone(), false)?;
+    let model = Snapshot::load(&weights, &Device::flex())?;
+    println!(
+        "{:>5} {:>10} {:>12}   per-tick split (ms): network / features / planning / physics / rest",
+        "peds", "sim s/s", "ms/tick"
+    );
+    for &n in &args.pedestrians {
+        let text = crowd_scenario(n, args.seconds);
+        let scenario =
+            crossloop_scenarios::Scenario::parse(&text, std::path::Path::new("bench-loop"))?;
+        let opts = RunOptions {
+            planner: crossloop_planner::PlannerKind::Predictive(
+                crossloop_planner::PredictivePlanner::default(),
+            ),
+            ..RunOptions::default()
+        };
+        let predictor = std::sync::Arc::new(SnapshotPredictor::new(&model, Selection::Distance));
+        let shared = SharedPredictor(predictor.clone());
+        let mut sim = build(&scenario, &opts, |app| {
+            app.add_plugins(PredictorPlugin::new(Box::new(shared)));
+        })?;
+        sim.app.insert_resource(TickProfile::default());
+        let ticks = (args.seconds / scenario.dt_s).round() as u64;
+        let t0 = Instant::now();
+        for _ in 0..ticks {
+            sim.step();
+        }
+        let wall = t0.elapsed().as_secs_f64();
+        let profile = sim.world().resource::<TickProfile>();
+        let per_tick = |d: std::time::Duration| d.as_secs_f64() * 1e3 / ticks as f64;
+        let (features, network) = predictor.timings();
+        let phase = |name: &str| {
+            PHASES
+                .iter()
+                .position(|p| *p == name)
+                .map_or(0.0, |i| per_tick(profile.phases[i]))
+        };
+        let total = wall * 1e3 / ticks as f64;
+        let (net, feat, plan, phys) = (
+            per_tick(network),
+            per_tick(features),
+            phase("planning"),
+            phase("physics"),
+        );
+        println!(
+            "{n:>5} {:>10.1} {total:>12.3}   {net:.3} / {feat:.3} / {plan:.3} / {phys:.3} / {:.3}   (all but the network: {:.0} %)",
+            args.seconds / wall,
+            total - net - feat - plan - phys,
+            100.0 * (total - net) / total
+        );
+    }
+    Ok(())
+}
+
+/// Shares one Snapshot predictor (and its timers) between the bench and the plugin.
+struct SharedPredictor(std::sync::Arc<crossloop_predictor::plugin::SnapshotPredictor>);
+
+impl crossloop_predictor::plugin::TrajectoryPredictor for SharedPredictor {
+    fn name(&self) -> &str {
+        self.0.name()
+    }
+
+    fn predict(&self, scene: &crossloop_predictor::plugin::Scene<'_>) -> Vec<Vec<glam::DVec2>> {
+        self.0.predict(scene)
+    }
 }

@@ -42,7 +42,13 @@ pub fn parse_seeds(s: &str) -> anyhow::Result<Vec<u64>> {
         anyhow::ensure!(a <= b, "--seeds {s}: empty range");
         Ok((a..=b).collect())
     } else {
-        s.split(',').map(|x| x.trim().parse::<u64>().with_context(|| format!("--seeds: `{x}` is not a seed"))).collect()
+        s.split(',')
+            .map(|x| {
+                x.trim()
+                    .parse::<u64>()
+                    .with_context(|| format!("--seeds: `{x}` is not a seed"))
+            })
+            .collect()
     }
 }
 
@@ -63,17 +69,50 @@ pub fn choices(names: &[String], weights: Option<PathBuf>) -> anyhow::Result<Vec
                     }
                     PredictorChoice::Snapshot(model.clone().context("model")?)
                 }
-                other => anyhow::bail!("unknown predictor `{other}` (known: none, cvm, snapshot, oracle)"),
+                other => anyhow::bail!(
+                    "unknown predictor `{other}` (known: none, cvm, snapshot, oracle)"
+                ),
             })
         })
         .collect()
+}
+
+/// The main job on built-in defaults: the crossing demo, seeds 1…3, with none, CVM and Snapshot
+/// in the loop (Snapshot needs the official weights beside the checkout; without them it is left
+/// out, with a note).
+pub fn default_suite() -> anyhow::Result<()> {
+    let have_weights = super::model::resolve_weights(None, false).is_ok();
+    let predictors = if have_weights {
+        "none,cvm,snapshot"
+    } else {
+        "none,cvm"
+    };
+    if !have_weights {
+        eprintln!(
+            "note: no Snapshot weights at {}; comparing none and cvm only",
+            super::model::OFFICIAL_WEIGHTS_DIR
+        );
+    }
+    run(CompareArgs {
+        scenario: None,
+        predictors: predictors.split(',').map(String::from).collect(),
+        seeds: "1..3".into(),
+        jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        weights: None,
+        out: None,
+    })
 }
 
 /// Runs the command.
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     let scenario = library::resolve(a.scenario.as_deref().unwrap_or("builtin:crossing_demo"))?;
     let seeds = parse_seeds(&a.seeds)?;
-    let cmp = compare(&scenario, &choices(&a.predictors, a.weights)?, &seeds, a.jobs)?;
+    let cmp = compare(
+        &scenario,
+        &choices(&a.predictors, a.weights)?,
+        &seeds,
+        a.jobs,
+    )?;
     print!("{}", table(&cmp));
     if let Some(out) = a.out {
         write_atomic(&out, &serde_json::to_vec_pretty(&cmp)?)?;
@@ -98,13 +137,18 @@ pub fn table(cmp: &Comparison) -> String {
             names.push(&r.predictor);
         }
     }
-    type Col = (&'static str, fn(&crossloop_scenarios::compare::CompareRun) -> Option<f64>);
+    type Col = (
+        &'static str,
+        fn(&crossloop_scenarios::compare::CompareRun) -> Option<f64>,
+    );
     let cols: [Col; 12] = [
         ("ADE m", |r| r.accuracy.ade),
         ("FDE m", |r| r.accuracy.fde),
         ("miss", |r| r.accuracy.miss_rate),
         ("coll", |r| Some(r.safety.ego_collisions as f64)),
-        ("impact m/s", |r| Some(r.safety.impact_speed_mps.unwrap_or(0.0))),
+        ("impact m/s", |r| {
+            Some(r.safety.impact_speed_mps.unwrap_or(0.0))
+        }),
         ("min dist m", |r| r.safety.min_distance_m),
         ("min TTC s", |r| r.safety.min_ttc_s),
         ("TET s", |r| Some(r.safety.tet_s)),
@@ -134,7 +178,11 @@ pub fn table(cmp: &Comparison) -> String {
                     let b = base.iter().find(|b| b.seed == r.seed)?;
                     Some(f(r)? - f(b)?)
                 }));
-                let _ = write!(t, " {:>10}", d.map_or_else(|| "—".into(), |v| format!("{v:+.3}")));
+                let _ = write!(
+                    t,
+                    " {:>10}",
+                    d.map_or_else(|| "—".into(), |v| format!("{v:+.3}"))
+                );
             }
             t.push('\n');
         }

@@ -6,6 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
+use crossloop_scenarios::compare::run_predicting;
 use crossloop_scenarios::library;
 use crossloop_scenarios::runner::{RunOptions, RunReport, run_with};
 use crossloop_sim::record::RunLog;
@@ -29,6 +30,13 @@ pub struct RunArgs {
     /// Write the per-tick log here (`.csv`, else JSON lines).
     #[arg(long)]
     pub log: Option<PathBuf>,
+    /// Predictor in the loop (none, cvm, snapshot, oracle) with the prediction-aware planner;
+    /// without it the baseline planner drives.
+    #[arg(long)]
+    pub predictor: Option<String>,
+    /// Snapshot weights (default: the official main weights next to the checkout).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
 }
 
 /// Runs the command.
@@ -48,7 +56,19 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         duration_s: args.duration,
         ..RunOptions::default()
     };
-    let out = run_with(&scenario, &opts, |_| {})?;
+    let out = match &args.predictor {
+        None => run_with(&scenario, &opts, |_| {})?,
+        Some(name) => {
+            let choice = super::compare::choices(std::slice::from_ref(name), args.weights.clone())?
+                .remove(0);
+            run_predicting(
+                &scenario,
+                args.seed.unwrap_or(scenario.seed),
+                args.duration,
+                &choice,
+            )?
+        }
+    };
     print!("{}", summary(&out.report));
     if let Some(path) = &args.out {
         let json = serde_json::to_vec_pretty(&out.report).context("serialising the report")?;
@@ -94,6 +114,29 @@ pub fn summary(r: &RunReport) -> String {
         ("max jerk", format!("{:.2} m/s³", s.max_jerk_mps3)),
         ("time to goal", opt(s.time_to_goal_s, "s")),
         ("progress", format!("{:.1} m", s.progress_m)),
+        (
+            "TET / TIT (τ 1.5 s)",
+            format!("{:.2} s / {:.2} s²", s.tet_s, s.tit_s2),
+        ),
+        ("PET on crossings", opt(s.pet_s, "s")),
+        ("yield violations", s.yield_violations.to_string()),
+        ("hard brakes (< −4 m/s²)", s.hard_brakes.to_string()),
+        ("predictor", r.accuracy.predictor.clone()),
+        (
+            "predictions scored (partial)",
+            format!(
+                "{} ({})",
+                r.accuracy.predictions, r.accuracy.partial.predictions
+            ),
+        ),
+        (
+            "closed-loop ADE / FDE",
+            format!(
+                "{} / {}",
+                opt(r.accuracy.ade, "m"),
+                opt(r.accuracy.fde, "m")
+            ),
+        ),
     ];
     for (k, v) in rows {
         let _ = writeln!(t, "  {k:<34} {v}");

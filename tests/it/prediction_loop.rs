@@ -18,14 +18,26 @@ fn scenario(text: &str) -> Scenario {
 }
 
 fn snapshot() -> PredictorChoice {
-    let m = Snapshot::from_pth(&shared("snapshot/weights/snapshot_main.pth"), &Device::flex()).expect("weights");
+    let m = Snapshot::from_pth(
+        &shared("snapshot/weights/snapshot_main.pth"),
+        &Device::flex(),
+    )
+    .expect("weights");
     PredictorChoice::Snapshot(Arc::new(m))
 }
 
 /// First tick at which the ego brakes harder than 0.5 m/s².
 fn first_brake(out: &RunOutput) -> Option<u64> {
     let ego = out.log.ego()?;
-    out.log.ticks.iter().find(|t| out.log.state(t.tick, ego).is_some_and(|s| s.accel_mps2 < -0.5)).map(|t| t.tick)
+    out.log
+        .ticks
+        .iter()
+        .find(|t| {
+            out.log
+                .state(t.tick, ego)
+                .is_some_and(|s| s.accel_mps2 < -0.5)
+        })
+        .map(|t| t.tick)
 }
 
 const CONSTANT_CROSSING: &str = r#"
@@ -44,7 +56,8 @@ speed_kmh = 5.0
 "#;
 
 #[test]
-fn constant_velocity_crossing_cvm_is_exact_snapshot_is_scored_alike_and_prediction_brakes_earlier() {
+fn constant_velocity_crossing_cvm_is_exact_snapshot_is_scored_alike_and_prediction_brakes_earlier()
+{
     let s = scenario(CONSTANT_CROSSING);
     let none = run_with_predictor(&s, 1, &PredictorChoice::None).expect("none");
     let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
@@ -59,7 +72,10 @@ fn constant_velocity_crossing_cvm_is_exact_snapshot_is_scored_alike_and_predicti
     assert_eq!(b.predictions, a.predictions, "same set of predictions");
     assert!(b.ade.is_some_and(f64::is_finite) && b.fde.is_some_and(f64::is_finite));
     assert_eq!(none.report.accuracy.predictions, 0);
-    let (tn, tc) = (first_brake(&none).expect("none brakes"), first_brake(&cvm).expect("cvm brakes"));
+    let (tn, tc) = (
+        first_brake(&none).expect("none brakes"),
+        first_brake(&cvm).expect("cvm brakes"),
+    );
     assert!(tc < tn, "cvm brakes at tick {tc}, none at {tn}");
     for out in [&none, &cvm, &snap] {
         assert_eq!(out.report.safety.ego_pedestrian_collisions, 0);
@@ -88,7 +104,11 @@ fn a_pedestrian_darting_out_hits_the_non_predicting_ego_harder() {
     let none = run_with_predictor(&s, 1, &PredictorChoice::None).expect("none");
     let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
     let impact = |o: &RunOutput| o.report.safety.impact_speed_mps.unwrap_or(0.0);
-    assert!(none.report.safety.ego_pedestrian_collisions >= 1, "the scenario must be critical without prediction: {:?}", none.report.safety);
+    assert!(
+        none.report.safety.ego_pedestrian_collisions >= 1,
+        "the scenario must be critical without prediction: {:?}",
+        none.report.safety
+    );
     assert!(
         cvm.report.safety.ego_pedestrian_collisions == 0 || impact(&cvm) < impact(&none),
         "none {:?} vs cvm {:?}",
@@ -96,7 +116,12 @@ fn a_pedestrian_darting_out_hits_the_non_predicting_ego_harder() {
         cvm.report.safety
     );
     assert!(impact(&cvm) < impact(&none));
-    let ped = none.report.agents.iter().find(|a| a.kind == AgentKind::Pedestrian).expect("pedestrian");
+    let ped = none
+        .report
+        .agents
+        .iter()
+        .find(|a| a.kind == AgentKind::Pedestrian)
+        .expect("pedestrian");
     assert_eq!(ped.spawn_tick, 25);
 }
 
@@ -107,7 +132,8 @@ fn compare_is_deterministic_across_runs_and_jobs() {
     let seeds = [1, 2, 3];
     let one = serde_json::to_vec(&compare(&s, &choices, &seeds, 1).expect("jobs 1")).expect("json");
     let two = serde_json::to_vec(&compare(&s, &choices, &seeds, 2).expect("jobs 2")).expect("json");
-    let again = serde_json::to_vec(&compare(&s, &choices, &seeds, 2).expect("jobs 2 again")).expect("json");
+    let again =
+        serde_json::to_vec(&compare(&s, &choices, &seeds, 2).expect("jobs 2 again")).expect("json");
     assert_eq!(one, two);
     assert_eq!(two, again);
     // Seeds jitter the pedestrian, so runs differ between seeds.

@@ -64,14 +64,18 @@ fn mean(v: &[f64]) -> Option<f64> {
 /// Scores every recorded prediction.
 pub fn compute(log: &RunLog) -> AccuracyMetrics {
     let ego = log.ego();
-    let (mut ade, mut fde, mut a1, mut f1, mut a3, mut f3) = (vec![], vec![], vec![], vec![], vec![], vec![]);
+    let (mut ade, mut fde, mut a1, mut f1, mut a3, mut f3) =
+        (vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut near_a, mut near_f, mut part_a, mut part_f) = (vec![], vec![], vec![], vec![]);
     for p in &log.predictions {
         let errors: Vec<f64> = p
             .positions
             .iter()
             .enumerate()
-            .map_while(|(k, q)| log.state(p.tick + k as u64, p.id).map(|s| s.position.distance(*q)))
+            .map_while(|(k, q)| {
+                log.state(p.tick + k as u64, p.id)
+                    .map(|s| s.position.distance(*q))
+            })
             .collect();
         if errors.is_empty() {
             continue;
@@ -100,15 +104,25 @@ pub fn compute(log: &RunLog) -> AccuracyMetrics {
     AccuracyMetrics {
         predictor: log.predictor.clone(),
         predictions: ade.len(),
-        miss_rate: (!fde.is_empty()).then(|| fde.iter().filter(|f| **f > MISS_THRESHOLD_M).count() as f64 / fde.len() as f64),
+        miss_rate: (!fde.is_empty()).then(|| {
+            fde.iter().filter(|f| **f > MISS_THRESHOLD_M).count() as f64 / fde.len() as f64
+        }),
         ade: mean(&ade),
         fde: mean(&fde),
         ade_1s: mean(&a1),
         fde_1s: mean(&f1),
         ade_3s: mean(&a3),
         fde_3s: mean(&f3),
-        near_ego: ErrorStats { predictions: near_a.len(), ade: mean(&near_a), fde: mean(&near_f) },
-        partial: ErrorStats { predictions: part_a.len(), ade: mean(&part_a), fde: mean(&part_f) },
+        near_ego: ErrorStats {
+            predictions: near_a.len(),
+            ade: mean(&near_a),
+            fde: mean(&near_f),
+        },
+        partial: ErrorStats {
+            predictions: part_a.len(),
+            ade: mean(&part_a),
+            fde: mean(&part_f),
+        },
     }
 }
 
@@ -125,9 +139,17 @@ mod tests {
     fn perfect_complete_and_cut_short_predictions_are_kept_apart() {
         let mut log = ego_and_pedestrian(0.0, DVec2::new(5.0, 0.0), 100);
         // Standing pedestrian: predicting "stays put" is exact; made at tick 10, complete.
-        log.predictions.push(PredictionRecord { tick: 10, id: AgentId(1), positions: vec![DVec2::new(5.0, 0.0); 60] });
+        log.predictions.push(PredictionRecord {
+            tick: 10,
+            id: AgentId(1),
+            positions: vec![DVec2::new(5.0, 0.0); 60],
+        });
         // Made at tick 80: only 19 future ticks exist; 1 m off everywhere.
-        log.predictions.push(PredictionRecord { tick: 80, id: AgentId(1), positions: vec![DVec2::new(5.0, 1.0); 60] });
+        log.predictions.push(PredictionRecord {
+            tick: 80,
+            id: AgentId(1),
+            positions: vec![DVec2::new(5.0, 1.0); 60],
+        });
         let a = compute(&log);
         assert_eq!(a.predictions, 1);
         assert_eq!(a.ade, Some(0.0));

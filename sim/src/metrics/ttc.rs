@@ -18,19 +18,34 @@ pub const TAU_S: f64 = 1.5;
 
 /// Smallest constant-velocity TTC between the ego and any other agent (s).
 pub fn min_ego_ttc(log: &RunLog, horizon_s: f64) -> Option<f64> {
-    ttc_series(log, horizon_s, |_| true).into_iter().flatten().reduce(f64::min)
+    ttc_series(log, horizon_s, |_| true)
+        .into_iter()
+        .flatten()
+        .reduce(f64::min)
 }
 
 /// Time exposed (TET, s) and time integrated (TIT, s²) below `tau` of the per-tick minimum
 /// ego–pedestrian TTC: TET = Σ Δt·[TTC < τ], TIT = Σ Δt·(τ − TTC)·[TTC < τ].
 pub fn ego_pedestrian_tet_tit(log: &RunLog, tau: f64) -> (f64, f64) {
     let series = ttc_series(log, tau, |k| k == crate::components::AgentKind::Pedestrian);
-    series.iter().flatten().filter(|t| **t < tau).fold((0.0, 0.0), |(tet, tit), t| (tet + log.dt_s, tit + log.dt_s * (tau - t)))
+    series
+        .iter()
+        .flatten()
+        .filter(|t| **t < tau)
+        .fold((0.0, 0.0), |(tet, tit), t| {
+            (tet + log.dt_s, tit + log.dt_s * (tau - t))
+        })
 }
 
 /// Per tick, the smallest TTC between the ego and agents whose kind passes `keep`.
-pub fn ttc_series(log: &RunLog, horizon_s: f64, keep: impl Fn(crate::components::AgentKind) -> bool) -> Vec<Option<f64>> {
-    let Some(ego) = log.ego().and_then(|id| log.agent(id)).cloned() else { return Vec::new() };
+pub fn ttc_series(
+    log: &RunLog,
+    horizon_s: f64,
+    keep: impl Fn(crate::components::AgentKind) -> bool,
+) -> Vec<Option<f64>> {
+    let Some(ego) = log.ego().and_then(|id| log.agent(id)).cloned() else {
+        return Vec::new();
+    };
     let ego_box = cuboid_of(&ego.footprint);
     let mut series = Vec::with_capacity(log.ticks.len());
     for tick in &log.ticks {

@@ -162,7 +162,11 @@ impl Plugin for SimPlugin {
         )
         .add_systems(
             SimTick,
-            (record::record_tick, record::record_predictions, record::advance_clock)
+            (
+                record::record_tick,
+                record::record_predictions,
+                record::advance_clock,
+            )
                 .chain()
                 .in_set(TickSystems::Record),
         );
