@@ -119,7 +119,8 @@ fn simplify_ring(ring: &[DVec2], tol: f64) -> Vec<DVec2> {
             return;
         }
         let result_size = if out.is_empty() { 0 } else { out.len() + 1 };
-        let mut valid = !(result_size < MIN_SIZE && depth + 1 < MIN_SIZE);
+        // GEOS counts the top-level section as depth 1, and its worst case as depth + 1 points.
+        let mut valid = !(result_size < MIN_SIZE && depth + 2 < MIN_SIZE);
         let (mut far, mut dmax) = (i + 1, -1.0);
         for k in i + 1..j {
             let d = seg_dist(pts[k], pts[i], pts[j]);
