@@ -322,6 +322,16 @@ fn bn_fold(b: &burn::nn::BatchNorm) -> (Vec<f32>, Vec<f32>) {
     (scale, shift)
 }
 
+/// The convolution bias after a folded BatchNorm: b·scale + shift.
+fn fold_bias(bias: Option<&Param<Tensor<1>>>, scale: &[f32], shift: &[f32]) -> Vec<f32> {
+    let bias = bias.map(param).unwrap_or_else(|| vec![0.0; scale.len()]);
+    bias.iter()
+        .zip(scale)
+        .zip(shift)
+        .map(|((b, s), t)| b * s + t)
+        .collect()
+}
+
 /// Conv2d (stride 1) + folded BatchNorm + LeakyReLU; weight [out, in·k·k].
 struct Conv {
     w: Vec<f32>,
@@ -341,21 +351,10 @@ impl Conv {
         };
         let (scale, shift) = bn_fold(&c.norm);
         let mut w = param(&c.conv.weight);
-        let bias = c
-            .conv
-            .bias
-            .as_ref()
-            .map(param)
-            .unwrap_or_else(|| vec![0.0; cout]);
         for (co, row) in w.chunks_exact_mut(cin * k * k).enumerate() {
             row.iter_mut().for_each(|v| *v *= scale[co]);
         }
-        let b = bias
-            .iter()
-            .zip(&scale)
-            .zip(&shift)
-            .map(|((b, s), t)| b * s + t)
-            .collect();
+        let b = fold_bias(c.conv.bias.as_ref(), &scale, &shift);
         Self {
             w,
             b,
@@ -438,18 +437,7 @@ impl Up {
                 taps.iter_mut().for_each(|v| *v *= scale[co]);
             }
         }
-        let bias = u
-            .conv
-            .bias
-            .as_ref()
-            .map(param)
-            .unwrap_or_else(|| vec![0.0; cout]);
-        let b = bias
-            .iter()
-            .zip(&scale)
-            .zip(&shift)
-            .map(|((b, s), t)| b * s + t)
-            .collect();
+        let b = fold_bias(u.conv.bias.as_ref(), &scale, &shift);
         Self {
             w,
             b,
@@ -585,24 +573,7 @@ impl FastSnapshot {
 
     /// Runs the network on a batch (samples in parallel on the current rayon pool).
     pub fn forward(&self, input: &SnapshotInput) -> Result<SnapshotOutput, PredictorError> {
-        let n = input.len();
-        if input.social.len() != n * SOCIAL_ROWS * SOCIAL_COLS
-            || input.map.len() != n * MAP_ROWS * MAP_COLS
-        {
-            return Err(PredictorError::Input(
-                "social and map batches differ in size".into(),
-            ));
-        }
-        if input
-            .social
-            .iter()
-            .chain(&input.map)
-            .any(|v| !v.is_finite())
-        {
-            return Err(PredictorError::Input(
-                "feature matrices contain NaN or infinity".into(),
-            ));
-        }
+        let n = input.validate()?;
         let mut raw = vec![0.0f32; n * OUT_STEPS * 2];
         raw.par_chunks_mut(OUT_STEPS * 2)
             .zip(input.social.par_chunks(SOCIAL_ROWS * SOCIAL_COLS))

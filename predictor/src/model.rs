@@ -60,6 +60,29 @@ impl SnapshotInput {
         self.social.is_empty()
     }
 
+    /// Checks that both batches hold the same number of samples and only finite values; returns
+    /// the number of samples.
+    pub fn validate(&self) -> Result<usize, PredictorError> {
+        let n = self.len();
+        if self.social.len() != n * SOCIAL_ROWS * SOCIAL_COLS
+            || self.map.len() != n * MAP_ROWS * MAP_COLS
+        {
+            return Err(PredictorError::Input(format!(
+                "batch of {n}: social has {} values, map {} (need {} and {})",
+                self.social.len(),
+                self.map.len(),
+                n * SOCIAL_ROWS * SOCIAL_COLS,
+                n * MAP_ROWS * MAP_COLS
+            )));
+        }
+        if self.social.iter().chain(&self.map).any(|v| !v.is_finite()) {
+            return Err(PredictorError::Input(
+                "feature matrices contain NaN or infinity".into(),
+            ));
+        }
+        Ok(n)
+    }
+
     /// Appends one sample.
     pub fn push(
         &mut self,
@@ -331,30 +354,9 @@ impl Snapshot {
         input: &SnapshotInput,
         device: &Device,
     ) -> Result<SnapshotOutput, PredictorError> {
-        let n = input.len();
+        let n = input.validate()?;
         if n == 0 {
             return Ok(SnapshotOutput { raw: Vec::new() });
-        }
-        if input.social.len() != n * SOCIAL_ROWS * SOCIAL_COLS
-            || input.map.len() != n * MAP_ROWS * MAP_COLS
-        {
-            return Err(PredictorError::Input(format!(
-                "batch of {n}: social has {} values, map {} (need {} and {})",
-                input.social.len(),
-                input.map.len(),
-                n * SOCIAL_ROWS * SOCIAL_COLS,
-                n * MAP_ROWS * MAP_COLS
-            )));
-        }
-        if input
-            .social
-            .iter()
-            .chain(&input.map)
-            .any(|v| !v.is_finite())
-        {
-            return Err(PredictorError::Input(
-                "feature matrices contain NaN or infinity".into(),
-            ));
         }
         let social_mask: Vec<bool> = input
             .social

@@ -23,18 +23,7 @@ fn golden() -> Value {
     serde_json::from_str(&text).expect("json")
 }
 
-fn max_abs_diff(got: &[[f32; 21]], want: &Value) -> f64 {
-    got.iter()
-        .zip(want.as_array().expect("rows"))
-        .flat_map(|(g, w)| {
-            g.iter()
-                .zip(w.as_array().expect("row"))
-                .map(|(a, b)| (f64::from(*a) - b.as_f64().expect("num")).abs())
-        })
-        .fold(0.0, f64::max)
-}
-
-fn max_abs_diff6(got: &[[f32; 6]], want: &Value) -> f64 {
+fn max_abs_diff<const N: usize>(got: &[[f32; N]], want: &Value) -> f64 {
     got.iter()
         .zip(want.as_array().expect("rows"))
         .flat_map(|(g, w)| {
@@ -102,7 +91,7 @@ fn benchmark_windows_and_feature_matrices_match_the_official_pipeline() {
                     &g["social_matrix"],
                 ) < 1e-3,
             );
-            map_ok += usize::from(max_abs_diff6(&f.map.matrix(&s.frame), &g["map_matrix"]) < 1e-3);
+            map_ok += usize::from(max_abs_diff(&f.map.matrix(&s.frame), &g["map_matrix"]) < 1e-3);
         }
         assert_eq!(n, 195);
         assert!(

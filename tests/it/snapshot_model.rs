@@ -147,3 +147,21 @@ fn burnpack_round_trip_gives_identical_outputs() {
         .to_string();
     assert!(err.contains("absent.bpk"), "{err}");
 }
+
+#[test]
+fn non_finite_or_ragged_inputs_are_errors_in_both_engines() {
+    let device = Device::flex();
+    let model = Snapshot::from_pth(&shared("snapshot/weights/snapshot_main.pth"), &device)
+        .expect("weights");
+    let fast = FastSnapshot::from_model(&model);
+    let mut social = [[0.0f32; SOCIAL_COLS]; SOCIAL_ROWS];
+    social[0][0] = -1.0;
+    social[0][3] = f32::NAN;
+    let mut input = SnapshotInput::default();
+    input.push(&social, &[[0.0; MAP_COLS]; MAP_ROWS]);
+    assert!(model.forward(&input, &device).is_err());
+    assert!(fast.forward(&input).is_err());
+    input.map.pop();
+    let err = fast.forward(&input).expect_err("ragged").to_string();
+    assert!(err.contains("batch of 1"), "{err}");
+}
