@@ -390,8 +390,8 @@ impl Conv {
                         let dst = &mut row[oy * wo..][..wo];
                         let lo = p.saturating_sub(kx);
                         let hi = wo.min((w + p).saturating_sub(kx));
-                        for ox in lo..hi {
-                            dst[ox] = src[ox + kx - p];
+                        if lo < hi {
+                            dst[lo..hi].copy_from_slice(&src[lo + kx - p..hi + kx - p]);
                         }
                     }
                 }
