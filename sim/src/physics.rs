@@ -97,7 +97,7 @@ pub fn detect_contacts(
     }
     for (pb, pose) in &bodies {
         if let Some(b) = state.world.bodies.get_mut(pb.body) {
-            b.set_position(rapier_pose(pose), true);
+            b.set_position(rapier_pose(pose), false);
         }
     }
     let pairs = StartedPairs::default();

@@ -174,6 +174,7 @@ pub fn record_tick(
     agents: Query<(&AgentId, &Pose, &Velocity, Option<&RoutePath>)>,
 ) {
     log.dt_s = clock.dt_s;
+    let known = log.agents.len();
     for (id, kind, fp, route) in &fresh {
         log.agents.push(AgentInfo {
             id: *id,
@@ -183,7 +184,9 @@ pub fn record_tick(
             route_length_m: route.map(|r| r.path.length()),
         });
     }
-    log.agents.sort_by_key(|a| a.id);
+    if log.agents.len() > known {
+        log.agents.sort_by_key(|a| a.id);
+    }
     if !config.record {
         return;
     }
