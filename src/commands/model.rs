@@ -44,13 +44,17 @@ pub fn resolve_weights(weights: Option<PathBuf>, risk: bool) -> anyhow::Result<P
     } else {
         "snapshot_main.pth"
     };
-    let p = Path::new(OFFICIAL_WEIGHTS_DIR).join(name);
-    anyhow::ensure!(
-        p.is_file(),
-        "no --weights given and {} does not exist; pass --weights FILE (an official Snapshot .pth or a burnpack file)",
-        p.display()
-    );
-    Ok(p)
+    // Beside the working directory's checkout, else beside the checkout this binary was built from.
+    let here = Path::new(OFFICIAL_WEIGHTS_DIR).join(name);
+    let built = Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join(OFFICIAL_WEIGHTS_DIR)
+        .join(name);
+    [here.clone(), built].into_iter().find(|p| p.is_file()).with_context(|| {
+        format!(
+            "no --weights given and {} does not exist; pass --weights FILE (an official Snapshot .pth or a burnpack file)",
+            here.display()
+        )
+    })
 }
 
 const LAYERS: &str = "\
