@@ -11,7 +11,7 @@ use rustc_hash::FxHashMap;
 use crate::components::{AgentId, AgentKind, Footprint, Pose, Velocity};
 
 /// Cell size of the agent hash (m).
-const CELL_M: f64 = 5.0;
+const CELL_M: f64 = 8.0;
 
 /// One agent as the behaviours see it this tick.
 #[derive(Clone, Copy, Debug)]
