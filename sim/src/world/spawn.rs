@@ -25,6 +25,18 @@ pub struct EgoSpec {
     pub footprint: Footprint,
 }
 
+/// The lane-route centre line from `start` to `goal`, or an error naming `who`.
+fn route_path(map: &RoadMap, start: DVec2, goal: DVec2, who: &str) -> Result<Path, SimError> {
+    map.route_between(start, goal)
+        .map(|r| r.path)
+        .ok_or_else(|| {
+            SimError::Spawn(format!(
+                "no lane route for {who} from {start} to {goal} on {}",
+                map.source
+            ))
+        })
+}
+
 impl EgoSpec {
     /// Ego on the map's lane route from `start` to `goal`.
     pub fn on_route(
@@ -33,14 +45,8 @@ impl EgoSpec {
         goal: DVec2,
         speed_mps: f64,
     ) -> Result<Self, SimError> {
-        let route = map.route_between(start, goal).ok_or_else(|| {
-            SimError::Spawn(format!(
-                "no lane route for the ego from {start} to {goal} on {}",
-                map.source
-            ))
-        })?;
         Ok(Self {
-            path: route.path,
+            path: route_path(map, start, goal, "the ego")?,
             speed_mps,
             target_speed_mps: speed_mps,
             footprint: Footprint::CAR,
@@ -69,14 +75,9 @@ impl VehicleSpec {
         goal: DVec2,
         speed_mps: f64,
     ) -> Result<Self, SimError> {
-        let route = map.route_between(start, goal).ok_or_else(|| {
-            SimError::Spawn(format!(
-                "no lane route for a vehicle from {start} to {goal} on {}",
-                map.source
-            ))
-        })?;
+        let path = route_path(map, start, goal, "a vehicle")?;
         Ok(Self {
-            path: route.path,
+            path,
             speed_mps,
             attentive: true,
             footprint: Footprint::CAR,
