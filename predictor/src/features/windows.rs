@@ -78,14 +78,21 @@ fn window_states(t: &Track, start: i64) -> Option<(bool, Vec<TrackState>)> {
     };
     if first <= start {
         let scored = t.object_type == ObjectType::Pedestrian && last >= end && t.id != "AV";
-        Some(if scored {
-            (true, range(start, end))
+        let full = if scored {
+            range(start, end)
+        } else {
+            Vec::new()
+        };
+        // A track with missing time steps inside the window cannot be scored.
+        Some(if full.len() == WINDOW {
+            (true, full)
         } else {
             (false, range(start, obs_end))
         })
     } else {
         Some((false, range(first, obs_end)))
     }
+    .filter(|(_, s)| !s.is_empty())
 }
 
 /// Every scored pedestrian of every benchmark window of `log`, in window then file order.
