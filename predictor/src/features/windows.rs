@@ -197,3 +197,53 @@ fn sample(
         ground_truth: states[OBS_STEPS..].iter().map(|s| s.position).collect(),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn track(id: &str, object_type: ObjectType, steps: impl Iterator<Item = i64>) -> Track {
+        let states = steps
+            .map(|t| TrackState {
+                timestep: t,
+                position: DVec2::new(t as f64 * 0.1, 0.0),
+                heading_rad: 0.0,
+                velocity_mps: DVec2::new(1.0, 0.0),
+                observed: true,
+            })
+            .collect();
+        Track {
+            id: id.into(),
+            object_type,
+            category: 2,
+            states,
+        }
+    }
+
+    #[test]
+    fn windows_score_only_complete_pedestrian_tracks() {
+        let log = TrackLog {
+            scenario_id: "s".into(),
+            tracks: vec![
+                track("walker", ObjectType::Pedestrian, 0..80),
+                track(
+                    "gappy",
+                    ObjectType::Pedestrian,
+                    (0..80).filter(|t| *t != 40),
+                ),
+                track("car", ObjectType::Vehicle, 0..80),
+                track("fragment", ObjectType::Pedestrian, 0..5),
+            ],
+        };
+        let samples = benchmark_samples(&log, Mode::Causal);
+        // Window starts 0, 5, 10 (80 steps); only `walker` is complete (`gappy` misses step 40).
+        let ids: Vec<(&str, i64)> = samples
+            .iter()
+            .map(|s| (s.track_id.as_str(), s.start_timestep))
+            .collect();
+        assert_eq!(ids, vec![("walker", 0), ("walker", 5), ("walker", 10)]);
+        // The vehicle and the gappy pedestrian are neighbours; the fragment (gone before step 9) is not.
+        assert_eq!(samples[0].neighbours.len(), 2);
+        assert_eq!(samples[0].ground_truth.len(), FUTURE_STEPS);
+    }
+}
