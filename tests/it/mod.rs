@@ -1,6 +1,7 @@
 //! Integration-test modules.
 
 mod av2_data;
+mod cli;
 mod closed_loop;
 mod helpers;
 mod prediction_loop;

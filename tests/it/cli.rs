@@ -1,0 +1,130 @@
+//! The `crossloop` command line: output contracts and error messages.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+use super::helpers::{pit_map, scenario_files};
+
+fn crossloop(args: &[&str]) -> std::process::Output {
+    Command::new(env!("CARGO_BIN_EXE_crossloop"))
+        .args(args)
+        .output()
+        .expect("runs")
+}
+
+fn json(path: &std::path::Path) -> Value {
+    serde_json::from_str(&std::fs::read_to_string(path).expect("written")).expect("json")
+}
+
+#[test]
+fn eval_av2_writes_summary_and_samples() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("eval.json");
+    let [scenario, _] = scenario_files();
+    let o = crossloop(&[
+        "eval",
+        "av2",
+        "--predictor",
+        "cvm",
+        "--scenario",
+        scenario.to_str().expect("utf8"),
+        "--map",
+        pit_map().to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = json(&out);
+    assert_eq!(v["summary"]["samples"], 195);
+    assert!((v["summary"]["ade"].as_f64().expect("ade") - 0.28342).abs() < 1e-4);
+    let s = &v["samples"][0];
+    for key in ["scenario_id", "track_id", "start_timestep", "ade", "fde"] {
+        assert!(!s[key].is_null(), "missing {key}");
+    }
+    assert_eq!(s["track_id"], "100023");
+}
+
+#[test]
+fn compare_json_has_one_entry_per_run_with_the_documented_keys() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("cmp.json");
+    let o = crossloop(&[
+        "compare",
+        "--predictors",
+        "none,cvm",
+        "--seeds",
+        "1..2",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v = json(&out);
+    let runs = v["runs"].as_array().expect("runs");
+    assert_eq!(runs.len(), 4);
+    for r in runs {
+        for key in ["predictor", "seed"] {
+            assert!(!r[key].is_null());
+        }
+        for key in ["ade", "fde", "predictions"] {
+            assert!(r["accuracy"].get(key).is_some(), "accuracy.{key}");
+        }
+        for key in [
+            "collisions",
+            "impact_speed_mps",
+            "min_distance_m",
+            "min_ttc_s",
+            "pet_s",
+            "yield_violations",
+            "time_to_goal_s",
+        ] {
+            assert!(r["safety"].get(key).is_some(), "safety.{key}");
+        }
+    }
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Δ none"));
+}
+
+#[test]
+fn map_export_round_trips_through_inspect() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("four_way.json");
+    assert!(
+        crossloop(&[
+            "map",
+            "export",
+            "four_way",
+            "--out",
+            out.to_str().expect("utf8")
+        ])
+        .status
+        .success()
+    );
+    let o = crossloop(&["map", "inspect", out.to_str().expect("utf8")]);
+    assert!(o.status.success());
+    let text = String::from_utf8_lossy(&o.stdout);
+    assert!(
+        text.contains("lanes 28") && text.contains("pedestrian crossings 4"),
+        "{text}"
+    );
+}
+
+#[test]
+fn a_bad_scenario_fails_with_its_file_and_field_and_writes_nothing() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let scenario = dir.path().join("bad.toml");
+    std::fs::write(&scenario, "name = \"x\"\nmap = \"builtin:straight_crosswalk\"\nduration_s = 5.0\n[ego]\nstart = [0.0, 0.0]\ngoal = [1.0, 0.0]\nspeed_kmh = \"fast\"\n").expect("write");
+    let out = dir.path().join("run.json");
+    let o = crossloop(&[
+        "run",
+        scenario.to_str().expect("utf8"),
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(!o.status.success());
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        err.contains("bad.toml") && err.contains("speed_kmh"),
+        "{err}"
+    );
+    assert!(!out.exists());
+}
