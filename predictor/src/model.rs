@@ -489,6 +489,21 @@ fn load_batch_norm(
     Ok(())
 }
 
+/// Weight (`shape`) and bias (`cout`) of the convolution `{prefix}.0`.
+type ConvParams = (Param<Tensor<4>>, Option<Param<Tensor<1>>>);
+
+fn conv_params(
+    sd: &StateDict,
+    prefix: &str,
+    shape: [usize; 4],
+    cout: usize,
+    device: &Device,
+) -> Result<ConvParams, PredictorError> {
+    let w = Param::from_tensor(sd.tensor(&format!("{prefix}.0.weight"), shape, device)?);
+    let b = Param::from_tensor(sd.tensor(&format!("{prefix}.0.bias"), [cout], device)?);
+    Ok((w, Some(b)))
+}
+
 fn load_conv(
     b: &mut ConvBlock,
     sd: &StateDict,
@@ -496,13 +511,7 @@ fn load_conv(
     [cin, cout, k]: [usize; 3],
     device: &Device,
 ) -> Result<(), PredictorError> {
-    b.conv.weight =
-        Param::from_tensor(sd.tensor(&format!("{prefix}.0.weight"), [cout, cin, k, k], device)?);
-    b.conv.bias = Some(Param::from_tensor(sd.tensor(
-        &format!("{prefix}.0.bias"),
-        [cout],
-        device,
-    )?));
+    (b.conv.weight, b.conv.bias) = conv_params(sd, prefix, [cout, cin, k, k], cout, device)?;
     load_batch_norm(&mut b.norm, sd, &format!("{prefix}.1"), cout, device)
 }
 
@@ -513,13 +522,7 @@ fn load_up(
     [cin, cout]: [usize; 2],
     device: &Device,
 ) -> Result<(), PredictorError> {
-    b.conv.weight =
-        Param::from_tensor(sd.tensor(&format!("{prefix}.0.weight"), [cin, cout, 4, 4], device)?);
-    b.conv.bias = Some(Param::from_tensor(sd.tensor(
-        &format!("{prefix}.0.bias"),
-        [cout],
-        device,
-    )?));
+    (b.conv.weight, b.conv.bias) = conv_params(sd, prefix, [cin, cout, 4, 4], cout, device)?;
     load_batch_norm(&mut b.norm, sd, &format!("{prefix}.1"), cout, device)
 }
 

@@ -5,8 +5,6 @@ use std::time::{Duration, Instant};
 
 use bevy_ecs::prelude::*;
 
-use crate::world::TickSystems;
-
 /// Phase names in tick order.
 pub const PHASES: [&str; 9] = [
     "spawn",
@@ -42,16 +40,3 @@ pub fn stamp<const I: usize>(profile: Option<ResMut<TickProfile>>) {
     }
     p.last = Some(now);
 }
-
-/// The sets the stamps sit between.
-pub(crate) const SETS: [TickSystems; 9] = [
-    TickSystems::Spawn,
-    TickSystems::Perception,
-    TickSystems::Prediction,
-    TickSystems::Planning,
-    TickSystems::Behaviours,
-    TickSystems::Kinematics,
-    TickSystems::Physics,
-    TickSystems::Metrics,
-    TickSystems::Record,
-];

@@ -9,14 +9,14 @@ use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
 use crate::map::RoadMap;
-use crate::profile::{SETS, stamp};
+use crate::profile::stamp;
 use crate::{agents, perception, physics, record};
 
 /// The schedule that runs one fixed tick of the simulation.
 #[derive(ScheduleLabel, Debug, Clone, PartialEq, Eq, Hash)]
 pub struct SimTick;
 
-/// The phases of one tick, in order (chained once, in [`SimPlugin`]).
+/// The phases of one tick, in the order of [`TickSystems::ORDER`] (chained in [`SimPlugin`]).
 #[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
 pub enum TickSystems {
     /// Reads the [`spawn::SpawnQueue`]; spawns agents whose trigger is due.
@@ -37,6 +37,21 @@ pub enum TickSystems {
     Metrics,
     /// Appends the tick's true states to the run log and advances the clock.
     Record,
+}
+
+impl TickSystems {
+    /// The phases in tick order (the one place that order is written down).
+    pub const ORDER: [TickSystems; 9] = [
+        TickSystems::Spawn,
+        TickSystems::Perception,
+        TickSystems::Prediction,
+        TickSystems::Planning,
+        TickSystems::Behaviours,
+        TickSystems::Kinematics,
+        TickSystems::Physics,
+        TickSystems::Metrics,
+        TickSystems::Record,
+    ];
 }
 
 /// World settings.
@@ -102,31 +117,59 @@ impl Plugin for SimPlugin {
             .init_resource::<physics::PhysicsState>()
             .init_resource::<physics::Contacts>()
             .init_resource::<record::RunLog>();
-        app.configure_sets(
-            SimTick,
-            (
-                TickSystems::Spawn,
-                TickSystems::Perception,
-                TickSystems::Prediction,
-                TickSystems::Planning,
-                TickSystems::Behaviours,
-                TickSystems::Kinematics,
-                TickSystems::Physics,
-                TickSystems::Metrics,
-                TickSystems::Record,
+        for w in TickSystems::ORDER.windows(2) {
+            app.configure_sets(SimTick, w[1].after(w[0]));
+        }
+        app.add_systems(SimTick, stamp::<0>.before(TickSystems::ORDER[0]))
+            .add_systems(
+                SimTick,
+                stamp::<1>
+                    .after(TickSystems::ORDER[0])
+                    .before(TickSystems::ORDER[1]),
             )
-                .chain(),
-        );
-        app.add_systems(SimTick, stamp::<0>.before(SETS[0]))
-            .add_systems(SimTick, stamp::<1>.after(SETS[0]).before(SETS[1]))
-            .add_systems(SimTick, stamp::<2>.after(SETS[1]).before(SETS[2]))
-            .add_systems(SimTick, stamp::<3>.after(SETS[2]).before(SETS[3]))
-            .add_systems(SimTick, stamp::<4>.after(SETS[3]).before(SETS[4]))
-            .add_systems(SimTick, stamp::<5>.after(SETS[4]).before(SETS[5]))
-            .add_systems(SimTick, stamp::<6>.after(SETS[5]).before(SETS[6]))
-            .add_systems(SimTick, stamp::<7>.after(SETS[6]).before(SETS[7]))
-            .add_systems(SimTick, stamp::<8>.after(SETS[7]).before(SETS[8]))
-            .add_systems(SimTick, stamp::<9>.after(SETS[8]));
+            .add_systems(
+                SimTick,
+                stamp::<2>
+                    .after(TickSystems::ORDER[1])
+                    .before(TickSystems::ORDER[2]),
+            )
+            .add_systems(
+                SimTick,
+                stamp::<3>
+                    .after(TickSystems::ORDER[2])
+                    .before(TickSystems::ORDER[3]),
+            )
+            .add_systems(
+                SimTick,
+                stamp::<4>
+                    .after(TickSystems::ORDER[3])
+                    .before(TickSystems::ORDER[4]),
+            )
+            .add_systems(
+                SimTick,
+                stamp::<5>
+                    .after(TickSystems::ORDER[4])
+                    .before(TickSystems::ORDER[5]),
+            )
+            .add_systems(
+                SimTick,
+                stamp::<6>
+                    .after(TickSystems::ORDER[5])
+                    .before(TickSystems::ORDER[6]),
+            )
+            .add_systems(
+                SimTick,
+                stamp::<7>
+                    .after(TickSystems::ORDER[6])
+                    .before(TickSystems::ORDER[7]),
+            )
+            .add_systems(
+                SimTick,
+                stamp::<8>
+                    .after(TickSystems::ORDER[7])
+                    .before(TickSystems::ORDER[8]),
+            )
+            .add_systems(SimTick, stamp::<9>.after(TickSystems::ORDER[8]));
         app.add_systems(
             SimTick,
             (spawn::spawn_due, ApplyDeferred)
