@@ -1,0 +1,397 @@
+//! The decoder layers, channel-last ([h][w][c]): stride-1 convolutions by Winograd tiles and
+//! stride-2 transposed convolutions as four phase-stacked 2×2 correlations, each with its
+//! BatchNorm folded in and LeakyReLU applied.
+
+use burn::module::Param;
+use burn::tensor::Tensor;
+
+use super::linalg::{Mat, leaky_biased, matmul};
+use super::winograd::{Shape, Tiling, input_tiles, output_tiles, transform_filter};
+use super::{param, values};
+use crate::model::{ConvBlock, UpBlock};
+
+/// Per-worker buffers reused across layers and samples.
+#[derive(Default)]
+pub(super) struct Scratch {
+    padded: Vec<f32>,
+    v: Vec<f32>,
+    prod: Vec<f32>,
+    tiles: Vec<f32>,
+}
+
+/// BatchNorm (running statistics) as a per-channel scale and shift.
+fn bn_fold(b: &burn::nn::BatchNorm) -> (Vec<f32>, Vec<f32>) {
+    let (g, beta) = (param(&b.gamma), param(&b.beta));
+    let (mean, var) = (
+        values(b.running_mean.value()),
+        values(b.running_var.value()),
+    );
+    let eps = b.epsilon as f32;
+    let scale: Vec<f32> = g
+        .iter()
+        .zip(&var)
+        .map(|(g, v)| g / (v + eps).sqrt())
+        .collect();
+    let shift = beta
+        .iter()
+        .zip(&mean)
+        .zip(&scale)
+        .map(|((b, m), s)| b - m * s)
+        .collect();
+    (scale, shift)
+}
+
+/// The convolution bias after a folded BatchNorm: b·scale + shift.
+fn fold_bias(bias: Option<&Param<Tensor<1>>>, scale: &[f32], shift: &[f32]) -> Vec<f32> {
+    let bias = bias.map(param).unwrap_or_else(|| vec![0.0; scale.len()]);
+    bias.iter()
+        .zip(scale)
+        .zip(shift)
+        .map(|((b, s), t)| b * s + t)
+        .collect()
+}
+
+/// A stride-1 multi-channel correlation by Winograd tiles, before bias and activation.
+struct Tiled {
+    /// Transformed filters `U[ξ][ci][co]` for the α² tile positions ξ.
+    u: Vec<f32>,
+    cin: usize,
+    cout: usize,
+    r: usize,
+    pad: usize,
+    shape: Shape,
+}
+
+impl Tiled {
+    /// From filters [cout][cin][r][r] and zero padding `pad`.
+    fn new(w: &[f32], cin: usize, cout: usize, r: usize, pad: usize) -> Self {
+        let shape = Shape::for_filter(r);
+        let (alpha, _) = shape.dims();
+        let mut u = vec![0.0f32; alpha * alpha * cin * cout];
+        for (f, g) in w.chunks_exact(r * r).enumerate() {
+            let (co, ci) = (f / cin, f % cin);
+            for (xi, v) in transform_filter(alpha, r, g).into_iter().enumerate() {
+                u[(xi * cin + ci) * cout + co] = v as f32;
+            }
+        }
+        Self {
+            u,
+            cin,
+            cout,
+            r,
+            pad,
+            shape,
+        }
+    }
+
+    fn out_dims(&self, h: usize, w: usize) -> (usize, usize) {
+        (h + 2 * self.pad + 1 - self.r, w + 2 * self.pad + 1 - self.r)
+    }
+
+    /// Correlates x [h][w][cin]; leaves the tile outputs in `s.tiles` as [tile][i][j][cout] and
+    /// returns the tile grid (rows, columns).
+    fn run(&self, x: &[f32], h: usize, w: usize, s: &mut Scratch) -> (usize, usize) {
+        let (alpha, m) = self.shape.dims();
+        let (cin, cout, p) = (self.cin, self.cout, self.pad);
+        let (ho, wo) = self.out_dims(h, w);
+        let tiles = (ho.div_ceil(m), wo.div_ceil(m));
+        let n = tiles.0 * tiles.1;
+        let (ph, pw) = (tiles.0 * m + alpha - m, tiles.1 * m + alpha - m);
+        s.padded.clear();
+        s.padded.resize(ph * pw * cin, 0.0);
+        for iy in 0..h {
+            s.padded[((iy + p) * pw + p) * cin..][..w * cin]
+                .copy_from_slice(&x[iy * w * cin..][..w * cin]);
+        }
+        s.v.resize(alpha * alpha * n * cin, 0.0);
+        let input = Tiling {
+            channels: cin,
+            tiles,
+        };
+        input_tiles(self.shape, input, &s.padded, pw, &mut s.v);
+        s.prod.resize(alpha * alpha * n * cout, 0.0);
+        for a in 0..alpha {
+            for b in 0..alpha {
+                let xi = a * alpha + b;
+                matmul(
+                    &mut s.prod[(a * n * alpha + b) * cout..],
+                    alpha * cout,
+                    Mat::strided(&s.v[(a * n * alpha + b) * cin..], n, cin, alpha * cin),
+                    Mat::strided(&self.u[xi * cin * cout..][..cin * cout], cin, cout, cout),
+                );
+            }
+        }
+        s.tiles.resize(n * m * m * cout, 0.0);
+        let output = Tiling {
+            channels: cout,
+            tiles,
+        };
+        output_tiles(self.shape, output, &s.prod, &mut s.tiles);
+        tiles
+    }
+}
+
+/// Conv2d (stride 1, square kernel) + folded BatchNorm + LeakyReLU; [h][w][cin] → [ho][wo][cout].
+pub(super) struct Conv {
+    tiled: Tiled,
+    b: Vec<f32>,
+}
+
+impl Conv {
+    /// A layer from weights [cout][cin][r][r] (BatchNorm already folded) and bias [cout]: 3×3 on
+    /// F(4×4, 3×3), 5×5 on F(4×4, 5×5).
+    fn new(w: &[f32], b: Vec<f32>, cin: usize, cout: usize, r: usize, pad: usize) -> Self {
+        Self {
+            tiled: Tiled::new(w, cin, cout, r, pad),
+            b,
+        }
+    }
+
+    /// Reads a burn block and folds its BatchNorm.
+    pub(super) fn from(c: &ConvBlock) -> Self {
+        let [cout, cin, k, _] = c.conv.weight.val().dims();
+        let pad = match c.conv.padding {
+            burn::nn::PaddingConfig2d::Explicit(p, ..) => p,
+            _ => 0,
+        };
+        let (scale, shift) = bn_fold(&c.norm);
+        let mut w = param(&c.conv.weight);
+        for (co, row) in w.chunks_exact_mut(cin * k * k).enumerate() {
+            row.iter_mut().for_each(|v| *v *= scale[co]);
+        }
+        let b = fold_bias(c.conv.bias.as_ref(), &scale, &shift);
+        Self::new(&w, b, cin, cout, k, pad)
+    }
+
+    /// x [h][w][cin] → y [ho][wo][cout]; returns (ho, wo).
+    pub(super) fn forward(
+        &self,
+        x: &[f32],
+        h: usize,
+        w: usize,
+        s: &mut Scratch,
+        y: &mut Vec<f32>,
+    ) -> (usize, usize) {
+        let t = &self.tiled;
+        let (ho, wo) = t.out_dims(h, w);
+        let (ty, tx) = t.run(x, h, w, s);
+        let (m, c) = (t.shape.dims().1, t.cout);
+        y.clear();
+        y.resize(ho * wo * c, 0.0);
+        for yy in 0..ty {
+            for xx in 0..tx {
+                let tile = &s.tiles[(yy * tx + xx) * m * m * c..][..m * m * c];
+                for i in 0..m.min(ho - yy * m) {
+                    for j in 0..m.min(wo - xx * m) {
+                        let dst = &mut y[((yy * m + i) * wo + xx * m + j) * c..][..c];
+                        let src = &tile[(i * m + j) * c..][..c];
+                        for ((d, v), b) in dst.iter_mut().zip(src).zip(&self.b) {
+                            *d = leaky_biased(*v, *b);
+                        }
+                    }
+                }
+            }
+        }
+        (ho, wo)
+    }
+}
+
+/// ConvTranspose2d (k4, stride 2) + folded BatchNorm + LeakyReLU. Output phase (ey, ex) — the
+/// parity of (oy + pad, ox + pad) — is a 2×2 correlation of the input padded by one with the
+/// taps (ey + 2 − 2dy, ex + 2 − 2dx); the four phases are stacked as output channels of one
+/// Winograd correlation F(5×5, 2×2).
+pub(super) struct Up {
+    tiled: Tiled,
+    b: Vec<f32>,
+    cout: usize,
+    pad: usize,
+}
+
+impl Up {
+    /// A layer from weights [cin][cout][4][4] (BatchNorm already folded) and bias [cout].
+    fn new(w: &[f32], b: Vec<f32>, cin: usize, cout: usize, pad: usize) -> Self {
+        let mut stacked = vec![0.0f32; 4 * cout * cin * 4];
+        for phase in 0..4 {
+            let (ey, ex) = (phase / 2, phase % 2);
+            for co in 0..cout {
+                for ci in 0..cin {
+                    for dy in 0..2 {
+                        for dx in 0..2 {
+                            let (ky, kx) = (ey + 2 * (1 - dy), ex + 2 * (1 - dx));
+                            stacked[(((phase * cout + co) * cin + ci) * 2 + dy) * 2 + dx] =
+                                w[((ci * cout + co) * 4 + ky) * 4 + kx];
+                        }
+                    }
+                }
+            }
+        }
+        Self {
+            tiled: Tiled::new(&stacked, cin, 4 * cout, 2, 1),
+            b,
+            cout,
+            pad,
+        }
+    }
+
+    /// Reads a burn block and folds its BatchNorm.
+    pub(super) fn from(u: &UpBlock) -> Self {
+        let [cin, cout, k, _] = u.conv.weight.val().dims();
+        debug_assert_eq!(k, 4);
+        let (scale, shift) = bn_fold(&u.norm);
+        let mut w = param(&u.conv.weight);
+        for row in w.chunks_exact_mut(cout * 16) {
+            for (co, taps) in row.chunks_exact_mut(16).enumerate() {
+                taps.iter_mut().for_each(|v| *v *= scale[co]);
+            }
+        }
+        let b = fold_bias(u.conv.bias.as_ref(), &scale, &shift);
+        Self::new(&w, b, cin, cout, u.conv.padding[0])
+    }
+
+    /// x [h][w][cin] → y [ho][wo][cout]; returns (ho, wo).
+    pub(super) fn forward(
+        &self,
+        x: &[f32],
+        h: usize,
+        w: usize,
+        s: &mut Scratch,
+        y: &mut Vec<f32>,
+    ) -> (usize, usize) {
+        let t = &self.tiled;
+        let (p, c) = (self.pad, self.cout);
+        let (qh, qw) = t.out_dims(h, w);
+        let (ho, wo) = (2 * qh - 2 * p, 2 * qw - 2 * p);
+        let (ty, tx) = t.run(x, h, w, s);
+        let m = t.shape.dims().1;
+        y.clear();
+        y.resize(ho * wo * c, 0.0);
+        for yy in 0..ty {
+            for xx in 0..tx {
+                let tile = &s.tiles[(yy * tx + xx) * m * m * 4 * c..][..m * m * 4 * c];
+                for i in 0..m.min(qh - yy * m) {
+                    for j in 0..m.min(qw - xx * m) {
+                        let (u, v) = (yy * m + i, xx * m + j);
+                        for phase in 0..4 {
+                            let (ey, ex) = (phase / 2, phase % 2);
+                            let (Some(oy), Some(ox)) = (
+                                (2 * u + ey).checked_sub(p).filter(|&o| o < ho),
+                                (2 * v + ex).checked_sub(p).filter(|&o| o < wo),
+                            ) else {
+                                continue;
+                            };
+                            let dst = &mut y[(oy * wo + ox) * c..][..c];
+                            let src = &tile[((i * m + j) * 4 + phase) * c..][..c];
+                            for ((d, v), b) in dst.iter_mut().zip(src).zip(&self.b) {
+                                *d = leaky_biased(*v, *b);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+        (ho, wo)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn leaky(v: f32) -> f32 {
+        if v < 0.0 { v * 0.01 } else { v }
+    }
+
+    /// Deterministic pseudo-random values in [-1, 1).
+    fn values(n: usize, seed: u32) -> Vec<f32> {
+        let mut s = seed.wrapping_mul(2_654_435_761).wrapping_add(12_345);
+        (0..n)
+            .map(|_| {
+                s ^= s << 13;
+                s ^= s >> 17;
+                s ^= s << 5;
+                (s as f32 / u32::MAX as f32) * 2.0 - 1.0
+            })
+            .collect()
+    }
+
+    #[test]
+    fn winograd_conv_equals_direct_convolution() {
+        for (cin, cout, r, pad, h, w) in [
+            (3, 4, 3, 1, 18, 18),
+            (5, 2, 5, 0, 36, 36),
+            (2, 3, 3, 0, 7, 9),
+            (4, 1, 5, 2, 5, 6),
+        ] {
+            let wt = values(cout * cin * r * r, 1);
+            let b = values(cout, 2);
+            let x = values(cin * h * w, 3);
+            let conv = Conv::new(&wt, b.clone(), cin, cout, r, pad);
+            let mut y = Vec::new();
+            let (ho, wo) = conv.forward(&x, h, w, &mut Scratch::default(), &mut y);
+            assert_eq!((ho, wo), (h + 2 * pad + 1 - r, w + 2 * pad + 1 - r));
+            for co in 0..cout {
+                for oy in 0..ho {
+                    for ox in 0..wo {
+                        let mut acc = b[co];
+                        for ci in 0..cin {
+                            for ky in 0..r {
+                                for kx in 0..r {
+                                    let (iy, ix) = (oy + ky, ox + kx);
+                                    if iy >= pad && ix >= pad && iy - pad < h && ix - pad < w {
+                                        acc += wt[((co * cin + ci) * r + ky) * r + kx]
+                                            * x[((iy - pad) * w + ix - pad) * cin + ci];
+                                    }
+                                }
+                            }
+                        }
+                        let got = y[(oy * wo + ox) * cout + co];
+                        assert!(
+                            (got - leaky(acc)).abs() < 1e-4,
+                            "r {r} ({co},{oy},{ox}): {got} vs {}",
+                            leaky(acc)
+                        );
+                    }
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn phase_transposed_conv_equals_scatter_definition() {
+        for (cin, cout, pad, h, w) in [(2, 3, 0, 8, 8), (3, 2, 1, 5, 7)] {
+            let wt = values(cin * cout * 16, 4);
+            let b = values(cout, 5);
+            let x = values(cin * h * w, 6);
+            let up = Up::new(&wt, b.clone(), cin, cout, pad);
+            let mut y = Vec::new();
+            let (ho, wo) = up.forward(&x, h, w, &mut Scratch::default(), &mut y);
+            assert_eq!(
+                (ho, wo),
+                ((h - 1) * 2 + 4 - 2 * pad, (w - 1) * 2 + 4 - 2 * pad)
+            );
+            let mut want = vec![0.0f32; cout * ho * wo];
+            for ci in 0..cin {
+                for co in 0..cout {
+                    for iy in 0..h {
+                        for ix in 0..w {
+                            for ky in 0..4 {
+                                for kx in 0..4 {
+                                    let (qy, qx) = (2 * iy + ky, 2 * ix + kx);
+                                    if qy >= pad && qx >= pad && qy - pad < ho && qx - pad < wo {
+                                        want[((qy - pad) * wo + qx - pad) * cout + co] += x
+                                            [(iy * w + ix) * cin + ci]
+                                            * wt[((ci * cout + co) * 4 + ky) * 4 + kx];
+                                    }
+                                }
+                            }
+                        }
+                    }
+                }
+            }
+            for (i, (got, acc)) in y.iter().zip(&want).enumerate() {
+                let expect = leaky(acc + b[i % cout]);
+                assert!((got - expect).abs() < 1e-4, "{i}: {got} vs {expect}");
+            }
+        }
+    }
+}

@@ -1,0 +1,138 @@
+//! Fast CPU inference of the same Snapshot network, for the closed loop and benchmarks.
+//!
+//! The burn model ([`crate::Snapshot`]) is the reference; this path reads its weights, folds each
+//! BatchNorm into the preceding convolution and runs per-sample buffers without the tensor graph's
+//! layout conversions: the encoders as small GEMMs, the stride-1 convolutions by Winograd tiles
+//! ([`winograd`]: 2.25 multiplications per output instead of 9 for 3×3, 9 instead of 25 for
+//! 5×5), the transposed convolutions by output phases. GEMMs use the `gemm` crate (which burn's
+//! flex backend also uses, with runtime SIMD dispatch). Parity with burn is tested to 1e-4 on the
+//! golden cases. Samples are independent, so batches run in parallel on the rayon pool.
+
+mod attention;
+mod conv;
+mod linalg;
+mod winograd;
+
+use burn::module::Param;
+use burn::tensor::Tensor;
+use rayon::prelude::*;
+
+use attention::{Enc, Lin};
+use conv::{Conv, Scratch, Up};
+
+use crate::error::PredictorError;
+use crate::model::{
+    MAP_COLS, MAP_ROWS, OUT_STEPS, SOCIAL_COLS, SOCIAL_ROWS, Snapshot, SnapshotInput,
+    SnapshotOutput,
+};
+
+fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
+    t.into_data().try_to_vec::<f32>().unwrap_or_default()
+}
+
+fn param<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
+    values(p.val())
+}
+
+/// Per-thread buffers: layer scratch and the two activation buffers the decoder alternates.
+#[derive(Default)]
+struct Workspace {
+    scratch: Scratch,
+    x: Vec<f32>,
+    y: Vec<f32>,
+}
+
+thread_local! {
+    static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::default();
+}
+
+/// The fast inference engine.
+pub struct FastSnapshot {
+    social: Enc,
+    map: Enc,
+    up0: Up,
+    convs_a: [Conv; 2],
+    up3: Up,
+    convs_b: [Conv; 4],
+    post: Lin,
+}
+
+impl FastSnapshot {
+    /// Reads the weights of a loaded burn model.
+    pub fn from_model(m: &Snapshot) -> Self {
+        let d = &m.scenario_decoder;
+        Self {
+            social: Enc::from(&m.scenario_encoder),
+            map: Enc::from(&m.map_encoder),
+            up0: Up::from(&d.up0),
+            convs_a: [Conv::from(&d.conv1), Conv::from(&d.conv2)],
+            up3: Up::from(&d.up3),
+            convs_b: [
+                Conv::from(&d.conv4),
+                Conv::from(&d.conv5),
+                Conv::from(&d.conv6),
+                Conv::from(&d.conv7),
+            ],
+            post: Lin::from(&m.decoder_post),
+        }
+    }
+
+    fn sample(&self, social: &[f32], map: &[f32], out: &mut [f32], ws: &mut Workspace) {
+        let s_ignore: Vec<bool> = social
+            .chunks_exact(SOCIAL_COLS)
+            .map(|r| r[0] == 0.0)
+            .collect();
+        let m_ignore: Vec<bool> = map
+            .chunks_exact(MAP_COLS)
+            .enumerate()
+            .map(|(i, r)| i != 0 && r[0] == 0.0)
+            .collect();
+        let s_embed = self.social.embed(social, SOCIAL_ROWS);
+        let scen = self.social.post(
+            self.social
+                .block
+                .forward(&s_embed, SOCIAL_ROWS, &s_embed, SOCIAL_ROWS, &s_ignore),
+            SOCIAL_ROWS,
+        );
+        let m_embed = self.map.embed(map, MAP_ROWS);
+        let mapm = self.map.post(
+            self.map
+                .block
+                .forward(&s_embed, SOCIAL_ROWS, &m_embed, MAP_ROWS, &m_ignore),
+            SOCIAL_ROWS,
+        );
+        let Workspace { scratch, x, y } = ws;
+        x.clear();
+        x.extend(mapm.iter().zip(&scen).flat_map(|(m, s)| [*m, *s]));
+        let (mut h, mut w) = self.up0.forward(x, 8, 8, scratch, y);
+        for c in &self.convs_a {
+            std::mem::swap(x, y);
+            (h, w) = c.forward(x, h, w, scratch, y);
+        }
+        std::mem::swap(x, y);
+        (h, w) = self.up3.forward(x, h, w, scratch, y);
+        for c in &self.convs_b {
+            std::mem::swap(x, y);
+            (h, w) = c.forward(x, h, w, scratch, y);
+        }
+        debug_assert_eq!((h, w), (OUT_STEPS, OUT_STEPS));
+        let y = self.post.forward(y, h);
+        for (o, pair) in out.chunks_exact_mut(2).zip(y.chunks_exact(2)) {
+            o[0] = pair[0].tanh();
+            o[1] = pair[1].max(0.0);
+        }
+    }
+
+    /// Runs the network on a batch (samples in parallel on the current rayon pool).
+    pub fn forward(&self, input: &SnapshotInput) -> Result<SnapshotOutput, PredictorError> {
+        let n = input.validate()?;
+        let mut raw = vec![0.0f32; n * OUT_STEPS * 2];
+        raw.par_chunks_mut(OUT_STEPS * 2)
+            .zip(input.social.par_chunks(SOCIAL_ROWS * SOCIAL_COLS))
+            .zip(input.map.par_chunks(MAP_ROWS * MAP_COLS))
+            .for_each(|((out, s), m)| {
+                WORKSPACE.with_borrow_mut(|ws| self.sample(s, m, out, ws));
+            });
+        Ok(SnapshotOutput { raw })
+    }
+}
