@@ -2,6 +2,7 @@
 //! attention, feed-forward), per sample.
 
 use burn::nn::Linear;
+use multiversion::multiversion;
 
 use super::linalg::{Mat, leaky, matmul};
 use super::param;
@@ -118,45 +119,12 @@ impl Block {
         lk: usize,
         ignore: &[bool],
     ) -> Vec<f32> {
+        debug_assert_eq!(ignore.len(), lk);
         let q = self.q.forward(query, lq);
         let k = self.k.forward(kv, lk);
         let v = self.v.forward(kv, lk);
         let mut ctx = vec![0.0f32; lq * EMBED];
-        let scale = 1.0 / (HEAD_DIM as f32).sqrt();
-        let mut scores = vec![0.0f32; lk];
-        for h in 0..HEADS {
-            let off = h * HEAD_DIM;
-            for i in 0..lq {
-                let qi = &q[i * EMBED + off..i * EMBED + off + HEAD_DIM];
-                let mut max = f32::NEG_INFINITY;
-                for j in 0..lk {
-                    scores[j] = if ignore[j] {
-                        f32::NEG_INFINITY
-                    } else {
-                        let kj = &k[j * EMBED + off..j * EMBED + off + HEAD_DIM];
-                        qi.iter().zip(kj).map(|(a, b)| a * b).sum::<f32>() * scale
-                    };
-                    max = max.max(scores[j]);
-                }
-                let mut sum = 0.0;
-                for s in scores.iter_mut() {
-                    *s = (*s - max).exp();
-                    sum += *s;
-                }
-                let out = &mut ctx[i * EMBED + off..i * EMBED + off + HEAD_DIM];
-                for (j, s) in scores.iter().enumerate() {
-                    let w = s / sum;
-                    if w != 0.0 {
-                        for (o, vv) in out
-                            .iter_mut()
-                            .zip(&v[j * EMBED + off..j * EMBED + off + HEAD_DIM])
-                        {
-                            *o += w * vv;
-                        }
-                    }
-                }
-            }
-        }
+        attend(&q, &k, &v, ignore, &mut ctx);
         let attn = self.o.forward(&ctx, lq);
         let mut x: Vec<f32> = query.iter().zip(&attn).map(|(a, b)| a + b).collect();
         self.ln1.apply(&mut x);
@@ -200,5 +168,109 @@ impl Enc {
     pub(super) fn post(&self, mut x: Vec<f32>, rows: usize) -> Vec<f32> {
         leaky(&mut x);
         self.post.forward(&x, rows)
+    }
+}
+
+/// `exp(x)` for x ≤ 0 (Cephes `expf`: Cody–Waite reduction by ln 2 and a degree-6 polynomial,
+/// within 2 ulp), written so that loops over it vectorise.
+#[inline(always)]
+fn exp_nonpositive(x: f32) -> f32 {
+    const LN2_HI: f32 = 0.693_359_4;
+    const LN2_LO: f32 = -2.121_944_4e-4;
+    // Adding 1.5·2²³ rounds to an integer held in the low mantissa bits (no float → int cast).
+    const ROUND: f32 = 12_582_912.0;
+    let x = x.max(-87.0);
+    let z = x * std::f32::consts::LOG2_E + ROUND;
+    let n = z - ROUND;
+    let r = x - n * LN2_HI - n * LN2_LO;
+    let p = 1.987_569_1e-4;
+    let p = p * r + 1.398_199_9e-3;
+    let p = p * r + 8.333_452e-3;
+    let p = p * r + 4.166_579_6e-2;
+    let p = p * r + 1.666_666_5e-1;
+    let p = p * r + 5.000_000_1e-1;
+    let e = p * r * r + r + 1.0;
+    let exponent = z.to_bits().wrapping_sub(ROUND.to_bits()).wrapping_add(127);
+    e * f32::from_bits(exponent << 23)
+}
+
+/// A reduction in eight interleaved lanes (so that it vectorises), then across them.
+#[inline(always)]
+fn lanes(x: &[f32], init: f32, f: impl Fn(f32, f32) -> f32 + Copy) -> f32 {
+    let mut acc = [init; 8];
+    let chunks = x.chunks_exact(8);
+    let tail = chunks.remainder().iter().fold(init, |a, &b| f(a, b));
+    for c in chunks {
+        for (a, &v) in acc.iter_mut().zip(c) {
+            *a = f(*a, v);
+        }
+    }
+    acc.iter().fold(tail, |a, &b| f(a, b))
+}
+
+/// Masked scaled dot-product attention over all heads: `ctx` [lq × 64] from `q` [lq × 64] and
+/// `k`, `v` [lk × 64]; key j takes no weight where `ignore[j]`.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn attend(q: &[f32], k: &[f32], v: &[f32], ignore: &[bool], ctx: &mut [f32]) {
+    let lk = ignore.len();
+    let scale = 1.0 / (HEAD_DIM as f32).sqrt();
+    // Keys transposed ([dim][key]) and pre-scaled, so scores vectorise over keys.
+    let mut kt = vec![0.0f32; EMBED * lk];
+    for (j, row) in k.chunks_exact(EMBED).enumerate() {
+        for (d, kd) in row.iter().enumerate() {
+            kt[d * lk + j] = kd * scale;
+        }
+    }
+    let keep: Vec<f32> = ignore.iter().map(|&ig| f32::from(u8::from(!ig))).collect();
+    let off: Vec<f32> = ignore
+        .iter()
+        .map(|&ig| if ig { f32::NEG_INFINITY } else { 0.0 })
+        .collect();
+    let mut scores = vec![0.0f32; lk];
+    for (qi, out) in q.chunks_exact(EMBED).zip(ctx.chunks_exact_mut(EMBED)) {
+        for h in 0..HEADS {
+            scores.fill(0.0);
+            for d in h * HEAD_DIM..(h + 1) * HEAD_DIM {
+                let qd = qi[d];
+                for (s, kd) in scores.iter_mut().zip(&kt[d * lk..][..lk]) {
+                    *s += qd * kd;
+                }
+            }
+            for (s, o) in scores.iter_mut().zip(&off) {
+                *s += o;
+            }
+            let max = lanes(&scores, f32::NEG_INFINITY, f32::max);
+            for (s, k) in scores.iter_mut().zip(&keep) {
+                *s = exp_nonpositive(*s - max) * k;
+            }
+            let sum = lanes(&scores, 0.0, |a, b| a + b);
+            let inv = 1.0 / sum;
+            let head = &mut out[h * HEAD_DIM..][..HEAD_DIM];
+            head.fill(0.0);
+            for (s, vj) in scores.iter().zip(v.chunks_exact(EMBED)) {
+                let w = s * inv;
+                for (o, vv) in head.iter_mut().zip(&vj[h * HEAD_DIM..][..HEAD_DIM]) {
+                    *o += w * vv;
+                }
+            }
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn vectorisable_exp_is_within_two_ulp_of_libm() {
+        let mut x = 0.0f32;
+        while x > -87.0 {
+            let (got, want) = (exp_nonpositive(x), x.exp());
+            assert!(
+                ((got - want) / want).abs() < 2.5e-7,
+                "exp({x}) = {got}, libm {want}"
+            );
+            x -= 0.013;
+        }
     }
 }

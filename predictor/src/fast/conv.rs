@@ -97,11 +97,18 @@ impl Tiled {
         let tiles = (ho.div_ceil(m), wo.div_ceil(m));
         let n = tiles.0 * tiles.1;
         let (ph, pw) = (tiles.0 * m + alpha - m, tiles.1 * m + alpha - m);
-        s.padded.clear();
         s.padded.resize(ph * pw * cin, 0.0);
-        for iy in 0..h {
-            s.padded[((iy + p) * pw + p) * cin..][..w * cin]
-                .copy_from_slice(&x[iy * w * cin..][..w * cin]);
+        for (py, row) in s.padded.chunks_exact_mut(pw * cin).enumerate() {
+            match py.checked_sub(p).filter(|&iy| iy < h) {
+                Some(iy) => {
+                    let (left, rest) = row.split_at_mut(p * cin);
+                    let (mid, right) = rest.split_at_mut(w * cin);
+                    left.fill(0.0);
+                    mid.copy_from_slice(&x[iy * w * cin..][..w * cin]);
+                    right.fill(0.0);
+                }
+                None => row.fill(0.0),
+            }
         }
         s.v.resize(alpha * alpha * n * cin, 0.0);
         let input = Tiling {
@@ -176,7 +183,7 @@ impl Conv {
         let (ho, wo) = t.out_dims(h, w);
         let (ty, tx) = t.run(x, h, w, s);
         let (m, c) = (t.shape.dims().1, t.cout);
-        y.clear();
+        // Every element is written below; stale values from an earlier layer do not survive.
         y.resize(ho * wo * c, 0.0);
         for yy in 0..ty {
             for xx in 0..tx {
@@ -263,7 +270,7 @@ impl Up {
         let (ho, wo) = (2 * qh - 2 * p, 2 * qw - 2 * p);
         let (ty, tx) = t.run(x, h, w, s);
         let m = t.shape.dims().1;
-        y.clear();
+        // Every element is written below; stale values from an earlier layer do not survive.
         y.resize(ho * wo * c, 0.0);
         for yy in 0..ty {
             for xx in 0..tx {
@@ -326,7 +333,8 @@ mod tests {
             let b = values(cout, 2);
             let x = values(cin * h * w, 3);
             let conv = Conv::new(&wt, b.clone(), cin, cout, r, pad);
-            let mut y = Vec::new();
+            // Stale values must not survive: every output is written.
+            let mut y = vec![f32::NAN; 20_000];
             let (ho, wo) = conv.forward(&x, h, w, &mut Scratch::default(), &mut y);
             assert_eq!((ho, wo), (h + 2 * pad + 1 - r, w + 2 * pad + 1 - r));
             for co in 0..cout {
@@ -363,7 +371,8 @@ mod tests {
             let b = values(cout, 5);
             let x = values(cin * h * w, 6);
             let up = Up::new(&wt, b.clone(), cin, cout, pad);
-            let mut y = Vec::new();
+            // Stale values must not survive: every output is written.
+            let mut y = vec![f32::NAN; 20_000];
             let (ho, wo) = up.forward(&x, h, w, &mut Scratch::default(), &mut y);
             assert_eq!(
                 (ho, wo),

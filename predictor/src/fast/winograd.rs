@@ -231,14 +231,15 @@ fn input_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>
     let c = t.channels;
     let (ty, tx) = t.tiles;
     let n_tiles = ty * tx;
+    // Hoisted so the zero fill happens once per layer, not once per tile.
+    let mut half = [[V([0.0f32; L]); A]; A];
+    let mut d = [V([0.0f32; L]); A];
     for yy in 0..ty {
         for xx in 0..tx {
             let tile = yy * tx + xx;
             let origin = ((yy * M) * pw + xx * M) * c;
             for cb in (0..c).step_by(L) {
-                let mut half = [[V([0.0f32; L]); A]; A];
                 for kx in 0..A {
-                    let mut d = [V([0.0f32; L]); A];
                     for (ky, dk) in d.iter_mut().enumerate() {
                         *dk = V::load(&img[origin + (ky * pw + kx) * c + cb..]);
                     }
@@ -246,9 +247,9 @@ fn input_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>
                         half[a][kx] = row;
                     }
                 }
-                for (a, h) in half.into_iter().enumerate() {
+                for (a, h) in half.iter().enumerate() {
                     let base = (a * n_tiles + tile) * A * c + cb;
-                    for (b, row) in K::input(h).into_iter().enumerate() {
+                    for (b, row) in K::input(*h).into_iter().enumerate() {
                         row.store(&mut v[base + b * c..]);
                     }
                 }
@@ -267,11 +268,11 @@ fn output_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize
 ) {
     let c = t.channels;
     let n_tiles = t.tiles.0 * t.tiles.1;
+    let mut half = [[V([0.0f32; L]); A]; M];
+    let mut p = [V([0.0f32; L]); A];
     for tile in 0..n_tiles {
         for cb in (0..c).step_by(L) {
-            let mut half = [[V([0.0f32; L]); A]; M];
             for b in 0..A {
-                let mut p = [V([0.0f32; L]); A];
                 for (a, pa) in p.iter_mut().enumerate() {
                     *pa = V::load(&prod[((a * n_tiles + tile) * A + b) * c + cb..]);
                 }
@@ -279,9 +280,9 @@ fn output_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize
                     half[i][b] = row;
                 }
             }
-            for (i, h) in half.into_iter().enumerate() {
+            for (i, h) in half.iter().enumerate() {
                 let base = (tile * M + i) * M * c + cb;
-                for (j, row) in K::output(h).into_iter().enumerate() {
+                for (j, row) in K::output(*h).into_iter().enumerate() {
                     row.store(&mut out[base + j * c..]);
                 }
             }
