@@ -19,6 +19,15 @@ pub(super) struct Scratch {
     tiles: Vec<f32>,
 }
 
+/// The first `n` elements of `buf`, grown (never shrunk) so that layers of different sizes do not
+/// zero-fill it again.
+fn grow(buf: &mut Vec<f32>, n: usize) -> &mut [f32] {
+    if buf.len() < n {
+        buf.resize(n, 0.0);
+    }
+    &mut buf[..n]
+}
+
 /// BatchNorm (running statistics) as a per-channel scale and shift.
 fn bn_fold(b: &burn::nn::BatchNorm) -> (Vec<f32>, Vec<f32>) {
     let (g, beta) = (param(&b.gamma), param(&b.beta));
@@ -97,8 +106,8 @@ impl Tiled {
         let tiles = (ho.div_ceil(m), wo.div_ceil(m));
         let n = tiles.0 * tiles.1;
         let (ph, pw) = (tiles.0 * m + alpha - m, tiles.1 * m + alpha - m);
-        s.padded.resize(ph * pw * cin, 0.0);
-        for (py, row) in s.padded.chunks_exact_mut(pw * cin).enumerate() {
+        let padded = grow(&mut s.padded, ph * pw * cin);
+        for (py, row) in padded.chunks_exact_mut(pw * cin).enumerate() {
             match py.checked_sub(p).filter(|&iy| iy < h) {
                 Some(iy) => {
                     let (left, rest) = row.split_at_mut(p * cin);
@@ -110,30 +119,30 @@ impl Tiled {
                 None => row.fill(0.0),
             }
         }
-        s.v.resize(alpha * alpha * n * cin, 0.0);
+        let v = grow(&mut s.v, alpha * alpha * n * cin);
         let input = Tiling {
             channels: cin,
             tiles,
         };
-        input_tiles(self.shape, input, &s.padded, pw, &mut s.v);
-        s.prod.resize(alpha * alpha * n * cout, 0.0);
+        input_tiles(self.shape, input, padded, pw, v);
+        let prod = grow(&mut s.prod, alpha * alpha * n * cout);
         for a in 0..alpha {
             for b in 0..alpha {
                 let xi = a * alpha + b;
                 matmul(
-                    &mut s.prod[(a * n * alpha + b) * cout..],
+                    &mut prod[(a * n * alpha + b) * cout..],
                     alpha * cout,
-                    Mat::strided(&s.v[(a * n * alpha + b) * cin..], n, cin, alpha * cin),
+                    Mat::strided(&v[(a * n * alpha + b) * cin..], n, cin, alpha * cin),
                     Mat::strided(&self.u[xi * cin * cout..][..cin * cout], cin, cout, cout),
                 );
             }
         }
-        s.tiles.resize(n * m * m * cout, 0.0);
+        let tiles_out = grow(&mut s.tiles, n * m * m * cout);
         let output = Tiling {
             channels: cout,
             tiles,
         };
-        output_tiles(self.shape, output, &s.prod, &mut s.tiles);
+        output_tiles(self.shape, output, prod, tiles_out);
         tiles
     }
 }
@@ -184,7 +193,7 @@ impl Conv {
         let (ty, tx) = t.run(x, h, w, s);
         let (m, c) = (t.shape.dims().1, t.cout);
         // Every element is written below; stale values from an earlier layer do not survive.
-        y.resize(ho * wo * c, 0.0);
+        let y = grow(y, ho * wo * c);
         for yy in 0..ty {
             for xx in 0..tx {
                 let tile = &s.tiles[(yy * tx + xx) * m * m * c..][..m * m * c];
@@ -271,7 +280,7 @@ impl Up {
         let (ty, tx) = t.run(x, h, w, s);
         let m = t.shape.dims().1;
         // Every element is written below; stale values from an earlier layer do not survive.
-        y.resize(ho * wo * c, 0.0);
+        let y = grow(y, ho * wo * c);
         for yy in 0..ty {
             for xx in 0..tx {
                 let tile = &s.tiles[(yy * tx + xx) * m * m * 4 * c..][..m * m * 4 * c];
