@@ -72,9 +72,9 @@ struct Tiled {
 }
 
 impl Tiled {
-    /// From filters [cout][cin][r][r] and zero padding `pad`.
-    fn new(w: &[f32], cin: usize, cout: usize, r: usize, pad: usize) -> Self {
-        let shape = Shape::for_filter(r);
+    /// From filters [cout][cin][r][r] and zero padding `pad`, tiled for an `out` × `out` output.
+    fn new(w: &[f32], cin: usize, cout: usize, r: usize, pad: usize, out: usize) -> Self {
+        let shape = Shape::choose(r, out, out);
         let (alpha, _) = shape.dims();
         let mut u = vec![0.0f32; alpha * alpha * cin * cout];
         for (f, g) in w.chunks_exact(r * r).enumerate() {
@@ -154,17 +154,25 @@ pub(super) struct Conv {
 }
 
 impl Conv {
-    /// A layer from weights [cout][cin][r][r] (BatchNorm already folded) and bias [cout]: 3×3 on
-    /// F(4×4, 3×3), 5×5 on F(4×4, 5×5).
-    fn new(w: &[f32], b: Vec<f32>, cin: usize, cout: usize, r: usize, pad: usize) -> Self {
+    /// A layer from weights [cout][cin][r][r] (BatchNorm already folded) and bias [cout], tiled
+    /// for `size` × `size` inputs.
+    fn new(
+        w: &[f32],
+        b: Vec<f32>,
+        cin: usize,
+        cout: usize,
+        r: usize,
+        pad: usize,
+        size: usize,
+    ) -> Self {
         Self {
-            tiled: Tiled::new(w, cin, cout, r, pad),
+            tiled: Tiled::new(w, cin, cout, r, pad, size + 2 * pad + 1 - r),
             b,
         }
     }
 
-    /// Reads a burn block and folds its BatchNorm.
-    pub(super) fn from(c: &ConvBlock) -> Self {
+    /// Reads a burn block and folds its BatchNorm, tiled for `size` × `size` inputs.
+    pub(super) fn from(c: &ConvBlock, size: usize) -> Self {
         let [cout, cin, k, _] = c.conv.weight.val().dims();
         let pad = match c.conv.padding {
             burn::nn::PaddingConfig2d::Explicit(p, ..) => p,
@@ -176,7 +184,12 @@ impl Conv {
             row.iter_mut().for_each(|v| *v *= scale[co]);
         }
         let b = fold_bias(c.conv.bias.as_ref(), &scale, &shift);
-        Self::new(&w, b, cin, cout, k, pad)
+        Self::new(&w, b, cin, cout, k, pad, size)
+    }
+
+    /// Output side for a `size` × `size` input.
+    pub(super) fn out_size(&self, size: usize) -> usize {
+        self.tiled.out_dims(size, size).0
     }
 
     /// x [h][w][cin] → y [ho][wo][cout]; returns (ho, wo).
@@ -224,8 +237,9 @@ pub(super) struct Up {
 }
 
 impl Up {
-    /// A layer from weights [cin][cout][4][4] (BatchNorm already folded) and bias [cout].
-    fn new(w: &[f32], b: Vec<f32>, cin: usize, cout: usize, pad: usize) -> Self {
+    /// A layer from weights [cin][cout][4][4] (BatchNorm already folded) and bias [cout], tiled
+    /// for `size` × `size` inputs.
+    fn new(w: &[f32], b: Vec<f32>, cin: usize, cout: usize, pad: usize, size: usize) -> Self {
         let mut stacked = vec![0.0f32; 4 * cout * cin * 4];
         for phase in 0..4 {
             let (ey, ex) = (phase / 2, phase % 2);
@@ -242,15 +256,15 @@ impl Up {
             }
         }
         Self {
-            tiled: Tiled::new(&stacked, cin, 4 * cout, 2, 1),
+            tiled: Tiled::new(&stacked, cin, 4 * cout, 2, 1, size + 1),
             b,
             cout,
             pad,
         }
     }
 
-    /// Reads a burn block and folds its BatchNorm.
-    pub(super) fn from(u: &UpBlock) -> Self {
+    /// Reads a burn block and folds its BatchNorm, tiled for `size` × `size` inputs.
+    pub(super) fn from(u: &UpBlock, size: usize) -> Self {
         let [cin, cout, k, _] = u.conv.weight.val().dims();
         debug_assert_eq!(k, 4);
         let (scale, shift) = bn_fold(&u.norm);
@@ -261,7 +275,12 @@ impl Up {
             }
         }
         let b = fold_bias(u.conv.bias.as_ref(), &scale, &shift);
-        Self::new(&w, b, cin, cout, u.conv.padding[0])
+        Self::new(&w, b, cin, cout, u.conv.padding[0], size)
+    }
+
+    /// Output side for a `size` × `size` input.
+    pub(super) fn out_size(&self, size: usize) -> usize {
+        2 * size + 2 - 2 * self.pad
     }
 
     /// x [h][w][cin] → y [ho][wo][cout]; returns (ho, wo).
@@ -341,7 +360,7 @@ mod tests {
             let wt = values(cout * cin * r * r, 1);
             let b = values(cout, 2);
             let x = values(cin * h * w, 3);
-            let conv = Conv::new(&wt, b.clone(), cin, cout, r, pad);
+            let conv = Conv::new(&wt, b.clone(), cin, cout, r, pad, h);
             // Stale values must not survive: every output is written.
             let mut y = vec![f32::NAN; 20_000];
             let (ho, wo) = conv.forward(&x, h, w, &mut Scratch::default(), &mut y);
@@ -379,7 +398,7 @@ mod tests {
             let wt = values(cin * cout * 16, 4);
             let b = values(cout, 5);
             let x = values(cin * h * w, 6);
-            let up = Up::new(&wt, b.clone(), cin, cout, pad);
+            let up = Up::new(&wt, b.clone(), cin, cout, pad, h);
             // Stale values must not survive: every output is written.
             let mut y = vec![f32::NAN; 20_000];
             let (ho, wo) = up.forward(&x, h, w, &mut Scratch::default(), &mut y);

@@ -61,18 +61,31 @@ impl FastSnapshot {
     /// Reads the weights of a loaded burn model.
     pub fn from_model(m: &Snapshot) -> Self {
         let d = &m.scenario_decoder;
+        // Each layer is tiled for the size it sees: the decoder starts at 8 × 8.
+        let conv = |c, size: &mut usize| {
+            let layer = Conv::from(c, *size);
+            *size = layer.out_size(*size);
+            layer
+        };
+        let up0 = Up::from(&d.up0, SOCIAL_ROWS);
+        let mut size = up0.out_size(SOCIAL_ROWS);
+        let convs_a = [conv(&d.conv1, &mut size), conv(&d.conv2, &mut size)];
+        let up3 = Up::from(&d.up3, size);
+        size = up3.out_size(size);
+        let convs_b = [
+            conv(&d.conv4, &mut size),
+            conv(&d.conv5, &mut size),
+            conv(&d.conv6, &mut size),
+            conv(&d.conv7, &mut size),
+        ];
+        debug_assert_eq!(size, OUT_STEPS);
         Self {
             social: Enc::from(&m.scenario_encoder),
             map: Enc::from(&m.map_encoder),
-            up0: Up::from(&d.up0),
-            convs_a: [Conv::from(&d.conv1), Conv::from(&d.conv2)],
-            up3: Up::from(&d.up3),
-            convs_b: [
-                Conv::from(&d.conv4),
-                Conv::from(&d.conv5),
-                Conv::from(&d.conv6),
-                Conv::from(&d.conv7),
-            ],
+            up0,
+            convs_a,
+            up3,
+            convs_b,
             post: Lin::from(&m.decoder_post),
         }
     }

@@ -122,6 +122,8 @@ struct F6x4;
 struct F6x5;
 /// α = 8, m = 4.
 struct F8x4;
+/// α = 8, m = 6.
+struct F8x6;
 
 #[inline(always)]
 fn input6<const L: usize>(d: [V<L>; 6]) -> [V<L>; 6] {
@@ -178,23 +180,28 @@ impl Kernel<6, 5> for F6x5 {
     }
 }
 
+#[inline(always)]
+fn input8<const L: usize>(d: [V<L>; 8]) -> [V<L>; 8] {
+    let [d0, d1, d2, d3, d4, d5, d6, d7] = d;
+    let (a1, a2) = (d1 + d5 - 4.25 * d3, d2 + d6 - 4.25 * d4);
+    let (b1, b2) = (0.5 * d1 - 2.5 * d3 + 2.0 * d5, 0.25 * d2 - 1.25 * d4 + d6);
+    let (c1, c2) = (2.0 * d1 - 2.5 * d3 + 0.5 * d5, 4.0 * d2 - 5.0 * d4 + d6);
+    [
+        d6 - d0 + 5.25 * (d2 - d4),
+        a2 + a1,
+        a2 - a1,
+        b2 + b1,
+        b2 - b1,
+        c2 + c1,
+        c2 - c1,
+        d7 - d1 + 5.25 * (d3 - d5),
+    ]
+}
+
 impl Kernel<8, 4> for F8x4 {
     #[inline(always)]
     fn input<const L: usize>(d: [V<L>; 8]) -> [V<L>; 8] {
-        let [d0, d1, d2, d3, d4, d5, d6, d7] = d;
-        let (a1, a2) = (d1 + d5 - 4.25 * d3, d2 + d6 - 4.25 * d4);
-        let (b1, b2) = (0.5 * d1 - 2.5 * d3 + 2.0 * d5, 0.25 * d2 - 1.25 * d4 + d6);
-        let (c1, c2) = (2.0 * d1 - 2.5 * d3 + 0.5 * d5, 4.0 * d2 - 5.0 * d4 + d6);
-        [
-            d6 - d0 + 5.25 * (d2 - d4),
-            a2 + a1,
-            a2 - a1,
-            b2 + b1,
-            b2 - b1,
-            c2 + c1,
-            c2 - c1,
-            d7 - d1 + 5.25 * (d3 - d5),
-        ]
+        input8(d)
     }
 
     #[inline(always)]
@@ -206,6 +213,27 @@ impl Kernel<8, 4> for F8x4 {
             t12 + 2.0 * t34 + 0.5 * t56,
             s12 + 4.0 * s34 + 0.25 * s56,
             t12 + 8.0 * t34 + 0.125 * t56 + p7,
+        ]
+    }
+}
+
+impl Kernel<8, 6> for F8x6 {
+    #[inline(always)]
+    fn input<const L: usize>(d: [V<L>; 8]) -> [V<L>; 8] {
+        input8(d)
+    }
+
+    #[inline(always)]
+    fn output<const L: usize>(p: [V<L>; 8]) -> [V<L>; 6] {
+        let [p0, p1, p2, p3, p4, p5, p6, p7] = p;
+        let (s12, t12, s34, t34, s56, t56) = (p1 + p2, p1 - p2, p3 + p4, p3 - p4, p5 + p6, p5 - p6);
+        [
+            p0 + s12 + s34 + s56,
+            t12 + 2.0 * t34 + 0.5 * t56,
+            s12 + 4.0 * s34 + 0.25 * s56,
+            t12 + 8.0 * t34 + 0.125 * t56,
+            s12 + 16.0 * s34 + 0.0625 * s56,
+            t12 + 32.0 * t34 + 0.031_25 * t56 + p7,
         ]
     }
 }
@@ -299,16 +327,27 @@ pub(super) enum Shape {
     A6M5,
     /// α = 8, m = 4: F(4×4, 5×5).
     A8M4,
+    /// α = 8, m = 6: F(6×6, 3×3).
+    A8M6,
 }
 
 impl Shape {
-    /// The shape for an r×r filter.
-    pub(super) fn for_filter(r: usize) -> Self {
-        match r {
-            0..=2 => Self::A6M5,
-            3 => Self::A6M4,
-            _ => Self::A8M4,
-        }
+    /// The shape for an r×r filter (2, 3 or 5) and an out_h × out_w output: the one with the
+    /// fewest transformed positions (tiles · α²), the smaller α on a tie.
+    pub(super) fn choose(r: usize, out_h: usize, out_w: usize) -> Self {
+        let fits = |s: &Self| {
+            let (alpha, m) = s.dims();
+            alpha + 1 - m == r
+        };
+        let cost = |s: &Self| {
+            let (alpha, m) = s.dims();
+            (out_h.div_ceil(m) * out_w.div_ceil(m) * alpha * alpha, alpha)
+        };
+        [Self::A6M4, Self::A6M5, Self::A8M4, Self::A8M6]
+            .into_iter()
+            .filter(fits)
+            .min_by_key(cost)
+            .unwrap_or_else(|| panic!("no Winograd tile shape for a {r}×{r} filter"))
     }
 
     /// (α, m).
@@ -317,6 +356,7 @@ impl Shape {
             Self::A6M4 => (6, 4),
             Self::A6M5 => (6, 5),
             Self::A8M4 => (8, 4),
+            Self::A8M6 => (8, 6),
         }
     }
 }
@@ -332,6 +372,8 @@ pub(super) fn input_tiles(shape: Shape, t: Tiling, img: &[f32], pw: usize, v: &m
         (Shape::A6M5, false) => input_kernel::<F6x5, 6, 5, 1>(t, img, pw, v),
         (Shape::A8M4, true) => input_kernel::<F8x4, 8, 4, 8>(t, img, pw, v),
         (Shape::A8M4, false) => input_kernel::<F8x4, 8, 4, 1>(t, img, pw, v),
+        (Shape::A8M6, true) => input_kernel::<F8x6, 8, 6, 8>(t, img, pw, v),
+        (Shape::A8M6, false) => input_kernel::<F8x6, 8, 6, 1>(t, img, pw, v),
     }
 }
 
@@ -345,6 +387,8 @@ pub(super) fn output_tiles(shape: Shape, t: Tiling, prod: &[f32], out: &mut [f32
         (Shape::A6M5, false) => output_kernel::<F6x5, 6, 5, 1>(t, prod, out),
         (Shape::A8M4, true) => output_kernel::<F8x4, 8, 4, 8>(t, prod, out),
         (Shape::A8M4, false) => output_kernel::<F8x4, 8, 4, 1>(t, prod, out),
+        (Shape::A8M6, true) => output_kernel::<F8x6, 8, 6, 8>(t, prod, out),
+        (Shape::A8M6, false) => output_kernel::<F8x6, 8, 6, 1>(t, prod, out),
     }
 }
 
@@ -460,10 +504,19 @@ mod tests {
     }
 
     #[test]
+    fn tile_shape_minimises_transformed_positions() {
+        assert_eq!(Shape::choose(3, 36, 36), Shape::A8M6);
+        assert_eq!(Shape::choose(3, 32, 32), Shape::A6M4);
+        assert_eq!(Shape::choose(5, 32, 32), Shape::A8M4);
+        assert_eq!(Shape::choose(2, 19, 19), Shape::A6M5);
+    }
+
+    #[test]
     fn written_out_kernels_equal_the_derived_matrices() {
         kernel_matches::<F6x4, 6, 4>();
         kernel_matches::<F6x5, 6, 5>();
         kernel_matches::<F8x4, 8, 4>();
+        kernel_matches::<F8x6, 8, 6>();
     }
 
     #[test]
