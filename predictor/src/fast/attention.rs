@@ -35,6 +35,22 @@ impl Lin {
         }
     }
 
+    /// Two layers on the same input as one: outputs side by side ([a | b]).
+    fn concat(a: Self, b: Self) -> Self {
+        debug_assert_eq!(a.d_in, b.d_in);
+        let w =
+            a.w.chunks_exact(a.d_out)
+                .zip(b.w.chunks_exact(b.d_out))
+                .flat_map(|(ra, rb)| ra.iter().chain(rb).copied())
+                .collect();
+        Self {
+            w,
+            b: a.b.into_iter().chain(b.b).collect(),
+            d_in: a.d_in,
+            d_out: a.d_out + b.d_out,
+        }
+    }
+
     /// y[rows × out] = x[rows × in] · W + b.
     pub(super) fn forward(&self, x: &[f32], rows: usize) -> Vec<f32> {
         let mut y = vec![0.0; rows * self.d_out];
@@ -72,22 +88,15 @@ impl Norm {
     }
 
     fn apply(&self, x: &mut [f32]) {
-        for r in x.chunks_exact_mut(EMBED) {
-            let mean = r.iter().sum::<f32>() / EMBED as f32;
-            let var = r.iter().map(|v| (v - mean) * (v - mean)).sum::<f32>() / EMBED as f32;
-            let inv = 1.0 / (var + EPS).sqrt();
-            for ((v, g), b) in r.iter_mut().zip(&self.gamma).zip(&self.beta) {
-                *v = (*v - mean) * inv * g + b;
-            }
-        }
+        layer_norm(x, &self.gamma, &self.beta);
     }
 }
 
 /// Transformer block: attention, residual + norm, feed-forward, residual + norm.
 pub(super) struct Block {
     q: Lin,
-    k: Lin,
-    v: Lin,
+    /// Key and value projections side by side: one GEMM, rows [k | v].
+    kv: Lin,
     o: Lin,
     ln1: Norm,
     ff0: Lin,
@@ -100,8 +109,7 @@ impl Block {
         let m = &b.multihead_attention;
         Self {
             q: Lin::from(&m.query),
-            k: Lin::from(&m.key),
-            v: Lin::from(&m.value),
+            kv: Lin::concat(Lin::from(&m.key), Lin::from(&m.value)),
             o: Lin::from(&m.output),
             ln1: Norm::from(&b.layer_norm_1),
             ff0: Lin::from(&b.feed_forward_0),
@@ -121,10 +129,9 @@ impl Block {
     ) -> Vec<f32> {
         debug_assert_eq!(ignore.len(), lk);
         let q = self.q.forward(query, lq);
-        let k = self.k.forward(kv, lk);
-        let v = self.v.forward(kv, lk);
+        let kv = self.kv.forward(kv, lk);
         let mut ctx = vec![0.0f32; lq * EMBED];
-        attend(&q, &k, &v, ignore, &mut ctx);
+        attend(&q, &kv, ignore, &mut ctx);
         let attn = self.o.forward(&ctx, lq);
         let mut x: Vec<f32> = query.iter().zip(&attn).map(|(a, b)| a + b).collect();
         self.ln1.apply(&mut x);
@@ -208,16 +215,33 @@ fn lanes(x: &[f32], init: f32, f: impl Fn(f32, f32) -> f32 + Copy) -> f32 {
     acc.iter().fold(tail, |a, &b| f(a, b))
 }
 
-/// Masked scaled dot-product attention over all heads: `ctx` [lq × 64] from `q` [lq × 64] and
-/// `k`, `v` [lk × 64]; key j takes no weight where `ignore[j]`.
+/// LayerNorm of every 64-wide row of `x` (biased variance, ε = 1e-5).
 #[multiversion(targets("x86_64+avx2+fma"))]
-fn attend(q: &[f32], k: &[f32], v: &[f32], ignore: &[bool], ctx: &mut [f32]) {
+fn layer_norm(x: &mut [f32], gamma: &[f32], beta: &[f32]) {
+    for r in x.chunks_exact_mut(EMBED) {
+        let mean = lanes(r, 0.0, |a, b| a + b) / EMBED as f32;
+        let mut sq = [0.0f32; EMBED];
+        for (s, v) in sq.iter_mut().zip(r.iter()) {
+            *s = (v - mean) * (v - mean);
+        }
+        let var = lanes(&sq, 0.0, |a, b| a + b) / EMBED as f32;
+        let inv = 1.0 / (var + EPS).sqrt();
+        for ((v, g), b) in r.iter_mut().zip(gamma).zip(beta) {
+            *v = (*v - mean) * inv * g + b;
+        }
+    }
+}
+
+/// Masked scaled dot-product attention over all heads: `ctx` [lq × 64] from `q` [lq × 64] and
+/// `kv` [lk × (64 keys | 64 values)]; key j takes no weight where `ignore[j]`.
+#[multiversion(targets("x86_64+avx2+fma"))]
+fn attend(q: &[f32], kv: &[f32], ignore: &[bool], ctx: &mut [f32]) {
     let lk = ignore.len();
     let scale = 1.0 / (HEAD_DIM as f32).sqrt();
     // Keys transposed ([dim][key]) and pre-scaled, so scores vectorise over keys.
     let mut kt = vec![0.0f32; EMBED * lk];
-    for (j, row) in k.chunks_exact(EMBED).enumerate() {
-        for (d, kd) in row.iter().enumerate() {
+    for (j, row) in kv.chunks_exact(2 * EMBED).enumerate() {
+        for (d, kd) in row[..EMBED].iter().enumerate() {
             kt[d * lk + j] = kd * scale;
         }
     }
@@ -247,9 +271,9 @@ fn attend(q: &[f32], k: &[f32], v: &[f32], ignore: &[bool], ctx: &mut [f32]) {
             let inv = 1.0 / sum;
             let head = &mut out[h * HEAD_DIM..][..HEAD_DIM];
             head.fill(0.0);
-            for (s, vj) in scores.iter().zip(v.chunks_exact(EMBED)) {
+            for (s, vj) in scores.iter().zip(kv.chunks_exact(2 * EMBED)) {
                 let w = s * inv;
-                for (o, vv) in head.iter_mut().zip(&vj[h * HEAD_DIM..][..HEAD_DIM]) {
+                for (o, vv) in head.iter_mut().zip(&vj[EMBED + h * HEAD_DIM..][..HEAD_DIM]) {
                     *o += w * vv;
                 }
             }
