@@ -5,8 +5,8 @@
 use burn::module::Param;
 use burn::tensor::Tensor;
 
-use super::linalg::{Mat, leaky_biased, matmul};
-use super::winograd::{Shape, Tiling, input_tiles, output_tiles, transform_filter};
+use super::linalg::{Mat, matmul};
+use super::winograd::{Epilogue, Shape, Tiling, input_tiles, output_tiles, transform_filter};
 use super::{param, values};
 use crate::model::{ConvBlock, UpBlock};
 
@@ -16,7 +16,6 @@ pub(super) struct Scratch {
     padded: Vec<f32>,
     v: Vec<f32>,
     prod: Vec<f32>,
-    tiles: Vec<f32>,
 }
 
 /// The first `n` elements of `buf`, grown (never shrunk) so that layers of different sizes do not
@@ -97,9 +96,8 @@ impl Tiled {
         (h + 2 * self.pad + 1 - self.r, w + 2 * self.pad + 1 - self.r)
     }
 
-    /// Correlates x [h][w][cin]; leaves the tile outputs in `s.tiles` as [tile][i][j][cout] and
-    /// returns the tile grid (rows, columns).
-    fn run(&self, x: &[f32], h: usize, w: usize, s: &mut Scratch) -> (usize, usize) {
+    /// Correlates x [h][w][cin] and writes `e`'s output into `y`.
+    fn run(&self, x: &[f32], h: usize, w: usize, s: &mut Scratch, e: &Epilogue<'_>, y: &mut [f32]) {
         let (alpha, m) = self.shape.dims();
         let (cin, cout, p) = (self.cin, self.cout, self.pad);
         let (ho, wo) = self.out_dims(h, w);
@@ -137,13 +135,11 @@ impl Tiled {
                 );
             }
         }
-        let tiles_out = grow(&mut s.tiles, n * m * m * cout);
         let output = Tiling {
             channels: cout,
             tiles,
         };
-        output_tiles(self.shape, output, prod, tiles_out);
-        tiles
+        output_tiles(self.shape, output, e, prod, y);
     }
 }
 
@@ -203,24 +199,17 @@ impl Conv {
     ) -> (usize, usize) {
         let t = &self.tiled;
         let (ho, wo) = t.out_dims(h, w);
-        let (ty, tx) = t.run(x, h, w, s);
-        let (m, c) = (t.shape.dims().1, t.cout);
-        // Every element is written below; stale values from an earlier layer do not survive.
-        let y = grow(y, ho * wo * c);
-        for yy in 0..ty {
-            for xx in 0..tx {
-                let tile = &s.tiles[(yy * tx + xx) * m * m * c..][..m * m * c];
-                for i in 0..m.min(ho - yy * m) {
-                    for j in 0..m.min(wo - xx * m) {
-                        let dst = &mut y[((yy * m + i) * wo + xx * m + j) * c..][..c];
-                        let src = &tile[(i * m + j) * c..][..c];
-                        for ((d, v), b) in dst.iter_mut().zip(src).zip(&self.b) {
-                            *d = leaky_biased(*v, *b);
-                        }
-                    }
-                }
-            }
-        }
+        let e = Epilogue {
+            cout: t.cout,
+            bias: &self.b,
+            valid: (ho, wo),
+            stride: 1,
+            crop: 0,
+            out: (ho, wo),
+        };
+        // Every element is written; stale values from an earlier layer do not survive.
+        let y = grow(y, ho * wo * t.cout);
+        t.run(x, h, w, s, &e, y);
         (ho, wo)
     }
 }
@@ -293,37 +282,19 @@ impl Up {
         y: &mut Vec<f32>,
     ) -> (usize, usize) {
         let t = &self.tiled;
-        let (p, c) = (self.pad, self.cout);
         let (qh, qw) = t.out_dims(h, w);
-        let (ho, wo) = (2 * qh - 2 * p, 2 * qw - 2 * p);
-        let (ty, tx) = t.run(x, h, w, s);
-        let m = t.shape.dims().1;
-        // Every element is written below; stale values from an earlier layer do not survive.
-        let y = grow(y, ho * wo * c);
-        for yy in 0..ty {
-            for xx in 0..tx {
-                let tile = &s.tiles[(yy * tx + xx) * m * m * 4 * c..][..m * m * 4 * c];
-                for i in 0..m.min(qh - yy * m) {
-                    for j in 0..m.min(qw - xx * m) {
-                        let (u, v) = (yy * m + i, xx * m + j);
-                        for phase in 0..4 {
-                            let (ey, ex) = (phase / 2, phase % 2);
-                            let (Some(oy), Some(ox)) = (
-                                (2 * u + ey).checked_sub(p).filter(|&o| o < ho),
-                                (2 * v + ex).checked_sub(p).filter(|&o| o < wo),
-                            ) else {
-                                continue;
-                            };
-                            let dst = &mut y[(oy * wo + ox) * c..][..c];
-                            let src = &tile[((i * m + j) * 4 + phase) * c..][..c];
-                            for ((d, v), b) in dst.iter_mut().zip(src).zip(&self.b) {
-                                *d = leaky_biased(*v, *b);
-                            }
-                        }
-                    }
-                }
-            }
-        }
+        let (ho, wo) = (2 * qh - 2 * self.pad, 2 * qw - 2 * self.pad);
+        let e = Epilogue {
+            cout: self.cout,
+            bias: &self.b,
+            valid: (qh, qw),
+            stride: 2,
+            crop: self.pad,
+            out: (ho, wo),
+        };
+        // Every element is written (each output pixel is one phase of one position).
+        let y = grow(y, ho * wo * self.cout);
+        t.run(x, h, w, s, &e, y);
         (ho, wo)
     }
 }

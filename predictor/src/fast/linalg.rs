@@ -93,10 +93,3 @@ pub(super) fn leaky(x: &mut [f32]) {
         }
     }
 }
-
-/// LeakyReLU of `v + bias`.
-#[inline]
-pub(super) fn leaky_biased(v: f32, bias: f32) -> f32 {
-    let v = v + bias;
-    if v < 0.0 { v * SLOPE } else { v }
-}

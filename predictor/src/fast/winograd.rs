@@ -15,6 +15,8 @@
 
 use multiversion::multiversion;
 
+use super::linalg::SLOPE;
+
 /// Finite interpolation points in the order they are used (α − 1 of them).
 const POINTS: [f64; 7] = [0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5];
 
@@ -66,6 +68,16 @@ impl<const L: usize> V<L> {
         let mut v = [0.0f32; L];
         v.copy_from_slice(&s[..L]);
         Self(v)
+    }
+
+    #[inline(always)]
+    fn leaky(mut self) -> Self {
+        for v in &mut self.0 {
+            if *v < 0.0 {
+                *v *= SLOPE;
+            }
+        }
+        self
     }
 
     #[inline(always)]
@@ -286,20 +298,46 @@ fn input_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>
     }
 }
 
-/// `Aᵀ P A` of every tile of the GEMM products `prod` ([a][tile][b][c]) into `out`, laid out
-/// [tile][i][j][c].
+/// Where the tile outputs go: bias, LeakyReLU and placement in the channel-last output.
+pub(super) struct Epilogue<'a> {
+    /// Output channels per group; the correlation has `groups · cout` channels.
+    pub cout: usize,
+    /// Bias per output channel.
+    pub bias: &'a [f32],
+    /// Size of the correlation output; tile positions beyond it are padding.
+    pub valid: (usize, usize),
+    /// 1: group 0 at (u, v). 2: four groups, group g at (2u + g/2, 2v + g%2) (output phases).
+    pub stride: usize,
+    /// Rows and columns cut at the top left (transposed-convolution padding).
+    pub crop: usize,
+    /// Output size.
+    pub out: (usize, usize),
+}
+
+/// `Aᵀ P A` of every tile of the GEMM products `prod` ([a][tile][b][c]), with bias and
+/// LeakyReLU, written into `out` ([oy][ox][cout]) as `e` places it.
 #[multiversion(targets("x86_64+avx2+fma"))]
-fn output_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>(
+fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>(
     t: Tiling,
+    e: &Epilogue<'e>,
     prod: &[f32],
     out: &mut [f32],
 ) {
     let c = t.channels;
-    let n_tiles = t.tiles.0 * t.tiles.1;
+    let (ty, tx) = t.tiles;
+    let n_tiles = ty * tx;
     let mut half = [[V([0.0f32; L]); A]; M];
     let mut p = [V([0.0f32; L]); A];
     for tile in 0..n_tiles {
+        let (u0, v0) = ((tile / tx) * M, (tile % tx) * M);
         for cb in (0..c).step_by(L) {
+            let (group, ch) = (cb / e.cout, cb % e.cout);
+            let (gy, gx) = if e.stride == 1 {
+                (0, 0)
+            } else {
+                (group / 2, group % 2)
+            };
+            let bias = V::<L>::load(&e.bias[ch..]);
             for b in 0..A {
                 for (a, pa) in p.iter_mut().enumerate() {
                     *pa = V::load(&prod[((a * n_tiles + tile) * A + b) * c + cb..]);
@@ -309,9 +347,23 @@ fn output_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize
                 }
             }
             for (i, h) in half.iter().enumerate() {
-                let base = (tile * M + i) * M * c + cb;
+                let u = u0 + i;
+                let Some(oy) = (u * e.stride + gy).checked_sub(e.crop) else {
+                    continue;
+                };
+                if u >= e.valid.0 || oy >= e.out.0 {
+                    continue;
+                }
                 for (j, row) in K::output(*h).into_iter().enumerate() {
-                    row.store(&mut out[base + j * c..]);
+                    let v = v0 + j;
+                    let Some(ox) = (v * e.stride + gx).checked_sub(e.crop) else {
+                        continue;
+                    };
+                    if v < e.valid.1 && ox < e.out.1 {
+                        (row + bias)
+                            .leaky()
+                            .store(&mut out[(oy * e.out.1 + ox) * e.cout + ch..]);
+                    }
                 }
             }
         }
@@ -377,18 +429,24 @@ pub(super) fn input_tiles(shape: Shape, t: Tiling, img: &[f32], pw: usize, v: &m
     }
 }
 
-/// Output transform of every tile (see [`output_kernel`]).
-pub(super) fn output_tiles(shape: Shape, t: Tiling, prod: &[f32], out: &mut [f32]) {
-    let wide = t.channels % 8 == 0;
+/// Output transform of every tile with bias and activation (see [`output_kernel`]).
+pub(super) fn output_tiles(
+    shape: Shape,
+    t: Tiling,
+    e: &Epilogue<'_>,
+    prod: &[f32],
+    out: &mut [f32],
+) {
+    let wide = e.cout % 8 == 0;
     match (shape, wide) {
-        (Shape::A6M4, true) => output_kernel::<F6x4, 6, 4, 8>(t, prod, out),
-        (Shape::A6M4, false) => output_kernel::<F6x4, 6, 4, 1>(t, prod, out),
-        (Shape::A6M5, true) => output_kernel::<F6x5, 6, 5, 8>(t, prod, out),
-        (Shape::A6M5, false) => output_kernel::<F6x5, 6, 5, 1>(t, prod, out),
-        (Shape::A8M4, true) => output_kernel::<F8x4, 8, 4, 8>(t, prod, out),
-        (Shape::A8M4, false) => output_kernel::<F8x4, 8, 4, 1>(t, prod, out),
-        (Shape::A8M6, true) => output_kernel::<F8x6, 8, 6, 8>(t, prod, out),
-        (Shape::A8M6, false) => output_kernel::<F8x6, 8, 6, 1>(t, prod, out),
+        (Shape::A6M4, true) => output_kernel::<F6x4, 6, 4, 8>(t, e, prod, out),
+        (Shape::A6M4, false) => output_kernel::<F6x4, 6, 4, 1>(t, e, prod, out),
+        (Shape::A6M5, true) => output_kernel::<F6x5, 6, 5, 8>(t, e, prod, out),
+        (Shape::A6M5, false) => output_kernel::<F6x5, 6, 5, 1>(t, e, prod, out),
+        (Shape::A8M4, true) => output_kernel::<F8x4, 8, 4, 8>(t, e, prod, out),
+        (Shape::A8M4, false) => output_kernel::<F8x4, 8, 4, 1>(t, e, prod, out),
+        (Shape::A8M6, true) => output_kernel::<F8x6, 8, 6, 8>(t, e, prod, out),
+        (Shape::A8M6, false) => output_kernel::<F8x6, 8, 6, 1>(t, e, prod, out),
     }
 }
 
