@@ -68,7 +68,8 @@ pub enum Engine {
     Fast,
 }
 
-/// Forward-pass cost of one sample (FLOP), as in the figure.
+/// Forward-pass cost of one sample with direct convolutions (FLOP), as in the figure.
+/// The fast engine's Winograd convolutions execute fewer, so its GFLOP/s are direct-equivalent.
 pub const FLOP_PER_SAMPLE: f64 = 64.4e6;
 
 /// Arguments of `bench tick`.
@@ -244,7 +245,7 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
         );
     } else {
         println!(
-            "{:?}  batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s",
+            "{:?}  batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s (direct-equivalent)",
             args.engine,
             args.batch,
             args.threads,

@@ -416,7 +416,7 @@ impl Shape {
 /// Input transform of every tile (see [`input_kernel`]); channels in vectors of eight when they
 /// divide evenly.
 pub(super) fn input_tiles(shape: Shape, t: Tiling, img: &[f32], pw: usize, v: &mut [f32]) {
-    let wide = t.channels % 8 == 0;
+    let wide = t.channels.is_multiple_of(8);
     match (shape, wide) {
         (Shape::A6M4, true) => input_kernel::<F6x4, 6, 4, 8>(t, img, pw, v),
         (Shape::A6M4, false) => input_kernel::<F6x4, 6, 4, 1>(t, img, pw, v),
@@ -437,7 +437,7 @@ pub(super) fn output_tiles(
     prod: &[f32],
     out: &mut [f32],
 ) {
-    let wide = e.cout % 8 == 0;
+    let wide = e.cout.is_multiple_of(8);
     match (shape, wide) {
         (Shape::A6M4, true) => output_kernel::<F6x4, 6, 4, 8>(t, e, prod, out),
         (Shape::A6M4, false) => output_kernel::<F6x4, 6, 4, 1>(t, e, prod, out),
