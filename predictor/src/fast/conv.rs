@@ -5,7 +5,7 @@
 use burn::module::Param;
 use burn::tensor::Tensor;
 
-use super::linalg::{Mat, matmul};
+use super::linalg::{Mat, matmul_small};
 use super::winograd::{Epilogue, Shape, Tiling, input_tiles, output_tiles, transform_filter};
 use super::{param, values};
 use crate::model::{ConvBlock, UpBlock};
@@ -127,7 +127,7 @@ impl Tiled {
         for a in 0..alpha {
             for b in 0..alpha {
                 let xi = a * alpha + b;
-                matmul(
+                matmul_small(
                     &mut prod[(a * n * alpha + b) * cout..],
                     alpha * cout,
                     Mat::strided(&v[(a * n * alpha + b) * cin..], n, cin, alpha * cin),

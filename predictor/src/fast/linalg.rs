@@ -93,3 +93,129 @@ pub(super) fn leaky(x: &mut [f32]) {
         }
     }
 }
+/// Eight f32 lanes (one AVX2 register).
+#[derive(Clone, Copy)]
+struct F8([f32; 8]);
+
+impl F8 {
+    #[inline(always)]
+    fn load(s: &[f32]) -> Self {
+        let mut v = [0.0f32; 8];
+        v.copy_from_slice(&s[..8]);
+        Self(v)
+    }
+
+    /// `self + a · b`, fused.
+    #[inline(always)]
+    fn fma(mut self, a: f32, b: Self) -> Self {
+        for (acc, bv) in self.0.iter_mut().zip(b.0) {
+            *acc = a.mul_add(bv, *acc);
+        }
+        self
+    }
+}
+
+/// `c[m×n]` (rows `c_rs` apart) = a[m×k] (rows `a_rs` apart) · b[k×n] (dense) for n a multiple
+/// of 8: blocks of 4 rows × 16 (or 8) columns accumulate in registers over the whole k loop.
+/// For the small, many Winograd products this avoids the general GEMM's per-call setup.
+/// Rows per register block (6 × 16 columns = 12 accumulators).
+const ROWS: usize = 6;
+
+#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
+fn small_gemm(c: &mut [f32], c_rs: usize, a: &[f32], a_rs: usize, b: &[f32], mkn: [usize; 3]) {
+    let [m, k, n] = mkn;
+    let zero = F8([0.0; 8]);
+    for i0 in (0..m).step_by(ROWS) {
+        // Rows past the end repeat the last row; their results are not stored.
+        let ar: [&[f32]; ROWS] = std::array::from_fn(|r| &a[(i0 + r).min(m - 1) * a_rs..][..k]);
+        let mut j0 = 0;
+        while j0 + 16 <= n {
+            let mut acc = [[zero; 2]; ROWS];
+            for kk in 0..k {
+                let b0 = F8::load(&b[kk * n + j0..]);
+                let b1 = F8::load(&b[kk * n + j0 + 8..]);
+                for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
+                    acc_r[0] = acc_r[0].fma(a_r[kk], b0);
+                    acc_r[1] = acc_r[1].fma(a_r[kk], b1);
+                }
+            }
+            for (r, acc_r) in acc.iter().enumerate().take(m - i0) {
+                let dst = &mut c[(i0 + r) * c_rs + j0..][..16];
+                dst[..8].copy_from_slice(&acc_r[0].0);
+                dst[8..].copy_from_slice(&acc_r[1].0);
+            }
+            j0 += 16;
+        }
+        if j0 < n {
+            let mut acc = [zero; ROWS];
+            for kk in 0..k {
+                let b0 = F8::load(&b[kk * n + j0..]);
+                for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
+                    *acc_r = acc_r.fma(a_r[kk], b0);
+                }
+            }
+            for (r, acc_r) in acc.iter().enumerate().take(m - i0) {
+                c[(i0 + r) * c_rs + j0..][..8].copy_from_slice(&acc_r.0);
+            }
+        }
+    }
+}
+
+/// `c` = a · b for a row-major `a` (rows `a_rs` apart) and a dense `b`: the register-blocked
+/// kernel when b's width is a multiple of 8, else the general GEMM.
+pub(super) fn matmul_small(c: &mut [f32], c_rs: usize, a: Mat<'_>, b: Mat<'_>) {
+    let (m, k, n) = (a.rows, a.cols, b.cols);
+    let dense_b = b.cs == 1 && b.rs == n;
+    if n % 8 == 0 && a.cs == 1 && dense_b && m > 0 && k > 0 {
+        assert!(
+            b.rows == k && a.fits() && b.fits() && c_rs >= n && (m - 1) * c_rs + n <= c.len(),
+            "matmul shapes"
+        );
+        small_gemm(c, c_rs, a.data, a.rs, b.data, [m, k, n]);
+    } else {
+        matmul(c, c_rs, a, b);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// The register-blocked kernel equals the naive product, including row and column tails and
+    /// strided rows of a and c.
+    #[test]
+    fn small_gemm_equals_naive_product() {
+        for (m, k, n) in [
+            (1, 1, 8),
+            (7, 3, 16),
+            (13, 16, 24),
+            (9, 32, 40),
+            (36, 5, 128),
+        ] {
+            let (a_rs, c_rs) = (k + 3, n + 5);
+            let a: Vec<f32> = (0..m * a_rs)
+                .map(|i| ((i * 7 % 13) as f32 - 6.0) / 5.0)
+                .collect();
+            let b: Vec<f32> = (0..k * n)
+                .map(|i| ((i * 5 % 11) as f32 - 5.0) / 3.0)
+                .collect();
+            let mut c = vec![f32::NAN; m * c_rs];
+            matmul_small(
+                &mut c,
+                c_rs,
+                Mat::strided(&a, m, k, a_rs),
+                Mat::rm(&b, k, n),
+            );
+            for i in 0..m {
+                for j in 0..n {
+                    let want: f32 = (0..k).map(|l| a[i * a_rs + l] * b[l * n + j]).sum();
+                    let got = c[i * c_rs + j];
+                    assert!(
+                        (got - want).abs() < 1e-4,
+                        "({m},{k},{n}) [{i},{j}]: {got} vs {want}"
+                    );
+                }
+            }
+        }
+    }
+}
