@@ -162,18 +162,33 @@ fn small_gemm(c: &mut [f32], c_rs: usize, a: &[f32], a_rs: usize, b: &[f32], mkn
 }
 
 /// `c` = a · b for a row-major `a` (rows `a_rs` apart) and a dense `b`: the register-blocked
-/// kernel when b's width is a multiple of 8, else the general GEMM.
+/// kernel when b's width is a multiple of 8, plain dot products when it is narrower than 8 (a
+/// matrix–vector product costs less than a GEMM call's setup), else the general GEMM.
 pub(super) fn matmul_small(c: &mut [f32], c_rs: usize, a: Mat<'_>, b: Mat<'_>) {
     let (m, k, n) = (a.rows, a.cols, b.cols);
     let dense_b = b.cs == 1 && b.rs == n;
-    if n % 8 == 0 && a.cs == 1 && dense_b && m > 0 && k > 0 {
-        assert!(
-            b.rows == k && a.fits() && b.fits() && c_rs >= n && (m - 1) * c_rs + n <= c.len(),
-            "matmul shapes"
-        );
+    let simple = a.cs == 1 && dense_b && m > 0 && k > 0 && (n % 8 == 0 || n < 8);
+    if !simple {
+        matmul(c, c_rs, a, b);
+        return;
+    }
+    assert!(
+        b.rows == k && a.fits() && b.fits() && c_rs >= n && (m - 1) * c_rs + n <= c.len(),
+        "matmul shapes"
+    );
+    if n % 8 == 0 {
         small_gemm(c, c_rs, a.data, a.rs, b.data, [m, k, n]);
     } else {
-        matmul(c, c_rs, a, b);
+        for i in 0..m {
+            let row = &a.data[i * a.rs..][..k];
+            for (j, out) in c[i * c_rs..][..n].iter_mut().enumerate() {
+                *out = row
+                    .iter()
+                    .enumerate()
+                    .map(|(l, v)| v * b.data[l * n + j])
+                    .sum();
+            }
+        }
     }
 }
 
@@ -191,6 +206,9 @@ mod tests {
             (13, 16, 24),
             (9, 32, 40),
             (36, 5, 128),
+            (25, 8, 1),
+            (4, 3, 5),
+            (3, 4, 12),
         ] {
             let (a_rs, c_rs) = (k + 3, n + 5);
             let a: Vec<f32> = (0..m * a_rs)
