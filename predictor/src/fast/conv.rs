@@ -143,16 +143,27 @@ impl Tiled {
     }
 }
 
-/// Conv2d (stride 1, square kernel) + folded BatchNorm + LeakyReLU; [h][w][cin] → [ho][wo][cout].
-pub(super) struct Conv {
+/// One decoder layer, channel-last ([h][w][cin] → [ho][wo][cout]): a Winograd correlation, then
+/// bias (folded BatchNorm) and LeakyReLU, placed by the epilogue.
+///
+/// Conv2d (stride 1, square kernel) is the correlation itself. ConvTranspose2d (k4, stride 2):
+/// output phase (ey, ex), the parity of (oy + pad, ox + pad), is a 2×2 correlation of the input
+/// padded by one with the taps (ey + 2 − 2dy, ex + 2 − 2dx); the four phases are stacked as
+/// output channels of one correlation and interleaved by the epilogue.
+pub(super) struct Layer {
     tiled: Tiled,
     b: Vec<f32>,
+    cout: usize,
+    /// 1: convolution; 2: transposed convolution (phases).
+    stride: usize,
+    /// Transposed-convolution padding, cut at the top left.
+    crop: usize,
 }
 
-impl Conv {
-    /// A layer from weights [cout][cin][r][r] (BatchNorm already folded) and bias [cout], tiled
-    /// for `size` × `size` inputs.
-    fn new(
+impl Layer {
+    /// A convolution from weights [cout][cin][r][r] (BatchNorm already folded) and bias [cout],
+    /// tiled for `size` × `size` inputs.
+    fn conv(
         w: &[f32],
         b: Vec<f32>,
         cin: usize,
@@ -164,71 +175,22 @@ impl Conv {
         Self {
             tiled: Tiled::new(w, cin, cout, r, pad, size + 2 * pad + 1 - r),
             b,
-        }
-    }
-
-    /// Reads a burn block and folds its BatchNorm, tiled for `size` × `size` inputs.
-    pub(super) fn from(c: &ConvBlock, size: usize) -> Self {
-        let [cout, cin, k, _] = c.conv.weight.val().dims();
-        let pad = match c.conv.padding {
-            burn::nn::PaddingConfig2d::Explicit(p, ..) => p,
-            _ => 0,
-        };
-        let (scale, shift) = bn_fold(&c.norm);
-        let mut w = param(&c.conv.weight);
-        for (co, row) in w.chunks_exact_mut(cin * k * k).enumerate() {
-            row.iter_mut().for_each(|v| *v *= scale[co]);
-        }
-        let b = fold_bias(c.conv.bias.as_ref(), &scale, &shift);
-        Self::new(&w, b, cin, cout, k, pad, size)
-    }
-
-    /// Output side for a `size` × `size` input.
-    pub(super) fn out_size(&self, size: usize) -> usize {
-        self.tiled.out_dims(size, size).0
-    }
-
-    /// x [h][w][cin] → y [ho][wo][cout]; returns (ho, wo).
-    pub(super) fn forward(
-        &self,
-        x: &[f32],
-        h: usize,
-        w: usize,
-        s: &mut Scratch,
-        y: &mut Vec<f32>,
-    ) -> (usize, usize) {
-        let t = &self.tiled;
-        let (ho, wo) = t.out_dims(h, w);
-        let e = Epilogue {
-            cout: t.cout,
-            bias: &self.b,
-            valid: (ho, wo),
+            cout,
             stride: 1,
             crop: 0,
-            out: (ho, wo),
-        };
-        // Every element is written; stale values from an earlier layer do not survive.
-        let y = grow(y, ho * wo * t.cout);
-        t.run(x, h, w, s, &e, y);
-        (ho, wo)
+        }
     }
-}
 
-/// ConvTranspose2d (k4, stride 2) + folded BatchNorm + LeakyReLU. Output phase (ey, ex) — the
-/// parity of (oy + pad, ox + pad) — is a 2×2 correlation of the input padded by one with the
-/// taps (ey + 2 − 2dy, ex + 2 − 2dx); the four phases are stacked as output channels of one
-/// Winograd correlation F(5×5, 2×2).
-pub(super) struct Up {
-    tiled: Tiled,
-    b: Vec<f32>,
-    cout: usize,
-    pad: usize,
-}
-
-impl Up {
-    /// A layer from weights [cin][cout][4][4] (BatchNorm already folded) and bias [cout], tiled
-    /// for `size` × `size` inputs.
-    fn new(w: &[f32], b: Vec<f32>, cin: usize, cout: usize, pad: usize, size: usize) -> Self {
+    /// A transposed convolution (k4, stride 2) from weights [cin][cout][4][4] (BatchNorm already
+    /// folded) and bias [cout], tiled for `size` × `size` inputs.
+    fn transposed(
+        w: &[f32],
+        b: Vec<f32>,
+        cin: usize,
+        cout: usize,
+        pad: usize,
+        size: usize,
+    ) -> Self {
         let mut stacked = vec![0.0f32; 4 * cout * cin * 4];
         for phase in 0..4 {
             let (ey, ex) = (phase / 2, phase % 2);
@@ -248,12 +210,30 @@ impl Up {
             tiled: Tiled::new(&stacked, cin, 4 * cout, 2, 1, size + 1),
             b,
             cout,
-            pad,
+            stride: 2,
+            crop: pad,
         }
     }
 
-    /// Reads a burn block and folds its BatchNorm, tiled for `size` × `size` inputs.
-    pub(super) fn from(u: &UpBlock, size: usize) -> Self {
+    /// Reads a burn convolution block and folds its BatchNorm, tiled for `size` × `size` inputs.
+    pub(super) fn from_conv(c: &ConvBlock, size: usize) -> Self {
+        let [cout, cin, k, _] = c.conv.weight.val().dims();
+        let pad = match c.conv.padding {
+            burn::nn::PaddingConfig2d::Explicit(p, ..) => p,
+            _ => 0,
+        };
+        let (scale, shift) = bn_fold(&c.norm);
+        let mut w = param(&c.conv.weight);
+        for (co, row) in w.chunks_exact_mut(cin * k * k).enumerate() {
+            row.iter_mut().for_each(|v| *v *= scale[co]);
+        }
+        let b = fold_bias(c.conv.bias.as_ref(), &scale, &shift);
+        Self::conv(&w, b, cin, cout, k, pad, size)
+    }
+
+    /// Reads a burn transposed-convolution block and folds its BatchNorm, tiled for `size` ×
+    /// `size` inputs.
+    pub(super) fn from_up(u: &UpBlock, size: usize) -> Self {
         let [cin, cout, k, _] = u.conv.weight.val().dims();
         debug_assert_eq!(k, 4);
         let (scale, shift) = bn_fold(&u.norm);
@@ -264,12 +244,20 @@ impl Up {
             }
         }
         let b = fold_bias(u.conv.bias.as_ref(), &scale, &shift);
-        Self::new(&w, b, cin, cout, u.conv.padding[0], size)
+        Self::transposed(&w, b, cin, cout, u.conv.padding[0], size)
+    }
+
+    fn out_dims(&self, h: usize, w: usize) -> (usize, usize) {
+        let (qh, qw) = self.tiled.out_dims(h, w);
+        (
+            self.stride * qh - 2 * self.crop,
+            self.stride * qw - 2 * self.crop,
+        )
     }
 
     /// Output side for a `size` × `size` input.
     pub(super) fn out_size(&self, size: usize) -> usize {
-        2 * size + 2 - 2 * self.pad
+        self.out_dims(size, size).0
     }
 
     /// x [h][w][cin] → y [ho][wo][cout]; returns (ho, wo).
@@ -281,20 +269,19 @@ impl Up {
         s: &mut Scratch,
         y: &mut Vec<f32>,
     ) -> (usize, usize) {
-        let t = &self.tiled;
-        let (qh, qw) = t.out_dims(h, w);
-        let (ho, wo) = (2 * qh - 2 * self.pad, 2 * qw - 2 * self.pad);
+        let (ho, wo) = self.out_dims(h, w);
         let e = Epilogue {
             cout: self.cout,
             bias: &self.b,
-            valid: (qh, qw),
-            stride: 2,
-            crop: self.pad,
+            valid: self.tiled.out_dims(h, w),
+            stride: self.stride,
+            crop: self.crop,
             out: (ho, wo),
         };
-        // Every element is written (each output pixel is one phase of one position).
+        // Every element is written (for a transposed convolution, each output pixel is one phase
+        // of one position); stale values from an earlier layer do not survive.
         let y = grow(y, ho * wo * self.cout);
-        t.run(x, h, w, s, &e, y);
+        self.tiled.run(x, h, w, s, &e, y);
         (ho, wo)
     }
 }
@@ -331,7 +318,7 @@ mod tests {
             let wt = values(cout * cin * r * r, 1);
             let b = values(cout, 2);
             let x = values(cin * h * w, 3);
-            let conv = Conv::new(&wt, b.clone(), cin, cout, r, pad, h);
+            let conv = Layer::conv(&wt, b.clone(), cin, cout, r, pad, h);
             // Stale values must not survive: every output is written.
             let mut y = vec![f32::NAN; 20_000];
             let (ho, wo) = conv.forward(&x, h, w, &mut Scratch::default(), &mut y);
@@ -369,7 +356,7 @@ mod tests {
             let wt = values(cin * cout * 16, 4);
             let b = values(cout, 5);
             let x = values(cin * h * w, 6);
-            let up = Up::new(&wt, b.clone(), cin, cout, pad, h);
+            let up = Layer::transposed(&wt, b.clone(), cin, cout, pad, h);
             // Stale values must not survive: every output is written.
             let mut y = vec![f32::NAN; 20_000];
             let (ho, wo) = up.forward(&x, h, w, &mut Scratch::default(), &mut y);

@@ -18,7 +18,7 @@ use burn::tensor::Tensor;
 use rayon::prelude::*;
 
 use attention::{Enc, Lin};
-use conv::{Conv, Scratch, Up};
+use conv::{Layer, Scratch};
 
 use crate::error::PredictorError;
 use crate::model::{
@@ -50,10 +50,8 @@ thread_local! {
 pub struct FastSnapshot {
     social: Enc,
     map: Enc,
-    up0: Up,
-    convs_a: [Conv; 2],
-    up3: Up,
-    convs_b: [Conv; 4],
+    /// ConvT, Conv × 2, ConvT, Conv × 4.
+    decoder: Vec<Layer>,
     post: Lin,
 }
 
@@ -62,30 +60,35 @@ impl FastSnapshot {
     pub fn from_model(m: &Snapshot) -> Self {
         let d = &m.scenario_decoder;
         // Each layer is tiled for the size it sees: the decoder starts at 8 × 8.
-        let conv = |c, size: &mut usize| {
-            let layer = Conv::from(c, *size);
-            *size = layer.out_size(*size);
-            layer
-        };
-        let up0 = Up::from(&d.up0, SOCIAL_ROWS);
-        let mut size = up0.out_size(SOCIAL_ROWS);
-        let convs_a = [conv(&d.conv1, &mut size), conv(&d.conv2, &mut size)];
-        let up3 = Up::from(&d.up3, size);
-        size = up3.out_size(size);
-        let convs_b = [
-            conv(&d.conv4, &mut size),
-            conv(&d.conv5, &mut size),
-            conv(&d.conv6, &mut size),
-            conv(&d.conv7, &mut size),
+        enum Block<'a> {
+            Up(&'a crate::model::UpBlock),
+            Conv(&'a crate::model::ConvBlock),
+        }
+        let blocks = [
+            Block::Up(&d.up0),
+            Block::Conv(&d.conv1),
+            Block::Conv(&d.conv2),
+            Block::Up(&d.up3),
+            Block::Conv(&d.conv4),
+            Block::Conv(&d.conv5),
+            Block::Conv(&d.conv6),
+            Block::Conv(&d.conv7),
         ];
+        let mut size = SOCIAL_ROWS;
+        let mut decoder = Vec::with_capacity(blocks.len());
+        for block in blocks {
+            let layer = match block {
+                Block::Up(u) => Layer::from_up(u, size),
+                Block::Conv(c) => Layer::from_conv(c, size),
+            };
+            size = layer.out_size(size);
+            decoder.push(layer);
+        }
         debug_assert_eq!(size, OUT_STEPS);
         Self {
             social: Enc::from(&m.scenario_encoder),
             map: Enc::from(&m.map_encoder),
-            up0,
-            convs_a,
-            up3,
-            convs_b,
+            decoder,
             post: Lin::from(&m.decoder_post),
         }
     }
@@ -117,19 +120,13 @@ impl FastSnapshot {
         let Workspace { scratch, x, y } = ws;
         x.clear();
         x.extend(mapm.iter().zip(&scen).flat_map(|(m, s)| [*m, *s]));
-        let (mut h, mut w) = self.up0.forward(x, 8, 8, scratch, y);
-        for c in &self.convs_a {
+        let (mut h, mut w) = (SOCIAL_ROWS, SOCIAL_ROWS);
+        for layer in &self.decoder {
+            (h, w) = layer.forward(x, h, w, scratch, y);
             std::mem::swap(x, y);
-            (h, w) = c.forward(x, h, w, scratch, y);
-        }
-        std::mem::swap(x, y);
-        (h, w) = self.up3.forward(x, h, w, scratch, y);
-        for c in &self.convs_b {
-            std::mem::swap(x, y);
-            (h, w) = c.forward(x, h, w, scratch, y);
         }
         debug_assert_eq!((h, w), (OUT_STEPS, OUT_STEPS));
-        let y = self.post.forward(y, h);
+        let y = self.post.forward(x, h);
         for (o, pair) in out.chunks_exact_mut(2).zip(y.chunks_exact(2)) {
             o[0] = pair[0].tanh();
             o[1] = pair[1].max(0.0);
