@@ -187,12 +187,11 @@ pub fn plan(
     mut ego: Query<(Entity, EgoQuery), With<Ego>>,
     others: Query<(&ObservedHistory, &AgentKind, &Prediction, &Footprint), Without<Ego>>,
 ) {
+    let PlannerMemory { crossings, pending } = &mut *memory;
     for (entity, (pose, bike, route, fp, goal, mut cmd)) in &mut ego {
-        let crossings = memory
-            .crossings
+        let crossings = crossings
             .entry(entity)
-            .or_insert_with(|| route_crossings(route, &map))
-            .clone();
+            .or_insert_with(|| route_crossings(route, &map));
         let peds = pedestrian_futures(clock.tick, others.iter().map(|(h, k, p, _)| (h, k, p)));
         let (v, s0) = (bike.speed_mps, route.progress_m);
         let front = s0 + 0.5 * fp.length_m;
@@ -278,7 +277,7 @@ pub fn plan(
             bike.max_accel_mps2,
         );
         let delay = (cfg.reaction_latency_s / clock.dt_s).round() as usize;
-        let queue = memory.pending.entry(entity).or_default();
+        let queue = pending.entry(entity).or_default();
         queue.push_back(accel);
         let applied = if queue.len() > delay {
             queue.pop_front().unwrap_or(accel)

@@ -27,6 +27,7 @@
 //! ```
 
 use std::collections::BTreeMap;
+use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use bevy_app::{App, Plugin};
@@ -260,6 +261,17 @@ pub use crossloop_sim::record::FALLBACK;
 #[derive(Resource)]
 pub struct ActivePredictor(pub Box<dyn TrajectoryPredictor>);
 
+/// The names written into predictions, made once.
+#[derive(Resource)]
+pub struct PredictionNames {
+    /// The active predictor's name.
+    pub active: Arc<str>,
+    /// Constant velocity (vehicles).
+    pub cvm: Arc<str>,
+    /// The single-observation fallback ([`FALLBACK`]).
+    pub fallback: Arc<str>,
+}
+
 /// The map's Snapshot vectors, built once when the plugin starts.
 #[derive(Resource)]
 pub struct MapFeatures(pub MapVectors);
@@ -290,8 +302,13 @@ impl Plugin for PredictorPlugin {
         if let Some(v) = vectors {
             app.insert_resource(MapFeatures(v));
         }
-        app.insert_resource(ActivePredictor(p))
-            .add_systems(SimTick, predict.in_set(TickSystems::Prediction));
+        app.insert_resource(PredictionNames {
+            active: p.name().into(),
+            cvm: "cvm".into(),
+            fallback: FALLBACK.into(),
+        })
+        .insert_resource(ActivePredictor(p))
+        .add_systems(SimTick, predict.in_set(TickSystems::Prediction));
     }
 }
 
@@ -299,6 +316,7 @@ impl Plugin for PredictorPlugin {
 pub fn predict(
     clock: Res<Clock>,
     predictor: Res<ActivePredictor>,
+    names: Res<PredictionNames>,
     map: Option<Res<MapFeatures>>,
     mut agents: Query<(&AgentId, &AgentKind, &ObservedHistory, &mut Prediction)>,
 ) {
@@ -332,27 +350,30 @@ pub fn predict(
         .zip(predicted)
         .map(|(&i, p)| (tracks[i].id, p))
         .collect();
-    let name = predictor.0.name().to_string();
     for (id, kind, hist, mut pred) in &mut agents {
         let Some(h) = hist.states.back() else {
             continue;
         };
-        let (who, positions) = match kind {
+        let pred = &mut *pred;
+        pred.made_at_tick = clock.tick;
+        match kind {
             AgentKind::Pedestrian => match by_id.remove(id) {
-                Some(p) => (name.as_str(), p),
-                None => (FALLBACK, vec![h.position; PREDICTION_STEPS]),
+                Some(p) => {
+                    pred.predictor = names.active.clone();
+                    pred.positions = p;
+                }
+                None => {
+                    pred.predictor = names.fallback.clone();
+                    pred.positions = stationary(&[h.position]);
+                }
             },
-            AgentKind::Vehicle | AgentKind::Ego => (
-                "cvm",
-                (1..=PREDICTION_STEPS)
-                    .map(|k| h.position + h.velocity_mps * 0.1 * k as f64)
-                    .collect(),
-            ),
-        };
-        *pred = Prediction {
-            made_at_tick: clock.tick,
-            predictor: who.to_string(),
-            positions,
-        };
+            AgentKind::Vehicle | AgentKind::Ego => {
+                pred.predictor = names.cvm.clone();
+                pred.positions.clear();
+                pred.positions.extend(
+                    (1..=PREDICTION_STEPS).map(|k| h.position + h.velocity_mps * 0.1 * k as f64),
+                );
+            }
+        }
     }
 }

@@ -161,8 +161,8 @@ impl ObservedHistory {
 pub struct Prediction {
     /// Tick at which the prediction was made.
     pub made_at_tick: u64,
-    /// Name of the predictor that made it.
-    pub predictor: String,
+    /// Name of the predictor that made it (shared, not copied per agent and tick).
+    pub predictor: std::sync::Arc<str>,
     /// Future positions at (k+1)·[`PREDICTION_DT_S`] after `made_at_tick`, k = 0…59 (m).
     pub positions: Vec<DVec2>,
 }

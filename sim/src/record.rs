@@ -223,7 +223,7 @@ pub fn record_predictions(
             **k == AgentKind::Pedestrian
                 && p.made_at_tick == clock.tick
                 && !p.positions.is_empty()
-                && p.predictor != FALLBACK
+                && &*p.predictor != FALLBACK
         })
         .map(|(id, _, p)| PredictionRecord {
             tick: clock.tick,
@@ -232,9 +232,10 @@ pub fn record_predictions(
         })
         .collect();
     if let Some((_, _, p)) = preds.iter().find(|(_, k, p)| {
-        **k == AgentKind::Pedestrian && p.predictor != FALLBACK && !p.predictor.is_empty()
-    }) {
-        log.predictor.clone_from(&p.predictor);
+        **k == AgentKind::Pedestrian && &*p.predictor != FALLBACK && !p.predictor.is_empty()
+    }) && log.predictor != *p.predictor
+    {
+        log.predictor = p.predictor.to_string();
     }
     new.sort_by_key(|r| r.id);
     log.predictions.extend(new);
