@@ -16,13 +16,14 @@
 //! The polygon work is done once per map in the world frame (rigid transforms commute with it);
 //! per sample an R-tree gives the nearest vectors.
 
+use crossloop_sim::geometry::point_segment_distance;
+use crossloop_sim::map::{MapSegment, RoadMap, SegmentKind};
 use geo::{Coord, LineString, MakeValid, Polygon, Validation};
 use glam::DVec2;
-use rstar::{AABB, PointDistance, RTree, RTreeObject};
+use rstar::RTree;
 
 use super::frame::AgentFrame;
 use crate::model::{MAP_COLS, MAP_ROWS};
-use crossloop_sim::map::RoadMap;
 
 /// Type code of drivable-area vectors.
 pub const DRIVABLE_AREA: f64 = -0.9;
@@ -33,34 +34,13 @@ pub const SIMPLIFY_TOLERANCE_M: f64 = 0.1;
 /// Longest edge before it is split (m).
 pub const MAX_EDGE_M: f64 = 5.0;
 
-#[derive(Clone, Copy, Debug)]
-struct VectorRef {
-    a: DVec2,
-    b: DVec2,
-    index: usize,
-}
-
-impl RTreeObject for VectorRef {
-    type Envelope = AABB<[f64; 2]>;
-    fn envelope(&self) -> Self::Envelope {
-        AABB::from_corners([self.a.x, self.a.y], [self.b.x, self.b.y])
-    }
-}
-
-impl PointDistance for VectorRef {
-    fn distance_2(&self, p: &[f64; 2]) -> f64 {
-        let d =
-            crossloop_sim::geometry::point_segment_distance(DVec2::new(p[0], p[1]), self.a, self.b);
-        d * d
-    }
-}
-
 /// A map's vectors in the world frame, ready for per-sample map matrices.
 #[derive(Clone, Debug)]
 pub struct MapVectors {
     /// [type, normalised id, x1, y1, x2, y2] in the world frame.
     rows: Vec<[f64; 6]>,
-    tree: RTree<VectorRef>,
+    /// The vectors as map segments; `owner` is the row index.
+    tree: RTree<MapSegment>,
     /// Polygons kept (K).
     pub polygons: usize,
 }
@@ -97,10 +77,6 @@ fn valid_ring(points: &[DVec2]) -> Option<Vec<DVec2>> {
 }
 
 /// GEOS `LineSegment::distance(point)`.
-fn seg_dist(p: DVec2, a: DVec2, b: DVec2) -> f64 {
-    crossloop_sim::geometry::point_segment_distance(p, a, b)
-}
-
 /// Douglas–Peucker on a closed ring with GEOS TopologyPreservingSimplifier's ring rules (a ring
 /// keeps ≥ 4 points; afterwards the ring endpoint is dropped when within tolerance). Its
 /// intersection checks against other rings are not reproduced (single-ring polygons here).
@@ -123,7 +99,7 @@ fn simplify_ring(ring: &[DVec2], tol: f64) -> Vec<DVec2> {
         let mut valid = !(result_size < MIN_SIZE && depth + 2 < MIN_SIZE);
         let (mut far, mut dmax) = (i + 1, -1.0);
         for k in i + 1..j {
-            let d = seg_dist(pts[k], pts[i], pts[j]);
+            let d = point_segment_distance(pts[k], pts[i], pts[j]);
             if d > dmax {
                 dmax = d;
                 far = k;
@@ -147,7 +123,7 @@ fn simplify_ring(ring: &[DVec2], tol: f64) -> Vec<DVec2> {
     if pts.len() > MIN_SIZE {
         let n = pts.len();
         let (prev, first, next) = (pts[n - 2], pts[0], pts[1]);
-        if seg_dist(first, prev, next) <= tol {
+        if point_segment_distance(first, prev, next) <= tol {
             pts.pop();
             pts[0] = prev;
             pts.pop();
@@ -208,10 +184,15 @@ impl MapVectors {
         let tree = RTree::bulk_load(
             rows.iter()
                 .enumerate()
-                .map(|(index, r)| VectorRef {
+                .map(|(owner, r)| MapSegment {
                     a: DVec2::new(r[2], r[3]),
                     b: DVec2::new(r[4], r[5]),
-                    index,
+                    kind: if r[0] == DRIVABLE_AREA {
+                        SegmentKind::DrivableArea
+                    } else {
+                        SegmentKind::Crosswalk
+                    },
+                    owner,
                 })
                 .collect(),
         );
@@ -239,11 +220,11 @@ impl MapVectors {
         let mut cand: Vec<(f64, usize)> = Vec::with_capacity(MAP_ROWS + 16);
         let mut cutoff = f64::INFINITY;
         for v in self.tree.nearest_neighbor_iter(&[o.x, o.y]) {
-            let d = seg_dist(o, v.a, v.b);
+            let d = v.distance(o);
             if d > cutoff {
                 break;
             }
-            cand.push((official_distance(o, &self.rows[v.index]), v.index));
+            cand.push((official_distance(o, &self.rows[v.owner]), v.owner));
             if cand.len() == MAP_ROWS {
                 cutoff = d + 1e-3;
             }
