@@ -6,7 +6,7 @@ use burn::module::Param;
 use burn::tensor::Tensor;
 
 use super::linalg::{Mat, matmul_small};
-use super::winograd::{Epilogue, Shape, Tiling, input_tiles, output_tiles, transform_filter};
+use super::winograd::{Epilogue, Shape, Tiling, input_tiles, output_tiles, transform_filters};
 use super::{param, values};
 use crate::model::{ConvBlock, UpBlock};
 
@@ -76,9 +76,9 @@ impl Tiled {
         let shape = Shape::choose(r, out, out);
         let (alpha, _) = shape.dims();
         let mut u = vec![0.0f32; alpha * alpha * cin * cout];
-        for (f, g) in w.chunks_exact(r * r).enumerate() {
+        for (f, tg) in transform_filters(alpha, r, w).into_iter().enumerate() {
             let (co, ci) = (f / cin, f % cin);
-            for (xi, v) in transform_filter(alpha, r, g).into_iter().enumerate() {
+            for (xi, v) in tg.into_iter().enumerate() {
                 u[(xi * cin + ci) * cout + co] = v as f32;
             }
         }

@@ -40,12 +40,20 @@ fn filter_matrix(alpha: usize, r: usize) -> Vec<Vec<f64>> {
     g
 }
 
-/// `G g Gᵀ` of one r×r filter (row-major) on α×α tiles, as α² values.
-pub(super) fn transform_filter(alpha: usize, r: usize, g: &[f32]) -> Vec<f64> {
+/// `G g Gᵀ` for each r×r filter (row-major) of `filters`, on α×α tiles: α² values per filter.
+pub(super) fn transform_filters(alpha: usize, r: usize, filters: &[f32]) -> Vec<Vec<f64>> {
     let gm = filter_matrix(alpha, r);
-    let mut out = Vec::with_capacity(alpha * alpha);
-    for ga in &gm {
-        for gb in &gm {
+    filters
+        .chunks_exact(r * r)
+        .map(|g| transform_filter(&gm, r, g))
+        .collect()
+}
+
+/// `G g Gᵀ` of one r×r filter (row-major) for the filter transform `gm`.
+fn transform_filter(gm: &[Vec<f64>], r: usize, g: &[f32]) -> Vec<f64> {
+    let mut out = Vec::with_capacity(gm.len() * gm.len());
+    for ga in gm {
+        for gb in gm {
             let mut s = 0.0;
             for (k, gak) in ga.iter().enumerate() {
                 for (l, gbl) in gb.iter().enumerate() {
