@@ -77,6 +77,17 @@ pub trait TrajectoryPredictor: Send + Sync + 'static {
     fn predict(&self, scene: &Scene<'_>) -> Vec<Vec<DVec2>>;
 }
 
+/// A shared predictor predicts as the one it shares.
+impl<T: TrajectoryPredictor> TrajectoryPredictor for Arc<T> {
+    fn name(&self) -> &str {
+        (**self).name()
+    }
+
+    fn predict(&self, scene: &Scene<'_>) -> Vec<Vec<DVec2>> {
+        (**self).predict(scene)
+    }
+}
+
 /// Constant velocity from the last two observations.
 pub struct CvmPredictor;
 
@@ -97,9 +108,9 @@ impl TrajectoryPredictor for CvmPredictor {
     }
 }
 
-/// Snapshot on causal features, run with the fused CPU engine.
+/// Snapshot on causal features, run with the fast CPU engine.
 pub struct SnapshotPredictor {
-    engine: FastSnapshot,
+    engine: Arc<FastSnapshot>,
     selection: Selection,
     /// Time spent building features and in the network, for profiling.
     timings: std::sync::Mutex<(Duration, Duration)>,
@@ -108,8 +119,13 @@ pub struct SnapshotPredictor {
 impl SnapshotPredictor {
     /// Wraps loaded weights; `selection` must match how the weights were trained.
     pub fn new(model: &crate::Snapshot, selection: Selection) -> Self {
+        Self::with_engine(Arc::new(FastSnapshot::from_model(model)), selection)
+    }
+
+    /// Shares an engine already prepared (e.g. across the runs of a comparison).
+    pub fn with_engine(engine: Arc<FastSnapshot>, selection: Selection) -> Self {
         Self {
-            engine: FastSnapshot::from_model(model),
+            engine,
             selection,
             timings: Default::default(),
         }

@@ -4,7 +4,7 @@
 use std::sync::Arc;
 
 use crossloop_planner::{PlannerKind, PredictivePlanner};
-use crossloop_predictor::Snapshot;
+use crossloop_predictor::fast::FastSnapshot;
 use crossloop_predictor::features::Selection;
 use crossloop_predictor::plugin::{
     CvmPredictor, OraclePredictor, PredictorPlugin, SnapshotPredictor, TrajectoryPredictor,
@@ -24,8 +24,8 @@ pub enum PredictorChoice {
     None,
     /// Constant velocity.
     Cvm,
-    /// Snapshot with these weights (distance selection).
-    Snapshot(Arc<Snapshot>),
+    /// Snapshot with these weights (distance selection), prepared once for every run.
+    Snapshot(Arc<FastSnapshot>),
     /// The realised future of a first pass with the same seed and no prediction.
     Oracle,
 }
@@ -95,9 +95,10 @@ pub fn run_predicting(
     let predictor: Option<Box<dyn TrajectoryPredictor>> = match choice {
         PredictorChoice::None => None,
         PredictorChoice::Cvm => Some(Box::new(CvmPredictor)),
-        PredictorChoice::Snapshot(m) => {
-            Some(Box::new(SnapshotPredictor::new(m, Selection::Distance)))
-        }
+        PredictorChoice::Snapshot(m) => Some(Box::new(SnapshotPredictor::with_engine(
+            m.clone(),
+            Selection::Distance,
+        ))),
         PredictorChoice::Oracle => {
             let first = run_predicting(scenario, seed, duration_s, &PredictorChoice::None)?;
             Some(Box::new(OraclePredictor::from_log(&first.log)))

@@ -301,9 +301,8 @@ fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
             ..RunOptions::default()
         };
         let predictor = std::sync::Arc::new(SnapshotPredictor::new(&model, Selection::Distance));
-        let shared = SharedPredictor(predictor.clone());
         let mut sim = build(&scenario, &opts, |app| {
-            app.add_plugins(PredictorPlugin::new(Box::new(shared)));
+            app.add_plugins(PredictorPlugin::new(Box::new(predictor.clone())));
         })?;
         sim.app.insert_resource(TickProfile::default());
         let ticks = (args.seconds / scenario.dt_s).round() as u64;
@@ -336,17 +335,4 @@ fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
         );
     }
     Ok(())
-}
-
-/// Shares one Snapshot predictor (and its timers) between the bench and the plugin.
-struct SharedPredictor(std::sync::Arc<crossloop_predictor::plugin::SnapshotPredictor>);
-
-impl crossloop_predictor::plugin::TrajectoryPredictor for SharedPredictor {
-    fn name(&self) -> &str {
-        self.0.name()
-    }
-
-    fn predict(&self, scene: &crossloop_predictor::plugin::Scene<'_>) -> Vec<Vec<glam::DVec2>> {
-        self.0.predict(scene)
-    }
 }

@@ -8,6 +8,7 @@ use anyhow::Context;
 use burn::tensor::Device;
 use clap::Args;
 use crossloop_predictor::Snapshot;
+use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::compare::{Comparison, PredictorChoice, compare};
 use crossloop_scenarios::library;
 
@@ -54,7 +55,7 @@ pub fn parse_seeds(s: &str) -> anyhow::Result<Vec<u64>> {
 
 /// Resolves predictor names, loading Snapshot weights once.
 pub fn choices(names: &[String], weights: Option<PathBuf>) -> anyhow::Result<Vec<PredictorChoice>> {
-    let mut model: Option<Arc<Snapshot>> = None;
+    let mut engine: Option<Arc<FastSnapshot>> = None;
     names
         .iter()
         .map(|n| {
@@ -63,11 +64,12 @@ pub fn choices(names: &[String], weights: Option<PathBuf>) -> anyhow::Result<Vec
                 "cvm" => PredictorChoice::Cvm,
                 "oracle" => PredictorChoice::Oracle,
                 "snapshot" => {
-                    if model.is_none() {
+                    if engine.is_none() {
                         let w = super::model::resolve_weights(weights.clone(), false)?;
-                        model = Some(Arc::new(Snapshot::load(&w, &Device::flex())?));
+                        let model = Snapshot::load(&w, &Device::flex())?;
+                        engine = Some(Arc::new(FastSnapshot::from_model(&model)));
                     }
-                    PredictorChoice::Snapshot(model.clone().context("model")?)
+                    PredictorChoice::Snapshot(engine.clone().context("Snapshot engine")?)
                 }
                 other => anyhow::bail!(
                     "unknown predictor `{other}` (known: none, cvm, snapshot, oracle)"

@@ -6,6 +6,7 @@ use std::sync::Arc;
 
 use burn::tensor::Device;
 use crossloop_predictor::Snapshot;
+use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::Scenario;
 use crossloop_scenarios::compare::{PredictorChoice, compare, run_with_predictor};
 use crossloop_scenarios::runner::RunOutput;
@@ -23,7 +24,7 @@ fn snapshot() -> PredictorChoice {
         &Device::flex(),
     )
     .expect("weights");
-    PredictorChoice::Snapshot(Arc::new(m))
+    PredictorChoice::Snapshot(Arc::new(FastSnapshot::from_model(&m)))
 }
 
 /// First tick at which the ego brakes harder than 0.5 m/s².
