@@ -219,12 +219,7 @@ fn report(
         .agents
         .iter()
         .map(|a| {
-            let states = log.ticks.iter().filter_map(|t| {
-                t.states
-                    .binary_search_by_key(&a.id, |s| s.id)
-                    .ok()
-                    .map(|i| &t.states[i])
-            });
+            let states = log.ticks.iter().filter_map(|t| t.state(a.id));
             let (positions, headings_rad) = states
                 .map(|s| ([s.position.x, s.position.y], s.heading_rad))
                 .unzip();

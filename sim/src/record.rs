@@ -52,6 +52,16 @@ pub struct TickRecord {
     pub states: Vec<AgentState>,
 }
 
+impl TickRecord {
+    /// The state of agent `id`, if it was alive at this tick.
+    pub fn state(&self, id: AgentId) -> Option<&AgentState> {
+        self.states
+            .binary_search_by_key(&id, |s| s.id)
+            .ok()
+            .map(|i| &self.states[i])
+    }
+}
+
 /// One collision: two footprints that started touching.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
 pub struct CollisionRecord {
@@ -113,13 +123,9 @@ impl RunLog {
 
     /// The state of `id` at `tick`, if it was alive then.
     pub fn state(&self, tick: u64, id: AgentId) -> Option<&AgentState> {
-        let t = self
-            .ticks
-            .get(usize::try_from(tick.checked_sub(self.ticks.first()?.tick)?).ok()?)?;
-        t.states
-            .binary_search_by_key(&id, |s| s.id)
-            .ok()
-            .map(|i| &t.states[i])
+        self.ticks
+            .get(usize::try_from(tick.checked_sub(self.ticks.first()?.tick)?).ok()?)?
+            .state(id)
     }
 
     /// The ego's id, if there is one.

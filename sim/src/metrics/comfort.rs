@@ -11,7 +11,7 @@ pub fn ego_decel_and_jerk(log: &RunLog) -> (f64, f64) {
     let accels: Vec<f64> = log
         .ticks
         .iter()
-        .filter_map(|t| t.states.iter().find(|s| s.id == ego).map(|s| s.accel_mps2))
+        .filter_map(|t| t.state(ego).map(|s| s.accel_mps2))
         .collect();
     let decel = accels.iter().fold(0.0f64, |m, a| m.max(-a));
     let jerk = accels

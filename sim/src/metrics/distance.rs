@@ -29,7 +29,7 @@ pub fn min_ego_pedestrian_distance(log: &RunLog) -> Option<f64> {
     let ego_box = cuboid_of(&ego.footprint);
     let mut best: Option<f64> = None;
     for tick in &log.ticks {
-        let Some(e) = tick.states.iter().find(|s| s.id == ego.id) else {
+        let Some(e) = tick.state(ego.id) else {
             continue;
         };
         let ep = pose_of(e);

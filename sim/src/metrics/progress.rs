@@ -15,12 +15,7 @@ pub fn ego_progress(log: &RunLog) -> (Option<f64>, f64) {
     let mut reached = None;
     let mut progress = 0.0;
     for t in &log.ticks {
-        if let Some(p) = t
-            .states
-            .iter()
-            .find(|s| s.id == info.id)
-            .and_then(|s| s.progress_m)
-        {
+        if let Some(p) = t.state(info.id).and_then(|s| s.progress_m) {
             progress = p;
             if reached.is_none() && p >= length - GOAL_TOLERANCE_M {
                 reached = Some(t.tick as f64 * log.dt_s);

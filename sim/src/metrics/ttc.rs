@@ -50,7 +50,7 @@ pub fn ttc_series(
     let mut series = Vec::with_capacity(log.ticks.len());
     for tick in &log.ticks {
         let mut best: Option<f64> = None;
-        let Some(e) = tick.states.iter().find(|s| s.id == ego.id) else {
+        let Some(e) = tick.state(ego.id) else {
             continue;
         };
         let ev = parry2d::math::Vector::new(e.velocity_mps.x as f32, e.velocity_mps.y as f32);
