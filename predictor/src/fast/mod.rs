@@ -2,11 +2,13 @@
 //!
 //! The burn model ([`crate::Snapshot`]) is the reference; this path reads its weights, folds each
 //! BatchNorm into the preceding convolution and runs per-sample buffers without the tensor graph's
-//! layout conversions: the encoders as small GEMMs, the stride-1 convolutions by Winograd tiles
-//! (`winograd`: 2.25 multiplications per output instead of 9 for 3×3, 9 instead of 25 for
-//! 5×5), the transposed convolutions by output phases. GEMMs use the `gemm` crate (which burn's
-//! flex backend also uses, with runtime SIMD dispatch). Parity with burn is tested to 1e-4 on the
-//! golden cases. Samples are independent, so batches run in parallel on the rayon pool.
+//! layout conversions: the encoders as small GEMMs (the `gemm` crate, which burn's flex backend
+//! also uses), the decoder channel-last with the stride-1 convolutions by Winograd tiles
+//! (`winograd`: F(4,3) / F(6,3) need 2.25 / 1.8 multiplications per output instead of 9 for 3×3,
+//! F(4,5) 4 instead of 25 for 5×5) and the transposed convolutions as phase-stacked F(5,2)
+//! correlations; the tiles' small products run on a register-blocked kernel (`linalg`). Parity
+//! with burn is tested to 1e-4 on the golden cases. Samples are independent, so batches run in
+//! parallel on the rayon pool.
 
 mod attention;
 mod conv;
