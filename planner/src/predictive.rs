@@ -14,7 +14,7 @@ use crossloop_sim::agents::vehicle::{
     IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit,
 };
 use crossloop_sim::components::*;
-use crossloop_sim::map::{RoadMap, polygon_contains};
+use crossloop_sim::map::{RoadMap, path_inside_intervals, polygon_contains};
 use crossloop_sim::world::Clock;
 
 use crate::baseline::EgoQuery;
@@ -62,29 +62,20 @@ enum Profile {
     Creep,
 }
 
-/// Arc lengths (from the route start) where the route enters and leaves each crossing.
+/// Arc lengths (from the route start) where the route enters and leaves each crossing, in
+/// route order.
 fn route_crossings(route: &RoutePath, map: &RoadMap) -> Vec<(usize, f64, f64)> {
-    let mut out = Vec::new();
-    for (ci, c) in map.crosswalks.iter().enumerate() {
-        let poly = c.polygon();
-        let mut entry = None;
-        let mut s = 0.0;
-        while s <= route.path.length() {
-            let inside = polygon_contains(&poly, route.path.sample(s).0);
-            match (inside, entry) {
-                (true, None) => entry = Some(s),
-                (false, Some(e)) => {
-                    out.push((ci, e, s));
-                    entry = None;
-                }
-                _ => {}
-            }
-            s += 0.25;
-        }
-        if let Some(e) = entry {
-            out.push((ci, e, route.path.length()));
-        }
-    }
+    let mut out: Vec<(usize, f64, f64)> = map
+        .crosswalks
+        .iter()
+        .enumerate()
+        .flat_map(|(ci, c)| {
+            path_inside_intervals(&route.path, &c.polygon())
+                .into_iter()
+                .map(move |(a, b)| (ci, a, b))
+        })
+        .collect();
+    out.sort_by(|a, b| a.1.total_cmp(&b.1));
     out
 }
 
@@ -145,8 +136,10 @@ fn conflicts(
     roll.iter().enumerate().any(|(k, &(_, s))| {
         let (p, t) = route.path.sample(s);
         peds.iter().any(|traj| {
-            let q = traj[k.min(traj.len() - 1)] - p;
-            q.dot(t).abs() <= hl && q.perp_dot(t).abs() <= hw
+            traj.get(k).or(traj.last()).is_some_and(|q| {
+                let q = *q - p;
+                q.dot(t).abs() <= hl && q.perp_dot(t).abs() <= hw
+            })
         })
     })
 }
@@ -202,7 +195,7 @@ pub fn plan(
                 let poly = map.crosswalks[*ci].polygon();
                 peds.iter().any(|traj| {
                     let occupied_now = traj.first().is_some_and(|p| polygon_contains(&poly, *p));
-                    occupied_now || traj[..look].iter().any(|p| polygon_contains(&poly, *p))
+                    occupied_now || traj.iter().take(look).any(|p| polygon_contains(&poly, *p))
                 })
             }
         });

@@ -42,6 +42,20 @@ pub enum PredictorError {
     /// An input feature matrix is malformed.
     #[error("input: {0}")]
     Input(String),
+    /// The network produced NaN or infinity (the weights are broken, or the input is absurd).
+    #[error("network output of sample {sample} is not finite (NaN or infinity)")]
+    NonFiniteOutput {
+        /// Index of the sample in its batch.
+        sample: usize,
+    },
+    /// A predictor in the loop failed or returned an unusable prediction.
+    #[error("predictor `{predictor}`: {message}")]
+    Predict {
+        /// The predictor's name.
+        predictor: String,
+        /// What went wrong.
+        message: String,
+    },
     /// An error from the sim crate (map or track log).
     #[error(transparent)]
     Sim(#[from] crossloop_sim::SimError),

@@ -102,6 +102,16 @@ pub struct SnapshotOutput {
 }
 
 impl SnapshotOutput {
+    /// An error naming the first sample whose outputs are not all finite.
+    pub fn check_finite(&self) -> Result<(), PredictorError> {
+        match self.raw.iter().position(|v| !v.is_finite()) {
+            None => Ok(()),
+            Some(i) => Err(PredictorError::NonFiniteOutput {
+                sample: i / (OUT_STEPS * 2),
+            }),
+        }
+    }
+
     /// The 30 (heading/π, speed) pairs of sample `i`.
     pub fn sample(&self, i: usize) -> &[f32] {
         &self.raw[i * OUT_STEPS * 2..(i + 1) * OUT_STEPS * 2]
@@ -381,13 +391,15 @@ impl Snapshot {
             Tensor::<2, Bool>::from_data(TensorData::new(social_mask, [n, SOCIAL_ROWS]), device);
         let map_mask =
             Tensor::<2, Bool>::from_data(TensorData::new(map_mask, [n, MAP_ROWS]), device);
-        Ok(SnapshotOutput {
+        let out = SnapshotOutput {
             raw: self
                 .forward_tensors(social, map, social_mask, map_mask)
                 .into_data()
                 .try_to_vec::<f32>()
                 .map_err(|e| PredictorError::Input(format!("{e:?}")))?,
-        })
+        };
+        out.check_finite()?;
+        Ok(out)
     }
 
     /// # Shapes
@@ -626,41 +638,88 @@ fn load_encoder(
 }
 
 impl Snapshot {
-    /// Saves the weights in burn's native format (burnpack).
-    pub fn save_burnpack(&self, path: &std::path::Path) -> Result<(), PredictorError> {
+    /// The weights in burn's native format (burnpack), as bytes to write where the caller wants.
+    pub fn to_burnpack(&self) -> Result<Vec<u8>, PredictorError> {
         use burn::store::{BurnpackStore, ModuleSnapshot};
-        let mut store = BurnpackStore::from_file(path).overwrite(true);
-        self.save_into(&mut store)
-            .map_err(|e| PredictorError::WeightFile {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            })
+        let err = |message: String| PredictorError::WeightFile {
+            path: "burnpack".into(),
+            message,
+        };
+        let mut store = BurnpackStore::from_bytes(None);
+        self.save_into(&mut store).map_err(|e| err(e.to_string()))?;
+        let bytes = store.get_bytes().map_err(|e| err(e.to_string()))?;
+        Ok(bytes.to_vec())
     }
 
-    /// Loads weights saved by [`Snapshot::save_burnpack`].
+    /// Saves the weights in burn's native format (burnpack) at exactly `path`.
+    pub fn save_burnpack(&self, path: &std::path::Path) -> Result<(), PredictorError> {
+        std::fs::write(path, self.to_burnpack()?).map_err(|e| PredictorError::WeightFile {
+            path: path.to_path_buf(),
+            message: e.to_string(),
+        })
+    }
+
+    /// Loads weights saved by [`Snapshot::save_burnpack`]; every tensor must be finite.
     pub fn load_burnpack(path: &std::path::Path, device: &Device) -> Result<Self, PredictorError> {
         use burn::store::{BurnpackStore, ModuleSnapshot};
-        if !path.is_file() {
-            return Err(PredictorError::WeightFile {
-                path: path.to_path_buf(),
-                message: "no such file".into(),
-            });
-        }
+        crate::weights::check_input_file(path, crate::weights::MAX_WEIGHT_FILE_BYTES)?;
+        let err = |message: String| PredictorError::WeightFile {
+            path: path.to_path_buf(),
+            message,
+        };
+        let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
         let mut model = Self::new(device);
-        let mut store = BurnpackStore::from_file(path);
+        let mut store = BurnpackStore::from_bytes(Some(burn::tensor::Bytes::from_bytes_vec(bytes)));
         let result = model
             .load_from(&mut store)
-            .map_err(|e| PredictorError::WeightFile {
-                path: path.to_path_buf(),
-                message: e.to_string(),
-            })?;
+            .map_err(|e| err(e.to_string()))?;
         if !result.missing.is_empty() {
             return Err(PredictorError::MissingTensor {
                 path: path.to_path_buf(),
                 tensor: format!("{:?}", result.missing),
             });
         }
+        if let Some(name) = model.first_non_finite() {
+            return Err(PredictorError::BadTensor {
+                path: path.to_path_buf(),
+                tensor: name,
+                message: "contains NaN or infinity".into(),
+            });
+        }
         Ok(model)
+    }
+
+    /// The module path of the first parameter holding NaN or infinity, if any.
+    pub fn first_non_finite(&self) -> Option<String> {
+        #[derive(Default)]
+        struct Finite {
+            path: Vec<String>,
+            bad: Option<String>,
+        }
+        impl burn::module::ModuleVisitor for Finite {
+            fn enter_module(&mut self, name: &str, _container: &str) {
+                self.path.push(name.to_string());
+            }
+            fn exit_module(&mut self, _name: &str, _container: &str) {
+                self.path.pop();
+            }
+            fn visit_float<const D: usize>(&mut self, param: &Param<Tensor<D>>) {
+                if self.bad.is_some() {
+                    return;
+                }
+                let data = param.val().to_data();
+                let finite = data
+                    .as_slice::<f32>()
+                    .map(|v| v.iter().all(|x| x.is_finite()))
+                    .unwrap_or(false);
+                if !finite {
+                    self.bad = Some(self.path.join("."));
+                }
+            }
+        }
+        let mut v = Finite::default();
+        self.visit(&mut v);
+        v.bad
     }
 
     /// Loads `.pth` (official PyTorch) or burnpack weights, by file extension.

@@ -6,6 +6,7 @@
 //! Plug in your own predictor by implementing [`TrajectoryPredictor`]:
 //!
 //! ```
+//! use crossloop_predictor::PredictorError;
 //! use crossloop_predictor::plugin::{Scene, TrajectoryPredictor};
 //! use glam::DVec2;
 //!
@@ -16,11 +17,11 @@
 //!     fn name(&self) -> &str {
 //!         "eastward"
 //!     }
-//!     fn predict(&self, scene: &Scene<'_>) -> Vec<Vec<DVec2>> {
-//!         scene.pedestrians.iter().map(|&i| {
+//!     fn predict(&self, scene: &Scene<'_>) -> Result<Vec<Vec<DVec2>>, PredictorError> {
+//!         Ok(scene.pedestrians.iter().map(|&i| {
 //!             let p = *scene.tracks[i].history.last().unwrap_or(&DVec2::ZERO);
 //!             (1..=60).map(|k| p + DVec2::X * 0.14 * k as f64).collect()
-//!         }).collect()
+//!         }).collect())
 //!     }
 //! }
 //! // app.add_plugins(PredictorPlugin::new(Box::new(Eastward)));
@@ -35,6 +36,7 @@ use bevy_ecs::prelude::*;
 use crossloop_sim::components::{
     AgentId, AgentKind, ObservedHistory, PREDICTION_STEPS, Prediction,
 };
+use crossloop_sim::fault::{Fault, RunFault};
 use crossloop_sim::map::RoadMap;
 use crossloop_sim::world::Clock;
 use crossloop_sim::{SimTick, TickSystems};
@@ -44,7 +46,7 @@ use crate::fast::FastSnapshot;
 use crate::features::social::{FocalTrack, Neighbour, keep_newest, social_matrix};
 use crate::features::{AgentFrame, MapVectors, Selection};
 use crate::model::SnapshotInput;
-use crate::{cvm, decode};
+use crate::{PredictorError, cvm, decode};
 
 /// One agent as observed this tick.
 #[derive(Clone, Debug)]
@@ -74,7 +76,7 @@ pub trait TrajectoryPredictor: Send + Sync + 'static {
     /// Name used in reports.
     fn name(&self) -> &str;
     /// 60 future world positions (0.1 s apart) for each of `scene.pedestrians`, in order.
-    fn predict(&self, scene: &Scene<'_>) -> Vec<Vec<DVec2>>;
+    fn predict(&self, scene: &Scene<'_>) -> Result<Vec<Vec<DVec2>>, PredictorError>;
 }
 
 /// A shared predictor predicts as the one it shares.
@@ -83,7 +85,7 @@ impl<T: TrajectoryPredictor> TrajectoryPredictor for Arc<T> {
         (**self).name()
     }
 
-    fn predict(&self, scene: &Scene<'_>) -> Vec<Vec<DVec2>> {
+    fn predict(&self, scene: &Scene<'_>) -> Result<Vec<Vec<DVec2>>, PredictorError> {
         (**self).predict(scene)
     }
 }
@@ -96,15 +98,15 @@ impl TrajectoryPredictor for CvmPredictor {
         "cvm"
     }
 
-    fn predict(&self, scene: &Scene<'_>) -> Vec<Vec<DVec2>> {
-        scene
+    fn predict(&self, scene: &Scene<'_>) -> Result<Vec<Vec<DVec2>>, PredictorError> {
+        Ok(scene
             .pedestrians
             .iter()
             .map(|&i| {
                 let h = &scene.tracks[i].history;
                 cvm::predict(h[h.len() - 2], h[h.len() - 1])
             })
-            .collect()
+            .collect())
     }
 }
 
@@ -188,21 +190,11 @@ impl TrajectoryPredictor for SnapshotPredictor {
         "snapshot"
     }
 
-    fn predict(&self, scene: &Scene<'_>) -> Vec<Vec<DVec2>> {
+    fn predict(&self, scene: &Scene<'_>) -> Result<Vec<Vec<DVec2>>, PredictorError> {
         let t0 = Instant::now();
         let (input, frames) = self.features(scene);
         let t1 = Instant::now();
-        let out = match self.engine.forward(&input) {
-            Ok(o) => o,
-            // Features are finite by construction; an error here would be a bug, not bad input.
-            Err(_) => {
-                return scene
-                    .pedestrians
-                    .iter()
-                    .map(|&i| stationary(&scene.tracks[i].history))
-                    .collect();
-            }
-        };
+        let out = self.engine.forward(&input)?;
         let preds = frames
             .iter()
             .enumerate()
@@ -217,7 +209,7 @@ impl TrajectoryPredictor for SnapshotPredictor {
             t.0 += t1 - t0;
             t.1 += t1.elapsed();
         }
-        preds
+        Ok(preds)
     }
 }
 
@@ -245,8 +237,8 @@ impl TrajectoryPredictor for OraclePredictor {
         "oracle"
     }
 
-    fn predict(&self, scene: &Scene<'_>) -> Vec<Vec<DVec2>> {
-        scene
+    fn predict(&self, scene: &Scene<'_>) -> Result<Vec<Vec<DVec2>>, PredictorError> {
+        Ok(scene
             .pedestrians
             .iter()
             .map(|&i| {
@@ -263,7 +255,7 @@ impl TrajectoryPredictor for OraclePredictor {
                     })
                     .collect()
             })
-            .collect()
+            .collect())
     }
 }
 
@@ -328,15 +320,53 @@ impl Plugin for PredictorPlugin {
     }
 }
 
-/// Writes this tick's predictions.
+/// Checks a predictor's answer: one trajectory of [`PREDICTION_STEPS`] finite points per
+/// pedestrian asked for; the error names the first agent whose trajectory is unusable.
+pub fn check_predictions(
+    scene: &Scene<'_>,
+    predicted: &[Vec<DVec2>],
+) -> Result<(), (Option<AgentId>, String)> {
+    if predicted.len() != scene.pedestrians.len() {
+        return Err((
+            None,
+            format!(
+                "returned {} trajectories for {} pedestrians",
+                predicted.len(),
+                scene.pedestrians.len()
+            ),
+        ));
+    }
+    for (&i, traj) in scene.pedestrians.iter().zip(predicted) {
+        let id = scene.tracks[i].id;
+        if traj.len() != PREDICTION_STEPS {
+            return Err((
+                Some(id),
+                format!("returned {} points (needs {PREDICTION_STEPS})", traj.len()),
+            ));
+        }
+        if let Some(k) = traj.iter().position(|p| !p.is_finite()) {
+            return Err((
+                Some(id),
+                format!("point {} is not finite ({})", k + 1, traj[k]),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// Writes this tick's predictions; a failed or malformed prediction is a fault of the run.
 pub fn predict(
     clock: Res<Clock>,
     predictor: Res<ActivePredictor>,
     names: Res<PredictionNames>,
     map: Option<Res<MapFeatures>>,
+    mut fault: ResMut<RunFault>,
     mut agents: Query<(&AgentId, &AgentKind, &ObservedHistory, &mut Prediction)>,
 ) {
     let Some(map) = map else { return };
+    if fault.get().is_some() {
+        return;
+    }
     let mut tracks: Vec<ObservedTrack> = agents
         .iter()
         .filter(|(_, _, h, _)| !h.states.is_empty())
@@ -359,7 +389,22 @@ pub fn predict(
     let predicted = if pedestrians.is_empty() {
         Vec::new()
     } else {
-        predictor.0.predict(&scene)
+        let checked = predictor
+            .0
+            .predict(&scene)
+            .map_err(|e| (None, e.to_string()))
+            .and_then(|p| check_predictions(&scene, &p).map(|()| p));
+        match checked {
+            Ok(p) => p,
+            Err((agent, message)) => {
+                fault.raise(Fault {
+                    tick: clock.tick,
+                    agent,
+                    what: format!("predictor `{}`: {message}", predictor.0.name()),
+                });
+                return;
+            }
+        }
     };
     let mut by_id: BTreeMap<AgentId, Vec<DVec2>> = pedestrians
         .iter()

@@ -27,6 +27,7 @@
 
 use std::path::{Path, PathBuf};
 
+use crossloop_sim::limits::{self, MAX_COORD_M, coord_ok};
 use serde::Deserialize;
 
 /// Converts km/h (file edge) to m/s.
@@ -37,14 +38,6 @@ pub fn kmh_to_mps(kmh: f64) -> f64 {
 /// Errors of reading or validating a scenario.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    /// The file could not be read.
-    #[error("{path}: {source}")]
-    Io {
-        /// The file.
-        path: PathBuf,
-        /// The OS error.
-        source: std::io::Error,
-    },
     /// TOML syntax, an unknown key or a wrong type (the message gives line and column).
     #[error("{path}: {message}")]
     Parse {
@@ -177,9 +170,11 @@ pub struct Scenario {
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = std::fs::read_to_string(path).map_err(|source| ScenarioError::Io {
-            path: path.to_path_buf(),
-            source,
+        let text = limits::read_text(path, limits::MAX_SCENARIO_FILE_BYTES).map_err(|source| {
+            ScenarioError::Sim {
+                path: path.to_path_buf(),
+                source,
+            }
         })?;
         let mut s = Self::parse(&text, path)?;
         s.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
@@ -197,79 +192,142 @@ impl Scenario {
         Ok(s)
     }
 
+    /// Checks a simulated duration against the tick length and the limits (docs/limits.md).
+    pub fn check_duration(&self, duration_s: f64) -> Result<(), ScenarioError> {
+        let bad = |message: String| ScenarioError::Invalid {
+            path: self.source.clone(),
+            field: "duration_s".into(),
+            message,
+        };
+        if !(duration_s.is_finite() && duration_s > 0.0) {
+            return Err(bad("must be a positive number of seconds".into()));
+        }
+        if duration_s > limits::MAX_DURATION_S {
+            return Err(bad(format!(
+                "{duration_s} s is over the limit of {} s",
+                limits::MAX_DURATION_S
+            )));
+        }
+        let ticks = (duration_s / self.dt_s).round();
+        if ticks > limits::MAX_TICKS as f64 {
+            return Err(bad(format!(
+                "{ticks} ticks at dt_s = {} is over the limit of {} ticks",
+                self.dt_s,
+                limits::MAX_TICKS
+            )));
+        }
+        let agents =
+            (usize::from(self.ego.is_some()) + self.pedestrian.len() + self.vehicle.len()) as f64;
+        if ticks * agents > limits::MAX_RECORDED_STATES as f64 {
+            return Err(bad(format!(
+                "{ticks} ticks × {agents} agents is over the limit of {} recorded states",
+                limits::MAX_RECORDED_STATES
+            )));
+        }
+        Ok(())
+    }
+
     fn validate(&self) -> Result<(), ScenarioError> {
         let bad = |field: String, message: &str| ScenarioError::Invalid {
             path: self.source.clone(),
             field,
             message: message.into(),
         };
-        let finite_pt = |p: &[f64; 2]| p.iter().all(|v| v.is_finite());
-        if !(self.duration_s.is_finite() && self.duration_s > 0.0) {
+        let pt_ok = |p: &[f64; 2]| p.iter().all(|v| coord_ok(*v));
+        let far = format!("must be finite and within ±{MAX_COORD_M} m");
+        let speed_ok =
+            |kmh: f64, max_mps: f64| kmh.is_finite() && kmh >= 0.0 && kmh_to_mps(kmh) <= max_mps;
+        let vmax = limits::MAX_VEHICLE_SPEED_MPS;
+        let pmax = limits::MAX_PEDESTRIAN_SPEED_MPS;
+        let time_ok = |t: f64| t.is_finite() && (0.0..=limits::MAX_DURATION_S).contains(&t);
+        if !(self.dt_s.is_finite() && self.dt_s >= limits::MIN_DT_S && self.dt_s <= 1.0) {
             return Err(bad(
-                "duration_s".into(),
-                "must be a positive number of seconds",
+                "dt_s".into(),
+                &format!("must be in [{}, 1] s", limits::MIN_DT_S),
             ));
         }
-        if !(self.dt_s.is_finite() && self.dt_s > 0.0 && self.dt_s <= 1.0) {
-            return Err(bad("dt_s".into(), "must be in (0, 1] s"));
+        let agents = usize::from(self.ego.is_some()) + self.pedestrian.len() + self.vehicle.len();
+        if agents > limits::MAX_AGENTS {
+            return Err(bad(
+                "pedestrian".into(),
+                &format!(
+                    "{agents} agents is over the limit of {}",
+                    limits::MAX_AGENTS
+                ),
+            ));
         }
+        self.check_duration(self.duration_s)?;
         if let Some(e) = &self.ego {
-            if !finite_pt(&e.start) || !finite_pt(&e.goal) {
-                return Err(bad("ego".into(), "start and goal must be finite"));
+            if !pt_ok(&e.start) || !pt_ok(&e.goal) {
+                return Err(bad("ego".into(), &format!("start and goal {far}")));
             }
-            if !(e.speed_kmh.is_finite() && e.speed_kmh >= 0.0) {
-                return Err(bad("ego.speed_kmh".into(), "must be a finite speed ≥ 0"));
+            if !speed_ok(e.speed_kmh, vmax) {
+                return Err(bad(
+                    "ego.speed_kmh".into(),
+                    &format!("must be a speed in [0, {:.0}] km/h", vmax * 3.6),
+                ));
             }
         }
         for (i, p) in self.pedestrian.iter().enumerate() {
-            if p.waypoints.is_empty() || !p.waypoints.iter().all(finite_pt) {
+            if p.waypoints.is_empty() || p.waypoints.len() > limits::MAX_POLYLINE_POINTS {
                 return Err(bad(
                     format!("pedestrian.{i}.waypoints"),
-                    "needs at least one finite waypoint",
+                    &format!("needs 1 to {} waypoints", limits::MAX_POLYLINE_POINTS),
                 ));
             }
-            if !(p.speed_kmh.is_finite() && p.speed_kmh >= 0.0) {
+            if !p.waypoints.iter().all(pt_ok) {
+                return Err(bad(
+                    format!("pedestrian.{i}.waypoints"),
+                    &format!("every waypoint {far}"),
+                ));
+            }
+            if !speed_ok(p.speed_kmh, pmax) {
                 return Err(bad(
                     format!("pedestrian.{i}.speed_kmh"),
-                    "must be a finite speed ≥ 0",
+                    &format!("must be a speed in [0, {:.0}] km/h", pmax * 3.6),
                 ));
             }
-            if !(p.spawn_s.is_finite() && p.spawn_s >= 0.0) {
-                return Err(bad(format!("pedestrian.{i}.spawn_s"), "must be ≥ 0"));
+            if !time_ok(p.spawn_s) {
+                return Err(bad(
+                    format!("pedestrian.{i}.spawn_s"),
+                    &format!("must be in [0, {}] s", limits::MAX_DURATION_S),
+                ));
             }
-            if !(p.speed_jitter_kmh.is_finite()
-                && p.speed_jitter_kmh >= 0.0
-                && p.spawn_jitter_s.is_finite()
-                && p.spawn_jitter_s >= 0.0)
-            {
+            if !(speed_ok(p.speed_jitter_kmh, pmax) && time_ok(p.spawn_jitter_s)) {
                 return Err(bad(
                     format!("pedestrian.{i}"),
-                    "speed_jitter_kmh and spawn_jitter_s must be finite and ≥ 0",
+                    "speed_jitter_kmh and spawn_jitter_s must be finite, ≥ 0 and within the speed and duration limits",
                 ));
             }
             let bad_wait = p.kerb_wait.is_some_and(|k| {
                 k.at_waypoint + 1 >= p.waypoints.len()
-                    || !(k.min_gap_s.is_finite() && k.min_gap_s >= 0.0)
+                    || !(k.min_gap_s.is_finite() && (0.0..=60.0).contains(&k.min_gap_s))
             });
             if bad_wait {
                 return Err(bad(
                     format!("pedestrian.{i}.kerb_wait"),
-                    "at_waypoint must name a waypoint before the last; min_gap_s ≥ 0",
+                    "at_waypoint must name a waypoint before the last; min_gap_s in [0, 60] s",
                 ));
             }
         }
         for (i, v) in self.vehicle.iter().enumerate() {
-            if !finite_pt(&v.start) || !finite_pt(&v.goal) {
-                return Err(bad(format!("vehicle.{i}"), "start and goal must be finite"));
-            }
-            if !(v.speed_kmh.is_finite() && v.speed_kmh >= 0.0) {
+            if !pt_ok(&v.start) || !pt_ok(&v.goal) {
                 return Err(bad(
-                    format!("vehicle.{i}.speed_kmh"),
-                    "must be a finite speed ≥ 0",
+                    format!("vehicle.{i}"),
+                    &format!("start and goal {far}"),
                 ));
             }
-            if !(v.spawn_s.is_finite() && v.spawn_s >= 0.0) {
-                return Err(bad(format!("vehicle.{i}.spawn_s"), "must be ≥ 0"));
+            if !speed_ok(v.speed_kmh, vmax) {
+                return Err(bad(
+                    format!("vehicle.{i}.speed_kmh"),
+                    &format!("must be a speed in [0, {:.0}] km/h", vmax * 3.6),
+                ));
+            }
+            if !time_ok(v.spawn_s) {
+                return Err(bad(
+                    format!("vehicle.{i}.spawn_s"),
+                    &format!("must be in [0, {}] s", limits::MAX_DURATION_S),
+                ));
             }
         }
         Ok(())

@@ -86,13 +86,17 @@ pub fn load_map(scenario: &Scenario) -> Result<RoadMap, ScenarioError> {
     if scenario.map.starts_with("builtin:") {
         builtin::load(&scenario.map).map_err(sim_err)
     } else {
-        let p = PathBuf::from(&scenario.map);
-        let p = if p.is_absolute() {
-            p
-        } else {
-            scenario.base_dir.join(p)
-        };
-        av2::load(&p).map_err(sim_err)
+        av2::load(&map_path(scenario)).map_err(sim_err)
+    }
+}
+
+/// The scenario's map file, resolved against the scenario's folder (for a non-built-in map).
+pub fn map_path(scenario: &Scenario) -> PathBuf {
+    let p = PathBuf::from(&scenario.map);
+    if p.is_absolute() {
+        p
+    } else {
+        scenario.base_dir.join(p)
     }
 }
 
@@ -186,11 +190,15 @@ pub fn run_with(
     opts: &RunOptions,
     extend: impl FnOnce(&mut App),
 ) -> Result<RunOutput, ScenarioError> {
-    let mut sim = build(scenario, opts, extend)?;
     let duration = opts.duration_s.unwrap_or(scenario.duration_s);
+    scenario.check_duration(duration)?;
+    let mut sim = build(scenario, opts, extend)?;
     let ticks = (duration / scenario.dt_s).round() as u64;
     for _ in 0..ticks {
-        sim.step();
+        sim.step().map_err(|source| ScenarioError::Sim {
+            path: scenario.source.clone(),
+            source,
+        })?;
     }
     let seed = opts.seed.unwrap_or(scenario.seed);
     let map = sim.world().resource::<RoadMap>();

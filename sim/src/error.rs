@@ -45,4 +45,15 @@ pub enum SimError {
     /// A spawn request that cannot be placed on the map.
     #[error("spawn: {0}")]
     Spawn(String),
+    /// An input beyond the documented limits (docs/limits.md).
+    #[error("{path}: {message}")]
+    Limit {
+        /// The file (or `-` for a command-line value).
+        path: PathBuf,
+        /// Which limit, and the value found.
+        message: String,
+    },
+    /// Something went wrong inside a tick (a non-finite state, a broken prediction).
+    #[error(transparent)]
+    Fault(#[from] crate::fault::Fault),
 }

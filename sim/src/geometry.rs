@@ -159,6 +159,23 @@ impl Path {
     }
 }
 
+/// Whether two oriented boxes (centre, heading, half extents along and across the heading)
+/// overlap, by the separating-axis test; touching edges count as overlap.
+pub fn boxes_overlap(a: (DVec2, f64, DVec2), b: (DVec2, f64, DVec2)) -> bool {
+    let axes = |h: f64| {
+        let u = DVec2::from_angle(h);
+        [u, u.perp()]
+    };
+    let (ua, ub) = (axes(a.1), axes(b.1));
+    let d = b.0 - a.0;
+    let radius = |axes: [DVec2; 2], half: DVec2, n: DVec2| {
+        half.x * axes[0].dot(n).abs() + half.y * axes[1].dot(n).abs()
+    };
+    ua.iter()
+        .chain(&ub)
+        .all(|&n| d.dot(n).abs() <= radius(ua, a.2, n) + radius(ub, b.2, n))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -183,6 +200,34 @@ mod tests {
         assert!((s - 4.0).abs() < 1e-12 && (lat - 1.0).abs() < 1e-12);
         let (q, t) = p.sample(15.0);
         assert!(q.distance(DVec2::new(10.0, 5.0)) < 1e-12 && t.distance(DVec2::Y) < 1e-12);
+    }
+
+    #[test]
+    fn oriented_boxes_overlap_by_separating_axes() {
+        let unit = DVec2::splat(0.5);
+        assert!(boxes_overlap(
+            (DVec2::ZERO, 0.0, unit),
+            (DVec2::new(0.9, 0.0), 0.0, unit)
+        ));
+        assert!(!boxes_overlap(
+            (DVec2::ZERO, 0.0, unit),
+            (DVec2::new(1.1, 0.0), 0.0, unit)
+        ));
+        // Rotated 45°: the corner reaches 0.5 + 0.707 along x.
+        let q = std::f64::consts::FRAC_PI_4;
+        assert!(boxes_overlap(
+            (DVec2::ZERO, 0.0, unit),
+            (DVec2::new(1.15, 0.0), q, unit)
+        ));
+        assert!(!boxes_overlap(
+            (DVec2::ZERO, 0.0, unit),
+            (DVec2::new(1.25, 0.0), q, unit)
+        ));
+        // Diagonal offset that the axis-aligned extents alone would call overlapping.
+        assert!(!boxes_overlap(
+            (DVec2::ZERO, q, unit),
+            (DVec2::new(0.9, 0.9), q, unit)
+        ));
     }
 
     #[test]

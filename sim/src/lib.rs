@@ -6,7 +6,9 @@
 pub mod agents;
 pub mod components;
 pub mod error;
+pub mod fault;
 pub mod geometry;
+pub mod limits;
 pub mod map;
 pub mod metrics;
 pub mod perception;

@@ -1,26 +1,43 @@
 //! Physics: every agent is a rapier kinematic body with a box collider from its footprint; each
-//! tick the bodies are moved to the agents' poses and contacts are detected. Only this module
-//! talks to rapier.
+//! tick the bodies are moved to the agents' poses and contacts are detected. Contacts cannot
+//! tunnel: an agent that moved more than [`CCD_MIN_MOVE_M`] in the tick has its motion swept
+//! against every footprint near its path (parry shape casts between the two tick poses), so a
+//! fast car cannot pass through a pedestrian between two ticks. Only this module talks to rapier.
 
+use std::collections::BTreeSet;
 use std::sync::Mutex;
 
 use bevy_ecs::prelude::*;
 use rapier2d::glamx::{Pose2, Vec2};
+use rapier2d::parry::query::{self, ShapeCastOptions};
 use rapier2d::prelude::*;
 
 use crate::components::{AgentId, Footprint, Pose};
 
-/// The rapier world.
+/// An agent that moves less than this in one tick cannot pass through any footprint unseen
+/// (half the smallest footprint extent, the pedestrian's 0.5 m), so its motion is not swept (m).
+pub const CCD_MIN_MOVE_M: f64 = 0.25;
+
+/// The rapier world, and the pairs of agents whose footprints touch.
 #[derive(Resource, Default)]
 pub struct PhysicsState {
     world: PhysicsWorld,
+    touching: BTreeSet<(AgentId, AgentId)>,
 }
 
-/// Collects the agent pairs of `Started` collision events.
+/// The agent pairs of `Started` and `Stopped` collision events.
 #[derive(Default)]
-struct StartedPairs(Mutex<Vec<(AgentId, AgentId)>>);
+struct ContactEvents(Mutex<(Vec<(AgentId, AgentId)>, Vec<(AgentId, AgentId)>)>);
 
-impl EventHandler for StartedPairs {
+fn agent_of(c: &Collider) -> AgentId {
+    AgentId(c.user_data as u32)
+}
+
+fn entity_of(c: &Collider) -> Option<Entity> {
+    Entity::try_from_bits((c.user_data >> 64) as u64)
+}
+
+impl EventHandler for ContactEvents {
     fn handle_collision_event(
         &self,
         _bodies: &RigidBodySet,
@@ -28,15 +45,19 @@ impl EventHandler for StartedPairs {
         event: CollisionEvent,
         _contact_pair: Option<&ContactPair>,
     ) {
-        if let CollisionEvent::Started(c1, c2, _) = event {
-            let id = |c| {
-                colliders
-                    .get(c)
-                    .map(|c: &Collider| AgentId(c.user_data as u32))
-            };
-            if let (Some(a), Some(b), Ok(mut v)) = (id(c1), id(c2), self.0.lock()) {
-                v.push((a.min(b), a.max(b)));
-            }
+        let (c1, c2) = (event.collider1(), event.collider2());
+        let (Some(a), Some(b), Ok(mut v)) = (
+            colliders.get(c1).map(agent_of),
+            colliders.get(c2).map(agent_of),
+            self.0.lock(),
+        ) else {
+            return;
+        };
+        let pair = (a.min(b), a.max(b));
+        if event.started() {
+            v.0.push(pair);
+        } else {
+            v.1.push(pair);
         }
     }
 
@@ -53,17 +74,21 @@ impl EventHandler for StartedPairs {
     fn handle_soft_body_tear_event(&self, _: &SoftBodySet, _: &SoftBodyTearEvent) {}
 }
 
-/// The rapier body of an agent.
+/// The rapier body of an agent, with the poses it was synced to in the last two ticks.
 #[derive(Component, Clone, Copy, Debug)]
 pub struct PhysicsBody {
     /// Body handle.
     pub body: RigidBodyHandle,
+    /// Pose at the previous tick.
+    pub prev: Pose,
+    /// Pose at this tick.
+    pub now: Pose,
 }
 
 /// Pairs of agents whose footprints started touching this tick, ordered by id.
 #[derive(Resource, Default, Debug)]
 pub struct Contacts {
-    /// Newly touching pairs `(smaller id, larger id)`.
+    /// Newly touching pairs `(smaller id, larger id)`, swept contacts included.
     pub started: Vec<(AgentId, AgentId)>,
 }
 
@@ -74,13 +99,41 @@ fn rapier_pose(p: &Pose) -> Pose2 {
     )
 }
 
-/// Creates bodies for new agents, moves all bodies to the agents' poses, and collects contacts.
+fn cuboid(fp: &Footprint) -> Cuboid {
+    Cuboid::new(Vec2::new(0.5 * fp.length_m as f32, 0.5 * fp.width_m as f32))
+}
+
+/// Whether two boxes moving linearly from their previous to their current poses (headings held
+/// at the previous ones) touch at some time within the tick.
+fn swept_touch(a: (&PhysicsBody, &Footprint), b: (&PhysicsBody, &Footprint)) -> bool {
+    let motion = |pb: &PhysicsBody| {
+        let d = pb.now.position - pb.prev.position;
+        Vec2::new(d.x as f32, d.y as f32)
+    };
+    let (pa, pb) = (rapier_pose(&a.0.prev), rapier_pose(&b.0.prev));
+    let opts = ShapeCastOptions::with_max_time_of_impact(1.0);
+    matches!(
+        query::cast_shapes(
+            &pa,
+            motion(a.0),
+            &cuboid(a.1),
+            &pb,
+            motion(b.0),
+            &cuboid(b.1),
+            opts
+        ),
+        Ok(Some(_))
+    )
+}
+
+/// Creates bodies for new agents, moves all bodies to the agents' poses, collects contacts, and
+/// sweeps the motion of fast agents for contacts that began and ended within the tick.
 pub fn detect_contacts(
     mut commands: Commands,
     mut state: ResMut<PhysicsState>,
     mut contacts: ResMut<Contacts>,
     fresh: Query<(Entity, &AgentId, &Pose, &Footprint), Without<PhysicsBody>>,
-    bodies: Query<(&PhysicsBody, &Pose)>,
+    mut bodies: Query<(Entity, &mut PhysicsBody, &Pose, &Footprint)>,
 ) {
     for (entity, id, pose, fp) in &fresh {
         let body = RigidBodyBuilder::kinematic_position_based().pose(rapier_pose(pose));
@@ -91,18 +144,88 @@ pub fn detect_contacts(
                     | ActiveCollisionTypes::KINEMATIC_FIXED,
             )
             .active_events(ActiveEvents::COLLISION_EVENTS)
-            .user_data(u128::from(id.0));
+            .user_data(u128::from(id.0) | (u128::from(entity.to_bits()) << 64));
         let (body, _) = state.world.insert(body, collider);
-        commands.entity(entity).insert(PhysicsBody { body });
+        commands.entity(entity).insert(PhysicsBody {
+            body,
+            prev: *pose,
+            now: *pose,
+        });
     }
-    for (pb, pose) in &bodies {
+    let mut movers: Vec<Entity> = Vec::new();
+    let mut max_move_m: f64 = 0.0;
+    for (entity, mut pb, pose, _) in &mut bodies {
+        pb.prev = pb.now;
+        pb.now = *pose;
+        let moved = pb.now.position.distance(pb.prev.position);
+        if moved > CCD_MIN_MOVE_M {
+            movers.push(entity);
+            max_move_m = max_move_m.max(moved);
+        }
         if let Some(b) = state.world.bodies.get_mut(pb.body) {
             b.set_position(rapier_pose(pose), false);
         }
     }
-    let pairs = StartedPairs::default();
-    state.world.detect_collisions(&(), &pairs);
-    contacts.started = pairs.0.into_inner().unwrap_or_default();
-    contacts.started.sort();
-    contacts.started.dedup();
+    let events = ContactEvents::default();
+    state.world.detect_collisions(&(), &events);
+    let (mut started, stopped) = events.0.into_inner().unwrap_or_default();
+    started.sort();
+    started.dedup();
+    let mut swept: Vec<(AgentId, AgentId)> = Vec::new();
+    for &m in &movers {
+        let Ok((_, pb, _, fp)) = bodies.get(m) else {
+            continue;
+        };
+        let Some(own) = state
+            .world
+            .bodies
+            .get(pb.body)
+            .and_then(|b| b.colliders().first().copied())
+            .and_then(|c| state.world.colliders.get(c))
+            .map(agent_of)
+        else {
+            continue;
+        };
+        let (lo, hi) = (
+            pb.prev.position.min(pb.now.position),
+            pb.prev.position.max(pb.now.position),
+        );
+        let reach = 0.5 * fp.length_m.hypot(fp.width_m) + max_move_m + 3.0;
+        let aabb = Aabb::new(
+            Vec2::new((lo.x - reach) as f32, (lo.y - reach) as f32),
+            Vec2::new((hi.x + reach) as f32, (hi.y + reach) as f32),
+        );
+        for (_, c) in state
+            .world
+            .intersect_aabb_conservative(aabb, QueryFilter::default())
+        {
+            let other = agent_of(c);
+            if other == own {
+                continue;
+            }
+            let pair = (own.min(other), own.max(other));
+            if state.touching.contains(&pair)
+                || started.binary_search(&pair).is_ok()
+                || swept.contains(&pair)
+            {
+                continue;
+            }
+            let Some(Ok((_, opb, _, ofp))) = entity_of(c).map(|e| bodies.get(e)) else {
+                continue;
+            };
+            if swept_touch((pb, fp), (opb, ofp)) {
+                swept.push(pair);
+            }
+        }
+    }
+    for pair in &started {
+        state.touching.insert(*pair);
+    }
+    for pair in &stopped {
+        state.touching.remove(pair);
+    }
+    started.extend(swept);
+    started.sort();
+    started.dedup();
+    contacts.started = started;
 }

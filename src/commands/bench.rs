@@ -5,10 +5,13 @@ use std::time::Instant;
 use clap::{Args, Subcommand};
 use crossloop_planner::PlannerPlugin;
 use crossloop_sim::geometry::Path;
+use crossloop_sim::limits::{MAX_AGENTS, MAX_JOBS, MAX_TICKS};
 use crossloop_sim::map::builtin;
 use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec};
 use crossloop_sim::{SimConfig, Simulation};
 use glam::DVec2;
+
+use crate::output::print;
 use rand::{Rng, SeedableRng};
 
 /// Benchmark subcommands.
@@ -67,6 +70,9 @@ pub enum Engine {
     /// Fused CPU path (`crossloop_predictor::fast`).
     Fast,
 }
+
+/// Largest `bench predict` batch.
+const MAX_BATCH: usize = 65_536;
 
 /// Forward-pass cost of one sample with direct convolutions (FLOP), as in the figure.
 /// The fast engine's Winograd convolutions execute fewer, so its GFLOP/s are direct-equivalent.
@@ -153,27 +159,40 @@ pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
 }
 
 fn tick(args: TickArgs) -> anyhow::Result<()> {
-    anyhow::ensure!(args.ticks > 0, "--ticks must be at least 1");
+    anyhow::ensure!(
+        (1..=MAX_TICKS as usize).contains(&args.ticks),
+        "--ticks must be 1…{MAX_TICKS}"
+    );
+    anyhow::ensure!(
+        args.agents.iter().all(|&n| n <= MAX_AGENTS),
+        "--agents: each count must be at most {MAX_AGENTS}"
+    );
     if !args.json {
-        println!("{:>8} {:>12} {:>14}", "agents", "ms/tick", "µs/agent/tick");
+        print(&format!(
+            "{:>8} {:>12} {:>14}\n",
+            "agents", "ms/tick", "µs/agent/tick"
+        ))?;
     }
     for &n in &args.agents {
         let mut sim = bench_world(n, 1)?;
         for _ in 0..10 {
-            sim.step();
+            sim.step()?;
         }
         let t0 = Instant::now();
         for _ in 0..args.ticks {
-            sim.step();
+            sim.step()?;
         }
         let ms = t0.elapsed().as_secs_f64() * 1e3 / args.ticks as f64;
         if args.json {
-            println!(
-                "{}",
+            print(&format!(
+                "{}\n",
                 serde_json::json!({"agents": n, "ticks": args.ticks, "ms_per_tick": ms})
-            );
+            ))?;
         } else {
-            println!("{n:>8} {ms:>12.3} {:>14.3}", ms * 1e3 / n.max(1) as f64);
+            print(&format!(
+                "{n:>8} {ms:>12.3} {:>14.3}\n",
+                ms * 1e3 / n.max(1) as f64
+            ))?;
         }
     }
     Ok(())
@@ -184,8 +203,12 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
     use crossloop_predictor::Snapshot;
     use crossloop_predictor::model::{MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS, SnapshotInput};
     anyhow::ensure!(
-        args.batch > 0 && args.threads > 0,
-        "--batch and --threads must be at least 1"
+        (1..=MAX_BATCH).contains(&args.batch) && (1..=MAX_JOBS).contains(&args.threads),
+        "--batch must be 1…{MAX_BATCH} and --threads 1…{MAX_JOBS}"
+    );
+    anyhow::ensure!(
+        args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 3600.0,
+        "--seconds must be in (0, 3600]"
     );
     rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
@@ -239,20 +262,20 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
     let ms_per_batch = secs * 1e3 / n as f64;
     let samples_per_s = (n * args.batch) as f64 / secs;
     if args.json {
-        println!(
-            "{}",
+        print(&format!(
+            "{}\n",
             serde_json::json!({"batch": args.batch, "threads": args.threads, "samples_per_s": samples_per_s, "ms_per_batch": ms_per_batch})
-        );
+        ))?;
     } else {
-        println!(
-            "{:?}  batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s (direct-equivalent)",
+        print(&format!(
+            "{:?}  batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s (direct-equivalent)\n",
             args.engine,
             args.batch,
             args.threads,
             ms_per_batch,
             samples_per_s,
             samples_per_s * FLOP_PER_SAMPLE / 1e9
-        );
+        ))?;
     }
     Ok(())
 }
@@ -286,10 +309,10 @@ fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
         .build_global()?;
     let weights = super::model::resolve_weights(args.weights.clone(), false)?;
     let model = Snapshot::load(&weights, &Device::flex())?;
-    println!(
-        "{:>5} {:>10} {:>12}   per-tick split (ms): network / features / planning / physics / rest",
+    print(&format!(
+        "{:>5} {:>10} {:>12}   per-tick split (ms): network / features / planning / physics / rest\n",
         "peds", "sim s/s", "ms/tick"
-    );
+    ))?;
     for &n in &args.pedestrians {
         let text = crowd_scenario(n, args.seconds);
         let scenario =
@@ -308,7 +331,7 @@ fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
         let ticks = (args.seconds / scenario.dt_s).round() as u64;
         let t0 = Instant::now();
         for _ in 0..ticks {
-            sim.step();
+            sim.step()?;
         }
         let wall = t0.elapsed().as_secs_f64();
         let profile = sim.world().resource::<TickProfile>();
@@ -327,12 +350,12 @@ fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
             phase("planning"),
             phase("physics"),
         );
-        println!(
-            "{n:>5} {:>10.1} {total:>12.3}   {net:.3} / {feat:.3} / {plan:.3} / {phys:.3} / {:.3}   (all but the network: {:.0} %)",
+        print(&format!(
+            "{n:>5} {:>10.1} {total:>12.3}   {net:.3} / {feat:.3} / {plan:.3} / {phys:.3} / {:.3}   (all but the network: {:.0} %)\n",
             args.seconds / wall,
             total - net - feat - plan - phys,
             100.0 * (total - net) / total
-        );
+        ))?;
     }
     Ok(())
 }

@@ -11,8 +11,9 @@ use crossloop_predictor::Snapshot;
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::compare::{Comparison, PredictorChoice, compare};
 use crossloop_scenarios::library;
+use crossloop_sim::limits::{MAX_JOBS, MAX_SEEDS};
 
-use crate::output::write_atomic;
+use crate::output::{Outputs, print, write_output};
 
 /// Arguments of `crossloop compare`.
 #[derive(Args, Debug)]
@@ -36,21 +37,41 @@ pub struct CompareArgs {
     pub out: Option<PathBuf>,
 }
 
-/// Parses `A..B` or `a,b,c`.
+/// Parses `A..B` (inclusive) or `a,b,c`; at most [`MAX_SEEDS`] seeds.
 pub fn parse_seeds(s: &str) -> anyhow::Result<Vec<u64>> {
-    if let Some((a, b)) = s.split_once("..") {
-        let (a, b): (u64, u64) = (a.trim().parse()?, b.trim().parse()?);
+    let seed = |x: &str| {
+        x.trim()
+            .parse::<u64>()
+            .with_context(|| format!("--seeds: `{}` is not a seed (0…{})", x.trim(), u64::MAX))
+    };
+    let seeds: Vec<u64> = if let Some((a, b)) = s.split_once("..") {
+        let (a, b) = (seed(a)?, seed(b)?);
         anyhow::ensure!(a <= b, "--seeds {s}: empty range");
-        Ok((a..=b).collect())
+        anyhow::ensure!(
+            b - a < MAX_SEEDS,
+            "--seeds {s}: {} seeds is over the limit of {MAX_SEEDS}",
+            u128::from(b - a) + 1
+        );
+        (a..=b).collect()
     } else {
-        s.split(',')
-            .map(|x| {
-                x.trim()
-                    .parse::<u64>()
-                    .with_context(|| format!("--seeds: `{x}` is not a seed"))
-            })
-            .collect()
-    }
+        let list: Vec<&str> = s.split(',').collect();
+        anyhow::ensure!(
+            list.len() as u64 <= MAX_SEEDS,
+            "--seeds: {} seeds is over the limit of {MAX_SEEDS}",
+            list.len()
+        );
+        list.into_iter().map(seed).collect::<anyhow::Result<_>>()?
+    };
+    Ok(seeds)
+}
+
+/// Checks `--jobs`: 1…[`MAX_JOBS`].
+pub fn check_jobs(jobs: usize) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        (1..=MAX_JOBS).contains(&jobs),
+        "--jobs {jobs}: must be 1…{MAX_JOBS}"
+    );
+    Ok(())
 }
 
 /// Resolves predictor names, loading Snapshot weights once.
@@ -90,16 +111,16 @@ pub fn default_suite() -> anyhow::Result<()> {
         "none,cvm"
     };
     if !have_weights {
-        eprintln!(
-            "note: no Snapshot weights at {}; comparing none and cvm only",
+        crate::output::note(&format!(
+            "no Snapshot weights at {}; comparing none and cvm only",
             super::model::OFFICIAL_WEIGHTS_DIR
-        );
+        ));
     }
     run(CompareArgs {
         scenario: None,
         predictors: predictors.split(',').map(String::from).collect(),
         seeds: "1..3".into(),
-        jobs: std::thread::available_parallelism().map_or(1, |n| n.get()),
+        jobs: std::thread::available_parallelism().map_or(1, |n| n.get().min(MAX_JOBS)),
         weights: None,
         out: None,
     })
@@ -109,17 +130,26 @@ pub fn default_suite() -> anyhow::Result<()> {
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     let scenario = library::resolve(a.scenario.as_deref().unwrap_or("builtin:crossing_demo"))?;
     let seeds = parse_seeds(&a.seeds)?;
+    check_jobs(a.jobs)?;
+    let mut outputs = Outputs::reading(
+        super::inputs_of(&scenario)
+            .iter()
+            .map(PathBuf::as_path)
+            .chain(a.weights.as_deref()),
+    );
+    if let Some(out) = &a.out {
+        outputs.claim(out)?;
+    }
     let cmp = compare(
         &scenario,
         &choices(&a.predictors, a.weights)?,
         &seeds,
         a.jobs,
     )?;
-    print!("{}", table(&cmp));
     if let Some(out) = a.out {
-        write_atomic(&out, &serde_json::to_vec_pretty(&cmp)?)?;
+        write_output(&out, &serde_json::to_vec_pretty(&cmp)?)?;
     }
-    Ok(())
+    print(&table(&cmp))
 }
 
 fn mean(v: impl Iterator<Item = Option<f64>>) -> Option<f64> {

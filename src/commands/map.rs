@@ -6,7 +6,7 @@ use std::path::{Path, PathBuf};
 use clap::Subcommand;
 use crossloop_sim::map::{RoadMap, av2, builtin};
 
-use crate::output::write_atomic;
+use crate::output::{print, write_output};
 
 /// Map subcommands.
 #[derive(Subcommand, Debug)]
@@ -42,13 +42,12 @@ pub fn run(cmd: MapCommand) -> anyhow::Result<()> {
             let map = builtin::load(&name)?;
             let text = serde_json::to_string_pretty(&av2::to_json(&map))?;
             match out {
-                Some(p) => write_atomic(&p, text.as_bytes())?,
-                None => println!("{text}"),
+                Some(p) => write_output(&p, text.as_bytes()),
+                None => print(&(text + "\n")),
             }
         }
-        MapCommand::Inspect { map } => print!("{}", inspect(&load(&map)?)),
+        MapCommand::Inspect { map } => print(&inspect(&load(&map)?)),
     }
-    Ok(())
 }
 
 /// The inspection text.

@@ -10,6 +10,8 @@ use crossloop_predictor::Snapshot;
 use crossloop_predictor::model::is_unused_leftover;
 use crossloop_predictor::weights::StateDict;
 
+use crate::output::{Outputs, print, write_output};
+
 /// Where the official weights sit next to a checkout (tests and defaults read them there).
 pub const OFFICIAL_WEIGHTS_DIR: &str = "../shared/snapshot/weights";
 
@@ -27,7 +29,7 @@ pub enum ModelCommand {
         /// `.pth` state dict.
         #[arg(long)]
         weights: PathBuf,
-        /// Output burnpack file (`.bpk`).
+        /// Output burnpack file, written at exactly this path (`.bpk` by convention).
         #[arg(long)]
         out: PathBuf,
     },
@@ -70,13 +72,13 @@ pub fn run(cmd: ModelCommand) -> anyhow::Result<()> {
     let device = Device::flex();
     match cmd {
         ModelCommand::Info { weights } => {
-            print!("{LAYERS}");
+            let mut text = LAYERS.to_string();
             let model = match &weights {
                 Some(w) => Snapshot::load(w, &device)?,
                 None => Snapshot::new(&device),
             };
-            println!(
-                "burn parameter count: {} (includes BatchNorm running statistics)",
+            text += &format!(
+                "burn parameter count: {} (includes BatchNorm running statistics)\n",
                 model.num_params()
             );
             if let Some(w) = weights.filter(|w| w.extension().is_some_and(|e| e == "pth")) {
@@ -85,19 +87,22 @@ pub fn run(cmd: ModelCommand) -> anyhow::Result<()> {
                     |n: &str| !n.contains("running_") && !n.ends_with("num_batches_tracked");
                 let total = sd.count_values(learnable);
                 let leftovers = sd.count_values(|n| is_unused_leftover(n) && learnable(n));
-                println!(
-                    "learnable parameters in {}: {total}; used by the network: {} ({leftovers} sit in the unused `upsample` leftovers)",
+                text += &format!(
+                    "learnable parameters in {}: {total}; used by the network: {} ({leftovers} sit in the unused `upsample` leftovers)\n",
                     w.display(),
                     total - leftovers
                 );
             }
+            print(&text)?;
         }
         ModelCommand::Convert { weights, out } => {
+            Outputs::reading([weights.as_path()]).claim(&out)?;
             let model = Snapshot::from_pth(&weights, &device)?;
-            model
-                .save_burnpack(&out)
-                .with_context(|| format!("writing {}", out.display()))?;
-            println!("wrote {}", out.display());
+            let bytes = model
+                .to_burnpack()
+                .with_context(|| format!("converting {}", weights.display()))?;
+            write_output(&out, &bytes)?;
+            print(&format!("wrote {}\n", out.display()))?;
         }
     }
     Ok(())

@@ -8,9 +8,10 @@ use anyhow::Context;
 use clap::Args;
 use crossloop_scenarios::RunReport;
 use crossloop_sim::components::AgentKind;
+use crossloop_sim::limits::{MAX_COORD_M, coord_ok, read_text};
 use glam::DVec2;
 
-use crate::output::write_atomic;
+use crate::output::{Outputs, write_output};
 
 /// Arguments of `crossloop render`.
 #[derive(Args, Debug)]
@@ -27,13 +28,37 @@ pub struct RenderArgs {
 
 /// Runs the command.
 pub fn run(args: RenderArgs) -> anyhow::Result<()> {
-    let text = std::fs::read_to_string(&args.report)
-        .with_context(|| format!("{}: cannot read", args.report.display()))?;
+    let text = read_text(&args.report, MAX_REPORT_FILE_BYTES)?;
     let report: RunReport = serde_json::from_str(&text)
         .with_context(|| format!("{}: not a crossloop run report", args.report.display()))?;
-    let map = super::map::load(args.map.as_deref().unwrap_or(&report.map))?;
-    write_atomic(&args.svg, svg(&report, &map).as_bytes())
+    for a in &report.agents {
+        if let Some((k, p)) = a
+            .positions
+            .iter()
+            .enumerate()
+            .find(|(_, p)| !(coord_ok(p[0]) && coord_ok(p[1])))
+        {
+            anyhow::bail!(
+                "{}: agents.{}.positions.{k}: [{}, {}] is not finite or beyond ±{MAX_COORD_M} m",
+                args.report.display(),
+                a.id.0,
+                p[0],
+                p[1]
+            );
+        }
+    }
+    let map_arg = args.map.as_deref().unwrap_or(&report.map);
+    let mut outputs = Outputs::reading(
+        std::iter::once(args.report.as_path())
+            .chain((!map_arg.starts_with("builtin:")).then(|| std::path::Path::new(map_arg))),
+    );
+    outputs.claim(&args.svg)?;
+    let map = super::map::load(map_arg)?;
+    write_output(&args.svg, svg(&report, &map).as_bytes())
 }
+
+/// Largest run report read (bytes).
+const MAX_REPORT_FILE_BYTES: u64 = 1 << 30;
 
 /// The SVG document.
 pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {

@@ -11,7 +11,7 @@ use crossloop_scenarios::library;
 use crossloop_scenarios::runner::{RunOptions, RunReport, run_with};
 use crossloop_sim::record::RunLog;
 
-use crate::output::write_atomic;
+use crate::output::{Outputs, print, write_output};
 
 /// Arguments of `crossloop run`.
 #[derive(Args, Debug, Default)]
@@ -46,10 +46,16 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         .unwrap_or_else(|| "builtin:crossing_demo".into());
     let scenario = library::resolve(&name)?;
     if let Some(d) = args.duration {
-        anyhow::ensure!(
-            d.is_finite() && d > 0.0,
-            "--duration must be a positive number of seconds"
-        );
+        scenario.check_duration(d).context("--duration")?;
+    }
+    let mut outputs = Outputs::reading(
+        super::inputs_of(&scenario)
+            .iter()
+            .map(PathBuf::as_path)
+            .chain(args.weights.as_deref()),
+    );
+    for p in args.out.iter().chain(&args.log) {
+        outputs.claim(p)?;
     }
     let opts = RunOptions {
         seed: args.seed,
@@ -69,18 +75,17 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             )?
         }
     };
-    print!("{}", summary(&out.report));
     if let Some(path) = &args.out {
         let json = serde_json::to_vec_pretty(&out.report).context("serialising the report")?;
-        write_atomic(path, &json)?;
+        write_output(path, &json)?;
     }
     if let Some(path) = &args.log {
-        write_atomic(
+        write_output(
             path,
             tick_log(&out.log, path.extension().is_some_and(|e| e == "csv"))?.as_bytes(),
         )?;
     }
-    Ok(())
+    print(&summary(&out.report))
 }
 
 fn opt(v: Option<f64>, unit: &str) -> String {

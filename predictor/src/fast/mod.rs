@@ -28,8 +28,11 @@ use crate::model::{
     SnapshotOutput,
 };
 
+/// A tensor's values as `f32` (the model is built in `f32`, so another dtype is a bug of ours).
 fn values<const D: usize>(t: Tensor<D>) -> Vec<f32> {
-    t.into_data().try_to_vec::<f32>().unwrap_or_default()
+    let data = t.into_data().convert::<f32>();
+    data.try_to_vec::<f32>()
+        .expect("tensor data converted to f32 reads as f32")
 }
 
 fn param<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
@@ -145,6 +148,8 @@ impl FastSnapshot {
             .for_each(|((out, s), m)| {
                 WORKSPACE.with_borrow_mut(|ws| self.sample(s, m, out, ws));
             });
-        Ok(SnapshotOutput { raw })
+        let out = SnapshotOutput { raw };
+        out.check_finite()?;
+        Ok(out)
     }
 }

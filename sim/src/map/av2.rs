@@ -8,13 +8,11 @@ use serde_json::{Map, Value, json};
 use super::{Crosswalk, DrivableArea, Lane, LaneType, RoadMap};
 use crate::error::SimError;
 use crate::geometry::resample;
+use crate::limits::{MAX_COORD_M, MAX_MAP_FILE_BYTES, MAX_POLYLINE_POINTS, coord_ok, read_text};
 
 /// Loads an AV2 map file.
 pub fn load(path: &FsPath) -> Result<RoadMap, SimError> {
-    let text = std::fs::read_to_string(path).map_err(|source| SimError::Io {
-        path: path.to_path_buf(),
-        source,
-    })?;
+    let text = read_text(path, MAX_MAP_FILE_BYTES)?;
     parse(&text, path)
 }
 
@@ -110,6 +108,15 @@ impl Parser<'_> {
                 format!("expected at least {min} points, found {}", arr.len()),
             ));
         }
+        if arr.len() > MAX_POLYLINE_POINTS {
+            return Err(self.err(
+                at,
+                format!(
+                    "{} points is over the limit of {MAX_POLYLINE_POINTS}",
+                    arr.len()
+                ),
+            ));
+        }
         arr.iter()
             .enumerate()
             .map(|(i, pt)| {
@@ -118,7 +125,11 @@ impl Parser<'_> {
                 let x = o.get("x").and_then(Value::as_f64);
                 let y = o.get("y").and_then(Value::as_f64);
                 match (x, y) {
-                    (Some(x), Some(y)) if x.is_finite() && y.is_finite() => Ok(DVec2::new(x, y)),
+                    (Some(x), Some(y)) if coord_ok(x) && coord_ok(y) => Ok(DVec2::new(x, y)),
+                    (Some(x), Some(y)) if x.is_finite() && y.is_finite() => Err(self.err(
+                        &here,
+                        format!("coordinate ({x}, {y}) is beyond ±{MAX_COORD_M} m"),
+                    )),
                     _ => Err(self.err(&here, "expected finite numbers `x` and `y`")),
                 }
             })

@@ -136,6 +136,44 @@ pub fn polygon_contains(poly: &[DVec2], p: DVec2) -> bool {
     inside
 }
 
+/// Arc-length intervals `(enter, leave)` (m) along `path` where it lies inside `poly`, exact:
+/// each path segment is split where it crosses the polygon's edges.
+pub fn path_inside_intervals(path: &Path, poly: &[DVec2]) -> Vec<(f64, f64)> {
+    let mut out: Vec<(f64, f64)> = Vec::new();
+    let n = poly.len();
+    for (i, w) in path.points.windows(2).enumerate() {
+        let (a, b) = (w[0], w[1]);
+        let d = b - a;
+        let len = path.s[i + 1] - path.s[i];
+        let mut ts = vec![0.0, 1.0];
+        for k in 0..n {
+            let (c, e) = (poly[k], poly[(k + 1) % n]);
+            let f = e - c;
+            let den = d.perp_dot(f);
+            if den.abs() < 1e-12 {
+                continue;
+            }
+            let t = (c - a).perp_dot(f) / den;
+            let u = (c - a).perp_dot(d) / den;
+            if (0.0..=1.0).contains(&t) && (0.0..=1.0).contains(&u) {
+                ts.push(t);
+            }
+        }
+        ts.sort_by(f64::total_cmp);
+        for t in ts.windows(2) {
+            if t[1] - t[0] < 1e-12 || !polygon_contains(poly, a + d * (0.5 * (t[0] + t[1]))) {
+                continue;
+            }
+            let (s0, s1) = (path.s[i] + t[0] * len, path.s[i] + t[1] * len);
+            match out.last_mut() {
+                Some(last) if (s0 - last.1).abs() < 1e-9 => last.1 = s1,
+                _ => out.push((s0, s1)),
+            }
+        }
+    }
+    out
+}
+
 /// A loaded road map with its lane graph and spatial index; read-only during a run.
 #[derive(Clone, Debug, bevy_ecs::resource::Resource)]
 pub struct RoadMap {
@@ -223,5 +261,42 @@ impl RoadMap {
             }
         }
         best
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn path_intervals_inside_a_polygon_are_exact() {
+        let square = [
+            DVec2::new(10.0, -2.0),
+            DVec2::new(14.0, -2.0),
+            DVec2::new(14.0, 2.0),
+            DVec2::new(10.0, 2.0),
+        ];
+        // A path with a vertex inside the square and one beyond it.
+        let path = Path::new(vec![
+            DVec2::ZERO,
+            DVec2::new(12.0, 0.0),
+            DVec2::new(30.0, 0.0),
+        ]);
+        let iv = path_inside_intervals(&path, &square);
+        assert_eq!(iv.len(), 1, "{iv:?}");
+        assert!(
+            (iv[0].0 - 10.0).abs() < 1e-9 && (iv[0].1 - 14.0).abs() < 1e-9,
+            "{iv:?}"
+        );
+        // Ending inside: the interval closes at the path's end.
+        let ends = Path::new(vec![DVec2::ZERO, DVec2::new(11.0, 0.0)]);
+        let iv = path_inside_intervals(&ends, &square);
+        assert!(
+            (iv[0].0 - 10.0).abs() < 1e-9 && (iv[0].1 - 11.0).abs() < 1e-9,
+            "{iv:?}"
+        );
+        // Passing beside it, and a path of astronomical length: no work per metre.
+        let beside = Path::new(vec![DVec2::new(0.0, 5.0), DVec2::new(1e7, 5.0)]);
+        assert!(path_inside_intervals(&beside, &square).is_empty());
     }
 }

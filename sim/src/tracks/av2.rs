@@ -7,6 +7,7 @@ use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::record::RowAccessor;
 
 use crate::error::SimError;
+use crate::limits::{MAX_COORD_M, MAX_TIMESTEP, MAX_TRACK_FILE_BYTES, MAX_TRACK_ROWS, coord_ok};
 
 /// AV2 object type.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash)]
@@ -103,10 +104,21 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
         path: path.to_path_buf(),
         message,
     };
-    let file = std::fs::File::open(path).map_err(|source| SimError::Io {
+    let io = |source| SimError::Io {
         path: path.to_path_buf(),
         source,
-    })?;
+    };
+    let meta = std::fs::metadata(path).map_err(io)?;
+    if !meta.is_file() {
+        return Err(perr("not a regular file".into()));
+    }
+    if meta.len() > MAX_TRACK_FILE_BYTES {
+        return Err(perr(format!(
+            "{} bytes is over the limit of {MAX_TRACK_FILE_BYTES} bytes",
+            meta.len()
+        )));
+    }
+    let file = std::fs::File::open(path).map_err(io)?;
     let reader =
         SerializedFileReader::new(file).map_err(|e| perr(format!("not a parquet file: {e}")))?;
     let schema = reader.metadata().file_metadata().schema_descr_ptr();
@@ -132,6 +144,12 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
         col("velocity_y")?,
         col("scenario_id")?,
     );
+    let total_rows = reader.metadata().file_metadata().num_rows();
+    if usize::try_from(total_rows).map_or(true, |n| n > MAX_TRACK_ROWS) {
+        return Err(perr(format!(
+            "{total_rows} rows is over the limit of {MAX_TRACK_ROWS}"
+        )));
+    }
     let rows = reader.get_row_iter(None).map_err(|e| perr(e.to_string()))?;
     let mut scenario_id = String::new();
     let mut tracks: Vec<Track> = Vec::new();
@@ -166,8 +184,22 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
             ),
             observed: row.get_bool(c_obs).map_err(|e| field("observed", e))?,
         };
-        if !state.position.is_finite() {
-            return Err(perr(format!("row {r}: track `{id}`: non-finite position")));
+        if !(coord_ok(state.position.x) && coord_ok(state.position.y)) {
+            return Err(perr(format!(
+                "row {r}: track `{id}`: position {} is not finite or beyond ±{MAX_COORD_M} m",
+                state.position
+            )));
+        }
+        if !(state.heading_rad.is_finite() && state.velocity_mps.is_finite()) {
+            return Err(perr(format!(
+                "row {r}: track `{id}`: non-finite heading or velocity"
+            )));
+        }
+        if !(0..=MAX_TIMESTEP).contains(&state.timestep) {
+            return Err(perr(format!(
+                "row {r}: track `{id}`: time step {} outside 0…{MAX_TIMESTEP}",
+                state.timestep
+            )));
         }
         if scenario_id.is_empty() {
             scenario_id = row

@@ -8,6 +8,8 @@ use bevy_ecs::schedule::{ScheduleLabel, SingleThreadedExecutor};
 use rand::SeedableRng;
 use rand_chacha::ChaCha8Rng;
 
+use crate::error::SimError;
+use crate::fault::{RunFault, check_states};
 use crate::map::RoadMap;
 use crate::profile::stamp;
 use crate::{agents, perception, physics, record};
@@ -116,7 +118,8 @@ impl Plugin for SimPlugin {
             .init_resource::<agents::AgentGrid>()
             .init_resource::<physics::PhysicsState>()
             .init_resource::<physics::Contacts>()
-            .init_resource::<record::RunLog>();
+            .init_resource::<record::RunLog>()
+            .init_resource::<RunFault>();
         for w in TickSystems::ORDER.windows(2) {
             app.configure_sets(SimTick, w[1].after(w[0]));
         }
@@ -206,6 +209,7 @@ impl Plugin for SimPlugin {
         .add_systems(
             SimTick,
             (
+                check_states,
                 record::record_tick,
                 record::record_predictions,
                 record::advance_clock,
@@ -231,9 +235,17 @@ impl Simulation {
         Self { app }
     }
 
-    /// Runs one tick.
-    pub fn step(&mut self) {
+    /// Runs one tick; a fault found during it (or an earlier one) is an error.
+    pub fn step(&mut self) -> Result<(), SimError> {
         self.app.world_mut().run_schedule(SimTick);
+        match self
+            .world()
+            .get_resource::<RunFault>()
+            .and_then(RunFault::get)
+        {
+            Some(f) => Err(f.clone().into()),
+            None => Ok(()),
+        }
     }
 
     /// The world.

@@ -8,7 +8,8 @@ use crate::agents::pedestrian::{KerbWait, PedestrianBehaviour};
 use crate::agents::vehicle::{Controls, IdmDriver};
 use crate::components::*;
 use crate::error::SimError;
-use crate::geometry::{Path, heading_of};
+use crate::fault::{Fault, RunFault};
+use crate::geometry::{Path, boxes_overlap, heading_of};
 use crate::map::RoadMap;
 use crate::world::Clock;
 
@@ -160,10 +161,89 @@ impl SpawnQueue {
     }
 }
 
-/// Spawns every queued agent whose tick has come.
-pub fn spawn_due(mut commands: Commands, mut queue: ResMut<SpawnQueue>, clock: Res<Clock>) {
+/// Cell size of the spawn-overlap check (m): larger than any footprint's diagonal.
+const SPAWN_CELL_M: f64 = 8.0;
+
+/// Footprints present at a spawn: id, kind, pose and half extents, hashed by cell.
+#[derive(Default)]
+struct Occupancy {
+    boxes: Vec<(AgentId, AgentKind, DVec2, f64, DVec2)>,
+    cells: rustc_hash::FxHashMap<(i64, i64), Vec<usize>>,
+}
+
+impl Occupancy {
+    fn cell(p: DVec2) -> (i64, i64) {
+        (
+            (p.x / SPAWN_CELL_M).floor() as i64,
+            (p.y / SPAWN_CELL_M).floor() as i64,
+        )
+    }
+
+    fn insert(&mut self, id: AgentId, kind: AgentKind, p: DVec2, h: f64, fp: &Footprint) {
+        let half = DVec2::new(0.5 * fp.length_m, 0.5 * fp.width_m);
+        self.cells
+            .entry(Self::cell(p))
+            .or_default()
+            .push(self.boxes.len());
+        self.boxes.push((id, kind, p, h, half));
+    }
+
+    /// The first footprint that `(p, h, fp)` overlaps.
+    fn overlapping(&self, p: DVec2, h: f64, fp: &Footprint) -> Option<(AgentId, AgentKind)> {
+        let half = DVec2::new(0.5 * fp.length_m, 0.5 * fp.width_m);
+        let (cx, cy) = Self::cell(p);
+        (cx - 1..=cx + 1)
+            .flat_map(|x| (cy - 1..=cy + 1).map(move |y| (x, y)))
+            .filter_map(|c| self.cells.get(&c))
+            .flatten()
+            .map(|&i| self.boxes[i])
+            .find(|&(_, _, q, hq, half_q)| boxes_overlap((p, h, half), (q, hq, half_q)))
+            .map(|(id, kind, ..)| (id, kind))
+    }
+}
+
+/// The pose and footprint an agent spawns with.
+fn spawn_pose(spec: &SpawnSpec) -> (DVec2, f64, Footprint, AgentKind) {
+    match spec {
+        SpawnSpec::Ego(e) => {
+            let (p, t) = e.path.sample(0.0);
+            (p, heading_of(t), e.footprint, AgentKind::Ego)
+        }
+        SpawnSpec::Vehicle(v) => {
+            let (p, t) = v.path.sample(0.0);
+            (p, heading_of(t), v.footprint, AgentKind::Vehicle)
+        }
+        SpawnSpec::Pedestrian(s) => {
+            let start = s.waypoints[0];
+            let dir = s
+                .waypoints
+                .get(1)
+                .map_or(DVec2::X, |w| (*w - start).normalize_or(DVec2::X));
+            (
+                start,
+                heading_of(dir),
+                Footprint::PEDESTRIAN,
+                AgentKind::Pedestrian,
+            )
+        }
+    }
+}
+
+/// Spawns every queued agent whose tick has come. An agent whose footprint would overlap one
+/// already there (or spawned in the same tick) is a fault of the run, not a silent collision.
+pub fn spawn_due(
+    mut commands: Commands,
+    mut queue: ResMut<SpawnQueue>,
+    clock: Res<Clock>,
+    mut fault: ResMut<RunFault>,
+    present: Query<(&AgentId, &AgentKind, &Pose, &Footprint)>,
+) {
     if queue.pending.iter().all(|(t, _, _)| *t > clock.tick) {
         return;
+    }
+    let mut occupied = Occupancy::default();
+    for (id, kind, pose, fp) in &present {
+        occupied.insert(*id, *kind, pose.position, pose.heading_rad, fp);
     }
     let pending = std::mem::take(&mut queue.pending);
     for (tick, id, spec) in pending {
@@ -171,6 +251,20 @@ pub fn spawn_due(mut commands: Commands, mut queue: ResMut<SpawnQueue>, clock: R
             queue.pending.push((tick, id, spec));
             continue;
         }
+        let (p, h, fp, kind) = spawn_pose(&spec);
+        if let Some((other, other_kind)) = occupied.overlapping(p, h, &fp) {
+            fault.raise(Fault {
+                tick: clock.tick,
+                agent: Some(id),
+                what: format!(
+                    "{kind:?} spawned at {p} overlapping {other_kind:?} {} (move the spawn or delay it)",
+                    other.0
+                )
+                .to_lowercase(),
+            });
+            continue;
+        }
+        occupied.insert(id, kind, p, h, &fp);
         match spec {
             SpawnSpec::Ego(e) => {
                 let (p, t) = e.path.sample(0.0);
