@@ -37,7 +37,20 @@ fn eval_av2_writes_summary_and_samples() {
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let v = json(&out);
     assert_eq!(v["summary"]["samples"], 195);
-    assert!((v["summary"]["ade"].as_f64().expect("ade") - 0.28342).abs() < 1e-4);
+    let golden: Value = serde_json::from_str(
+        &std::fs::read_to_string(super::helpers::shared(
+            "snapshot/golden/7fab2350-7eaf-3b7e-a39d-6937a4c1bede.json",
+        ))
+        .expect("golden file"),
+    )
+    .expect("golden json");
+    for k in ["ade", "fde"] {
+        let want = golden["summary"]["distance"]["cvm"][k]
+            .as_f64()
+            .expect("golden CVM");
+        let got = v["summary"][k].as_f64().expect("ours");
+        assert!((got - want).abs() < 1e-6, "CVM {k} {got} vs golden {want}");
+    }
     let s = &v["samples"][0];
     for key in ["scenario_id", "track_id", "start_timestep", "ade", "fde"] {
         assert!(!s[key].is_null(), "missing {key}");
@@ -85,27 +98,39 @@ fn compare_json_has_one_entry_per_run_with_the_documented_keys() {
 }
 
 #[test]
-fn map_export_round_trips_through_inspect() {
+fn map_export_round_trips_every_element_and_the_inspection() {
     let dir = tempfile::tempdir().expect("tmp");
-    let out = dir.path().join("four_way.json");
-    assert!(
-        crossloop(&[
-            "map",
-            "export",
-            "four_way",
-            "--out",
-            out.to_str().expect("utf8")
-        ])
-        .status
-        .success()
-    );
-    let o = crossloop(&["map", "inspect", out.to_str().expect("utf8")]);
-    assert!(o.status.success());
-    let text = String::from_utf8_lossy(&o.stdout);
-    assert!(
-        text.contains("lanes 28") && text.contains("pedestrian crossings 4"),
-        "{text}"
-    );
+    for name in ["four_way", "straight_crosswalk"] {
+        let out = dir.path().join(format!("{name}.json"));
+        let o = crossloop(&["map", "export", name, "--out", out.to_str().expect("utf8")]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let built = crossloop_sim::map::builtin::load(name).expect("builtin");
+        let read = crossloop_sim::map::av2::load(&out).expect("exported map loads");
+        // Every lane, crossing and area, field by field (coordinates round-trip exactly).
+        fn same<T: std::fmt::Debug>(name: &str, a: &[T], b: &[T]) {
+            assert_eq!(a.len(), b.len(), "{name}: count");
+            for (i, (x, y)) in a.iter().zip(b).enumerate() {
+                assert_eq!(format!("{x:?}"), format!("{y:?}"), "{name} {i}");
+            }
+        }
+        same("lane", &read.lanes, &built.lanes);
+        same("crossing", &read.crosswalks, &built.crosswalks);
+        same("area", &read.drivable_areas, &built.drivable_areas);
+        // `inspect` says the same of both, apart from the source line.
+        let of = |arg: &str| {
+            let o = crossloop(&["map", "inspect", arg]);
+            assert!(o.status.success());
+            String::from_utf8_lossy(&o.stdout)
+                .lines()
+                .skip(1)
+                .map(String::from)
+                .collect::<Vec<_>>()
+        };
+        assert_eq!(
+            of(out.to_str().expect("utf8")),
+            of(&format!("builtin:{name}"))
+        );
+    }
 }
 
 #[test]

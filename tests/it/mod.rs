@@ -2,8 +2,11 @@
 
 mod av2_data;
 mod cli;
+mod cli_safety;
 mod closed_loop;
 mod helpers;
 mod prediction_loop;
+mod properties;
+mod reliability;
 mod snapshot_golden;
 mod snapshot_model;

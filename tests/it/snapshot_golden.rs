@@ -67,7 +67,9 @@ fn benchmark_windows_and_feature_matrices_match_the_official_pipeline() {
         "same number of benchmark samples"
     );
     for (sel_name, selection) in [("distance", Selection::Distance), ("risk", Selection::Risk)] {
-        let (mut social_ok, mut map_ok, mut n) = (0, 0, 0);
+        let mut n = 0;
+        let (mut social_bad, mut map_bad): (Vec<(String, i64)>, Vec<(String, i64)>) =
+            (Vec::new(), Vec::new());
         for g in gs.iter().filter(|g| g["selection"] == sel_name) {
             let key = (
                 g["track_id"].as_str().expect("id").to_string(),
@@ -85,22 +87,30 @@ fn benchmark_windows_and_feature_matrices_match_the_official_pipeline() {
             );
             assert!((s.frame.theta - g["theta"].as_f64().expect("theta")).abs() < 1e-9);
             n += 1;
-            social_ok += usize::from(
-                max_abs_diff(
-                    &social_matrix(&s.frame, &s.focal, &s.neighbours, selection),
-                    &g["social_matrix"],
-                ) < 1e-3,
-            );
-            map_ok += usize::from(max_abs_diff(&f.map.matrix(&s.frame), &g["map_matrix"]) < 1e-3);
+            if max_abs_diff(
+                &social_matrix(&s.frame, &s.focal, &s.neighbours, selection),
+                &g["social_matrix"],
+            ) >= 1e-3
+            {
+                social_bad.push(key.clone());
+            }
+            if max_abs_diff(&f.map.matrix(&s.frame), &g["map_matrix"]) >= 1e-3 {
+                map_bad.push(key);
+            }
         }
         assert_eq!(n, 195);
-        assert!(
-            social_ok * 100 >= 99 * n,
-            "{sel_name}: social matrices match for {social_ok}/{n}"
+        assert_eq!(
+            social_bad,
+            Vec::<(String, i64)>::new(),
+            "{sel_name}: social matrices that differ"
         );
-        assert!(
-            map_ok * 100 >= 95 * n,
-            "{sel_name}: map matrices match for {map_ok}/{n}"
+        // The one documented tie: rows 33/34 of (100061, 30) are one edge shared by two drivable
+        // areas at exactly the same distance; the official stable sort on rotated float64
+        // coordinates swaps them, ours (on world coordinates) does not.
+        assert_eq!(
+            map_bad,
+            vec![("100061".to_string(), 30)],
+            "{sel_name}: map matrices that differ"
         );
     }
 }
@@ -130,7 +140,7 @@ fn open_loop_ade_fde_match_per_sample_and_in_summary() {
             .iter()
             .map(|r| ((r.track_id.clone(), r.start_timestep), r.ade))
             .collect();
-        let mut close = 0;
+        let mut differ: Vec<(String, i64, f64, f64)> = Vec::new();
         let golden_samples: Vec<&Value> =
             gs.iter().filter(|g| g["selection"] == sel_name).collect();
         for g in &golden_samples {
@@ -139,12 +149,15 @@ fn open_loop_ade_fde_match_per_sample_and_in_summary() {
                 g["start_timestep"].as_i64().expect("start"),
             );
             let want = g["outputs"][key]["ade"].as_f64().expect("ade");
-            close += usize::from((by_key[&k] - want).abs() < 1e-3);
+            if (by_key[&k] - want).abs() >= 1e-3 {
+                let ours = by_key[&k];
+                differ.push((k.0, k.1, ours, want));
+            }
         }
-        let n = golden_samples.len();
+        assert_eq!(golden_samples.len(), 195);
         assert!(
-            close * 100 >= 95 * n,
-            "{sel_name}: per-sample ADE within 1e-3 for {close}/{n}"
+            differ.is_empty(),
+            "{sel_name}: per-sample ADE off by ≥ 1e-3 (track, start, ours, official): {differ:?}"
         );
         let summary = &f.golden["summary"][sel_name][key];
         let (ade, fde) = (
@@ -152,12 +165,12 @@ fn open_loop_ade_fde_match_per_sample_and_in_summary() {
             summary["fde"].as_f64().expect("fde"),
         );
         assert!(
-            (report.summary.ade - ade).abs() <= 0.005 * ade,
+            (report.summary.ade - ade).abs() <= 1e-4,
             "{sel_name}: ADE {} vs {ade}",
             report.summary.ade
         );
         assert!(
-            (report.summary.fde - fde).abs() <= 0.005 * fde,
+            (report.summary.fde - fde).abs() <= 1e-4,
             "{sel_name}: FDE {} vs {fde}",
             report.summary.fde
         );

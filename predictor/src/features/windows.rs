@@ -103,27 +103,32 @@ pub fn benchmark_samples(log: &TrackLog, mode: Mode) -> Vec<WindowSample> {
         .filter(|t| t.object_type == ObjectType::Pedestrian && t.states.len() >= WINDOW)
         .filter_map(|t| Some((t.states.first()?.timestep, t.states.last()?.timestep + 1)))
         .collect();
-    let (Some(lo), Some(hi)) = (
-        long.iter().map(|x| x.0).min(),
-        long.iter().map(|x| x.1).max(),
-    ) else {
+    let Some(lo) = long.iter().map(|x| x.0).min() else {
         return Vec::new();
     };
+    // Window starts on the stride grid from `lo`, only where a long track covers the window:
+    // the work follows the data, not the span of time steps (sparse logs stay cheap).
+    let stride = STRIDE as i64;
+    let starts: std::collections::BTreeSet<i64> = long
+        .iter()
+        .flat_map(|&(a, b)| {
+            let first = lo + (a - lo + stride - 1).div_euclid(stride) * stride;
+            let last = b - WINDOW as i64;
+            (0..)
+                .map(move |k| first + k * stride)
+                .take_while(move |&s| s <= last)
+        })
+        .collect();
     let mut out = Vec::new();
-    let mut start = lo;
-    while start <= hi - WINDOW as i64 {
-        let end = start + WINDOW as i64 - 1;
-        if long.iter().any(|&(a, b)| a <= start && b >= end) {
-            let tracks: Vec<(&Track, bool, Vec<TrackState>)> = log
-                .tracks
-                .iter()
-                .filter_map(|t| window_states(t, start).map(|(scored, s)| (t, scored, s)))
-                .collect();
-            for (focal, _, states) in tracks.iter().filter(|(_, scored, _)| *scored) {
-                out.push(sample(focal, states, &tracks, start, mode));
-            }
+    for start in starts {
+        let tracks: Vec<(&Track, bool, Vec<TrackState>)> = log
+            .tracks
+            .iter()
+            .filter_map(|t| window_states(t, start).map(|(scored, s)| (t, scored, s)))
+            .collect();
+        for (focal, _, states) in tracks.iter().filter(|(_, scored, _)| *scored) {
+            out.push(sample(focal, states, &tracks, start, mode));
         }
-        start += STRIDE as i64;
     }
     out
 }
@@ -245,5 +250,23 @@ mod tests {
         // The vehicle and the gappy pedestrian are neighbours; the fragment (gone before step 9) is not.
         assert_eq!(samples[0].neighbours.len(), 2);
         assert_eq!(samples[0].ground_truth.len(), FUTURE_STEPS);
+    }
+
+    #[test]
+    fn sparse_time_steps_cost_what_the_data_holds() {
+        // Two complete walkers 10¹² steps apart: windows only where the tracks are.
+        let far = 1_000_000_000_000;
+        let log = TrackLog {
+            scenario_id: "s".into(),
+            tracks: vec![
+                track("early", ObjectType::Pedestrian, 0..70),
+                track("late", ObjectType::Pedestrian, far..far + 70),
+            ],
+        };
+        let ids: Vec<(String, i64)> = benchmark_samples(&log, Mode::Causal)
+            .into_iter()
+            .map(|s| (s.track_id, s.start_timestep))
+            .collect();
+        assert_eq!(ids, vec![("early".into(), 0), ("late".into(), far)]);
     }
 }
