@@ -31,6 +31,6 @@ sed -n '/^pub const CROSSING_DEMO: &str = r#"/,/^"#;/p' scenarios/src/library.rs
 for t in "${targets[@]}"; do
   echo "== $t: ${secs} s"
   (cd fuzz && cargo +nightly fuzz run --release "$t" "corpus/$t" -- \
-      -max_total_time="$secs" -rss_limit_mb=4096 -max_len=1048576 -timeout=30 2>&1 \
+      -max_total_time="$secs" -rss_limit_mb=4096 -max_len=8388608 -timeout=30 2>&1 \
     | grep -E "^#[0-9]+.*(DONE|pulse)|Done|ERROR|SUMMARY|crash-|timeout-|oom-" | tail -n 3)
 done

@@ -36,6 +36,8 @@ enum Command {
     /// Benchmarks.
     #[command(subcommand)]
     Bench(commands::bench::BenchCommand),
+    /// Run thousands of randomly drawn variants; fail on any panic, fault or memory growth.
+    Soak(commands::soak::SoakArgs),
 }
 
 fn main() -> ExitCode {
@@ -49,6 +51,7 @@ fn main() -> ExitCode {
         Some(Command::Eval(c)) => commands::eval::run(c),
         Some(Command::Model(c)) => commands::model::run(c),
         Some(Command::Bench(c)) => commands::bench::run(c),
+        Some(Command::Soak(a)) => commands::soak::run(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,

@@ -217,7 +217,10 @@ pub fn plan(
         let feasible_yield = must_yield.and_then(|(_, entry, _)| {
             let stop = entry - 0.5 * fp.length_m - 1.0;
             let d = stop - s0;
-            (d > 0.0 && v * v / (2.0 * d) <= cfg.max_decel_mps2).then_some(stop)
+            // Still before the stop line (or on it, up to half a metre over it, front short of
+            // the crossing): hold there. Too late to stop: drive on (a violation is scored).
+            let reachable = d <= 0.0 || v * v / (2.0 * d) <= cfg.max_decel_mps2;
+            (d > -0.5 && reachable).then_some(stop)
         });
         if let Some(stop) = feasible_yield {
             candidates.retain(|p| matches!(p, Profile::StopAt(_) | Profile::Brake(_)));
@@ -230,6 +233,10 @@ pub fn plan(
                 continue;
             }
             let progress = roll.last().map_or(s0, |r| r.1);
+            // Yielding: no profile may carry the ego past the stop line before the crossing.
+            if feasible_yield.is_some_and(|stop| progress > stop + 0.05) {
+                continue;
+            }
             let a0 = (roll[0].0 - v) / DT;
             if best.is_none_or(|(bp, _)| progress > bp + 1e-9) {
                 best = Some((progress, a0));

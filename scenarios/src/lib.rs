@@ -5,6 +5,7 @@ pub mod compare;
 pub mod format;
 pub mod library;
 pub mod runner;
+pub mod soak;
 
 pub use format::{Scenario, ScenarioError};
 pub use runner::{RunOptions, RunOutput, RunReport, run};

@@ -7,6 +7,7 @@ pub mod map;
 pub mod model;
 pub mod render;
 pub mod run;
+pub mod soak;
 
 use std::path::PathBuf;
 

@@ -141,3 +141,80 @@ fn compare_is_deterministic_across_runs_and_jobs() {
     let cmp = compare(&s, &[PredictorChoice::None], &seeds, 1).expect("none");
     assert!(cmp.runs.windows(2).any(|w| w[0].safety != w[1].safety));
 }
+
+#[test]
+fn the_oracle_predicts_the_realised_future_and_snapshot_stays_close_on_a_straight_walk() {
+    let s = scenario(CONSTANT_CROSSING);
+    let oracle = run_with_predictor(&s, 1, &PredictorChoice::Oracle).expect("oracle");
+    let a = &oracle.report.accuracy;
+    assert_eq!(a.predictor, "oracle");
+    assert!(a.predictions > 30, "{a:?}");
+    // The pedestrian ignores the ego, so the first pass's future is exactly what happens.
+    assert!(a.ade.expect("complete") < 1e-9 && a.fde.expect("complete") < 1e-9, "{a:?}");
+    let snap = run_with_predictor(&s, 1, &snapshot()).expect("snapshot");
+    let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
+    let b = &snap.report.accuracy;
+    // A straight walk at 1.39 m/s: the learned model is within a few decimetres over 6 s (its
+    // open-loop ADE on real AV2 pedestrians is 0.20 m), worse than the exact CVM, far better
+    // than standing still (which would be off by 4.2 m on average).
+    let ade = b.ade.expect("complete");
+    assert!(ade < 0.6, "Snapshot closed-loop ADE {ade}");
+    assert!(ade > cvm.report.accuracy.ade.expect("cvm"), "CVM is exact here");
+    assert!(b.fde.expect("complete") < 1.5, "{b:?}");
+}
+
+#[test]
+fn reaction_latency_delays_the_first_brake_by_exactly_its_ticks() {
+    use crossloop_planner::{PlannerKind, PredictivePlanner};
+    use crossloop_predictor::plugin::{CvmPredictor, PredictorPlugin};
+    use crossloop_scenarios::runner::{RunOptions, run_with};
+    let s = scenario(CONSTANT_CROSSING);
+    let with_latency = |latency_s: f64| {
+        let opts = RunOptions {
+            planner: PlannerKind::Predictive(PredictivePlanner {
+                reaction_latency_s: latency_s,
+                ..PredictivePlanner::default()
+            }),
+            ..RunOptions::default()
+        };
+        run_with(&s, &opts, |app| {
+            app.add_plugins(PredictorPlugin::new(Box::new(CvmPredictor)));
+        })
+        .expect("run")
+    };
+    let prompt = first_brake(&with_latency(0.0)).expect("brakes");
+    let late = first_brake(&with_latency(0.5)).expect("brakes");
+    assert_eq!(late, prompt + 5, "0.5 s at 10 Hz is 5 ticks");
+}
+
+const SLOW_CROSSER: &str = r#"
+name = "slow_crosser"
+map = "builtin:straight_crosswalk"
+duration_s = 50.0
+
+[ego]
+start = [20.0, -1.75]
+goal = [190.0, -1.75]
+speed_kmh = 40.0
+
+[[pedestrian]]
+waypoints = [[100.0, 8.0], [100.0, -8.0]]
+speed_kmh = 2.0
+"#;
+
+#[test]
+fn the_ego_yields_to_a_pedestrian_on_the_crossing_then_drives_on() {
+    let s = scenario(SLOW_CROSSER);
+    for choice in [PredictorChoice::None, PredictorChoice::Cvm] {
+        let out = run_with_predictor(&s, 1, &choice).expect("run");
+        let safety = &out.report.safety;
+        assert_eq!(safety.yield_violations, 0, "{}: {safety:?}", choice.name());
+        assert_eq!(safety.ego_collisions, 0, "{}: {safety:?}", choice.name());
+        assert!(safety.time_stopped_s > 1.0, "{}: {safety:?}", choice.name());
+        assert!(
+            safety.time_to_goal_s.is_some(),
+            "{}: drives on once the crossing is clear: {safety:?}",
+            choice.name()
+        );
+    }
+}

@@ -50,3 +50,49 @@ pub fn summarise(log: &RunLog, crossings: &[[DVec2; 4]]) -> CollisionSummary {
     }
     s
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::components::AgentId;
+    use crate::metrics::test_logs::{cruise, scripted};
+    use crate::record::CollisionRecord;
+
+    fn hit(log: &mut crate::record::RunLog, tick: u64, speed: f64) {
+        log.collisions.push(CollisionRecord {
+            tick,
+            a: AgentId(0),
+            b: AgentId(1),
+            a_kind: AgentKind::Ego,
+            b_kind: AgentKind::Pedestrian,
+            relative_speed_mps: speed,
+            ego_involved: true,
+            pedestrian_involved: true,
+        });
+    }
+
+    #[test]
+    fn fault_is_a_moving_ego_hitting_what_is_ahead_or_on_a_crossing() {
+        // Moving ego, pedestrian 2 m ahead of its centre: at fault.
+        let mut ahead = scripted(&cruise(5.0, 5), &[vec![Some(DVec2::new(2.2, 0.5)); 5]]);
+        hit(&mut ahead, 2, 5.0);
+        let s = summarise(&ahead, &[]);
+        assert_eq!((s.total, s.ego, s.ego_pedestrian, s.at_fault), (1, 1, 1, 1));
+        assert_eq!(s.max_ego_impact_speed_mps, Some(5.0));
+        // Moving ego struck from behind its centre: not at fault, unless that spot is a crossing.
+        let mut behind = scripted(&cruise(5.0, 5), &[vec![Some(DVec2::new(-1.0, 0.5)); 5]]);
+        hit(&mut behind, 2, 3.0);
+        assert_eq!(summarise(&behind, &[]).at_fault, 0);
+        let crossing = [
+            DVec2::new(-2.0, -3.0),
+            DVec2::new(0.0, -3.0),
+            DVec2::new(0.0, 3.0),
+            DVec2::new(-2.0, 3.0),
+        ];
+        assert_eq!(summarise(&behind, &[crossing]).at_fault, 1);
+        // A stopped ego (0.2 m/s) is never at fault.
+        let mut stopped = scripted(&cruise(0.2, 5), &[vec![Some(DVec2::new(2.2, 0.5)); 5]]);
+        hit(&mut stopped, 2, 1.0);
+        assert_eq!(summarise(&stopped, &[crossing]).at_fault, 0);
+    }
+}

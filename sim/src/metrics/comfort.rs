@@ -37,3 +37,28 @@ pub fn hard_brakes(log: &RunLog, threshold: f64) -> usize {
     }
     count
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::metrics::test_logs::scripted;
+
+    #[test]
+    fn decel_jerk_and_hard_brakes_from_a_scripted_profile() {
+        // Accelerations 0, −2, −5, −5, 0, −6, 1 m/s² at 10 Hz.
+        let accels = [0.0, -2.0, -5.0, -5.0, 0.0, -6.0, 1.0];
+        let ego: Vec<(f64, f64, f64)> = accels
+            .iter()
+            .enumerate()
+            .map(|(t, &a)| (t as f64, 10.0, a))
+            .collect();
+        let log = scripted(&ego, &[]);
+        let (decel, jerk) = ego_decel_and_jerk(&log);
+        assert_eq!(decel, 6.0);
+        // Largest |Δa|/Δt: (1 − (−6)) / 0.1 = 70 m/s³.
+        assert!((jerk - 70.0).abs() < 1e-9, "{jerk}");
+        // Below −4 m/s² at ticks 2–3 and 5: two episodes.
+        assert_eq!(hard_brakes(&log, HARD_BRAKE_MPS2), 2);
+        assert_eq!(hard_brakes(&log, 5.5), 1);
+    }
+}

@@ -116,7 +116,7 @@ pub fn yield_violations(log: &RunLog, crossings: &[[DVec2; 4]]) -> usize {
 #[cfg(test)]
 mod tests {
     use super::*;
-    use crate::metrics::test_logs::ego_and_pedestrian;
+    use crate::metrics::test_logs::{cruise, ego_and_pedestrian, scripted};
 
     #[test]
     fn pet_is_time_between_ego_leaving_and_pedestrian_entering() {
@@ -134,5 +134,55 @@ mod tests {
         let log = ego_and_pedestrian(10.0, DVec2::new(22.0, 2.5), 60);
         assert_eq!(min_pet(&log, &[square]), Some(0.0));
         assert_eq!(yield_violations(&log, &[square]), 1);
+    }
+
+    /// The crossing x ∈ [20, 24], |y| ≤ 3. The ego (4.6 m long) at 10 m/s from x = 0 moves 1 m a
+    /// tick: its front enters at x = 18 (tick 18), its rear leaves after x = 26 (exit tick 27).
+    const SQUARE: [DVec2; 4] = [
+        DVec2::new(20.0, -3.0),
+        DVec2::new(24.0, -3.0),
+        DVec2::new(24.0, 3.0),
+        DVec2::new(20.0, 3.0),
+    ];
+
+    /// A pedestrian on the crossing during ticks `[from, to)`, beside it otherwise.
+    fn on_crossing(from: usize, to: usize, n: usize) -> Vec<Option<DVec2>> {
+        (0..n)
+            .map(|t| {
+                Some(if (from..to).contains(&t) {
+                    DVec2::new(22.0, 2.0)
+                } else {
+                    DVec2::new(22.0, 5.0)
+                })
+            })
+            .collect()
+    }
+
+    #[test]
+    fn pet_counts_the_ticks_between_one_leaving_and_the_other_entering() {
+        // Ego leaves at tick 27, the pedestrian enters at tick 40: PET 1.3 s, no violation.
+        let log = scripted(&cruise(10.0, 60), &[on_crossing(40, 50, 60)]);
+        let pet = min_pet(&log, &[SQUARE]).expect("both used it");
+        assert!((pet - 1.3).abs() < 1e-9, "{pet}");
+        assert_eq!(yield_violations(&log, &[SQUARE]), 0);
+        // The pedestrian leaves at tick 15, the ego enters at 18: PET 0.3 s, no violation.
+        let log = scripted(&cruise(10.0, 60), &[on_crossing(5, 15, 60)]);
+        let pet = min_pet(&log, &[SQUARE]).expect("both used it");
+        assert!((pet - 0.3).abs() < 1e-9, "{pet}");
+        assert_eq!(yield_violations(&log, &[SQUARE]), 0);
+    }
+
+    #[test]
+    fn entering_while_a_pedestrian_is_on_the_crossing_is_one_yield_violation() {
+        // On the crossing during ticks 10…19: the ego enters at 18 while the pedestrian is on it.
+        let log = scripted(&cruise(10.0, 60), &[on_crossing(10, 20, 60)]);
+        assert_eq!(yield_violations(&log, &[SQUARE]), 1);
+        assert_eq!(min_pet(&log, &[SQUARE]), Some(0.0));
+        // Two pedestrians on it at the same entry: still one entry, one violation.
+        let two = scripted(
+            &cruise(10.0, 60),
+            &[on_crossing(10, 20, 60), on_crossing(12, 30, 60)],
+        );
+        assert_eq!(yield_violations(&two, &[SQUARE]), 1);
     }
 }

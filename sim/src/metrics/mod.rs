@@ -143,4 +143,66 @@ pub(crate) mod test_logs {
             ..RunLog::default()
         }
     }
+
+    /// An ego on +x (y = 0, route 100 m) with per-tick `(x, speed, accel)`, and pedestrians with
+    /// per-tick positions (`None`: not present), all at 10 Hz.
+    pub fn scripted(ego: &[(f64, f64, f64)], peds: &[Vec<Option<DVec2>>]) -> RunLog {
+        let mut agents = vec![AgentInfo {
+            id: AgentId(0),
+            kind: AgentKind::Ego,
+            footprint: Footprint::CAR,
+            spawn_tick: 0,
+            route_length_m: Some(100.0),
+        }];
+        for i in 0..peds.len() {
+            agents.push(AgentInfo {
+                id: AgentId(i as u32 + 1),
+                kind: AgentKind::Pedestrian,
+                footprint: Footprint::PEDESTRIAN,
+                spawn_tick: 0,
+                route_length_m: None,
+            });
+        }
+        let ticks = ego
+            .iter()
+            .enumerate()
+            .map(|(t, &(x, v, a))| {
+                let mut states = vec![AgentState {
+                    id: AgentId(0),
+                    position: DVec2::new(x, 0.0),
+                    heading_rad: 0.0,
+                    velocity_mps: DVec2::new(v, 0.0),
+                    accel_mps2: a,
+                    progress_m: Some(x),
+                }];
+                for (i, track) in peds.iter().enumerate() {
+                    if let Some(Some(p)) = track.get(t) {
+                        states.push(AgentState {
+                            id: AgentId(i as u32 + 1),
+                            position: *p,
+                            heading_rad: 0.0,
+                            velocity_mps: DVec2::ZERO,
+                            accel_mps2: 0.0,
+                            progress_m: None,
+                        });
+                    }
+                }
+                TickRecord {
+                    tick: t as u64,
+                    states,
+                }
+            })
+            .collect();
+        RunLog {
+            dt_s: 0.1,
+            agents,
+            ticks,
+            ..RunLog::default()
+        }
+    }
+
+    /// `n` ticks of an ego cruising +x at `speed` from x = 0.
+    pub fn cruise(speed: f64, n: usize) -> Vec<(f64, f64, f64)> {
+        (0..n).map(|t| (speed * 0.1 * t as f64, speed, 0.0)).collect()
+    }
 }

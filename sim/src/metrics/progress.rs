@@ -71,3 +71,51 @@ pub fn stops_without_conflict(log: &RunLog, radius_m: f64) -> usize {
     }
     count
 }
+
+#[cfg(test)]
+mod tests {
+    use glam::DVec2;
+
+    use super::*;
+    use crate::metrics::test_logs::scripted;
+
+    /// Speeds per tick; x advances by speed · 0.1.
+    fn ego(speeds: &[f64]) -> Vec<(f64, f64, f64)> {
+        let mut x = 0.0;
+        speeds
+            .iter()
+            .map(|&v| {
+                let s = (x, v, 0.0);
+                x += v * 0.1;
+                s
+            })
+            .collect()
+    }
+
+    #[test]
+    fn stopped_time_and_stops_without_a_pedestrian_near() {
+        // Stopped (< 0.1 m/s) at ticks 2–4 and 7: 0.4 s; two stops.
+        let speeds = [5.0, 1.0, 0.0, 0.05, 0.0, 2.0, 3.0, 0.0, 4.0];
+        let lonely = scripted(&ego(&speeds), &[]);
+        assert!((time_stopped(&lonely) - 0.4).abs() < 1e-9);
+        assert_eq!(stops_without_conflict(&lonely, 15.0), 2);
+        // A pedestrian 10 m ahead when the first stop begins, 40 m away at the second.
+        let ped: Vec<Option<DVec2>> = (0..speeds.len())
+            .map(|t| Some(DVec2::new(if t < 5 { 10.0 } else { 40.0 }, 0.0)))
+            .collect();
+        let near = scripted(&ego(&speeds), &[ped]);
+        assert_eq!(stops_without_conflict(&near, 15.0), 1);
+    }
+
+    #[test]
+    fn time_to_goal_is_the_first_tick_within_a_metre_of_the_route_end() {
+        // 10 m/s on a 100 m route: x = t; 99 m is reached at tick 99 → 9.9 s.
+        let speeds = vec![10.0; 120];
+        let log = scripted(&ego(&speeds), &[]);
+        let (t, progress) = ego_progress(&log);
+        assert!((t.expect("reached") - 9.9).abs() < 1e-9);
+        assert!((progress - 119.0).abs() < 1e-9);
+        let short = scripted(&ego(&speeds[..50]), &[]);
+        assert_eq!(ego_progress(&short).0, None);
+    }
+}

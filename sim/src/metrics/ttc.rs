@@ -83,7 +83,7 @@ mod tests {
     use glam::DVec2;
 
     use super::*;
-    use crate::metrics::test_logs::ego_and_pedestrian;
+    use crate::metrics::test_logs::{cruise, ego_and_pedestrian, scripted};
 
     #[test]
     fn ttc_of_approach_to_standing_pedestrian() {
@@ -93,5 +93,22 @@ mod tests {
         assert!((t - 0.745).abs() < 1e-3, "{t}");
         let passing = ego_and_pedestrian(10.0, DVec2::new(10.0, 5.0), 20);
         assert_eq!(min_ego_ttc(&passing, HORIZON_S), None);
+    }
+
+    #[test]
+    fn tet_and_tit_integrate_the_ttc_below_tau() {
+        // Ego at 10 m/s toward a pedestrian standing at x = 10: gap 7.45 − t m at tick t, so
+        // TTC = (7.45 − t)/10 s for t = 0…7 (all below τ = 1.5 s), touching from tick 8 on.
+        // TET = 8 · 0.1 = 0.8 s; TIT = 0.1 · Σ (1.5 − (7.45 − t)/10) = 0.884 s².
+        let log = scripted(&cruise(10.0, 8), &[vec![Some(DVec2::new(10.0, 0.0)); 8]]);
+        let (tet, tit) = ego_pedestrian_tet_tit(&log, TAU_S);
+        assert!((tet - 0.8).abs() < 1e-9, "{tet}");
+        assert!((tit - 0.884).abs() < 1e-4, "{tit}");
+        // Slower: 2 m/s, TTC = (7.45 − 0.2 t)/2 is below 1.5 s once t > 22.25, for t = 23…37.
+        let slow = scripted(&cruise(2.0, 38), &[vec![Some(DVec2::new(10.0, 0.0)); 38]]);
+        let (tet, tit) = ego_pedestrian_tet_tit(&slow, TAU_S);
+        assert!((tet - 1.5).abs() < 1e-9, "{tet}");
+        let want: f64 = (23..38).map(|t| 0.1 * (1.5 - (7.45 - 0.2 * t as f64) / 2.0)).sum();
+        assert!((tit - want).abs() < 1e-4, "{tit} vs {want}");
     }
 }
