@@ -4,6 +4,8 @@ mod av2_data;
 mod cli;
 mod cli_safety;
 mod closed_loop;
+mod determinism;
+mod fuzz_regressions;
 mod helpers;
 mod prediction_loop;
 mod properties;
