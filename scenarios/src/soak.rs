@@ -44,7 +44,7 @@ impl SoakMap {
         let lanes = map
             .lanes
             .iter()
-            .filter_map(|l| {
+            .map(|l| {
                 let next = l
                     .successors
                     .iter()
@@ -53,11 +53,11 @@ impl SoakMap {
                 // A metre inside each end, so the point snaps to this lane, not its neighbours.
                 let path = l.path();
                 let inset = (0.5 * path.length()).min(1.0);
-                Some((
+                (
                     path.sample(inset).0,
                     path.sample(path.length() - inset).0,
                     next,
-                ))
+                )
             })
             .collect();
         let crossings = map.crosswalks.iter().map(|c| c.centerline()).collect();
@@ -128,10 +128,14 @@ pub fn draw(
         let Some(c) = map.crossings.choose(rng) else {
             break;
         };
-        let (from, to) = if rng.random() { (c[0], c[1]) } else { (c[1], c[0]) };
+        let (from, to) = if rng.random() {
+            (c[0], c[1])
+        } else {
+            (c[1], c[0])
+        };
         let dir = (to - from).normalize_or(DVec2::X);
-        let start = from - dir * rng.random_range(0.5..3.0)
-            + dir.perp() * rng.random_range(-1.5..1.5);
+        let start =
+            from - dir * rng.random_range(0.5..3.0) + dir.perp() * rng.random_range(-1.5..1.5);
         let end = to + dir * rng.random_range(0.5..3.0);
         s += &format!(
             "\n[[pedestrian]]\nwaypoints = [{}, {}, {}]\nspeed_kmh = {:.1}\nspawn_s = {:.1}\nspeed_jitter_kmh = {:.1}\nspawn_jitter_s = {:.1}\n",
@@ -162,10 +166,7 @@ pub fn draw(
             );
         }
     }
-    Some(Variant {
-        toml: s,
-        predictor,
-    })
+    Some(Variant { toml: s, predictor })
 }
 
 /// Whether a run error is one a drawn variant may legitimately meet (the draw asked for

@@ -22,12 +22,15 @@ pub const CCD_MIN_MOVE_M: f64 = 0.25;
 #[derive(Resource, Default)]
 pub struct PhysicsState {
     world: PhysicsWorld,
-    touching: BTreeSet<(AgentId, AgentId)>,
+    touching: BTreeSet<Pair>,
 }
+
+/// A pair of agents, smaller id first.
+type Pair = (AgentId, AgentId);
 
 /// The agent pairs of `Started` and `Stopped` collision events.
 #[derive(Default)]
-struct ContactEvents(Mutex<(Vec<(AgentId, AgentId)>, Vec<(AgentId, AgentId)>)>);
+struct ContactEvents(Mutex<(Vec<Pair>, Vec<Pair>)>);
 
 fn agent_of(c: &Collider) -> AgentId {
     AgentId(c.user_data as u32)
@@ -171,7 +174,7 @@ pub fn detect_contacts(
     let (mut started, stopped) = events.0.into_inner().unwrap_or_default();
     started.sort();
     started.dedup();
-    let mut swept: Vec<(AgentId, AgentId)> = Vec::new();
+    let mut swept: Vec<Pair> = Vec::new();
     for &m in &movers {
         let Ok((_, pb, _, fp)) = bodies.get(m) else {
             continue;

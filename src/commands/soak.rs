@@ -87,9 +87,16 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
         .iter()
         .map(|s| SoakMap::load(s))
         .collect::<Result<_, _>>()?;
-    let mut predictors = vec![PredictorChoice::None, PredictorChoice::Cvm, PredictorChoice::Oracle];
+    let mut predictors = vec![
+        PredictorChoice::None,
+        PredictorChoice::Cvm,
+        PredictorChoice::Oracle,
+    ];
     if a.weights.is_some() || super::model::resolve_weights(None, false).is_ok() {
-        predictors.extend(super::compare::choices(&["snapshot".to_string()], a.weights.clone())?);
+        predictors.extend(super::compare::choices(
+            &["snapshot".to_string()],
+            a.weights.clone(),
+        )?);
     }
     let names: Vec<&str> = predictors.iter().map(PredictorChoice::name).collect();
     print(&format!(

@@ -150,7 +150,10 @@ fn the_oracle_predicts_the_realised_future_and_snapshot_stays_close_on_a_straigh
     assert_eq!(a.predictor, "oracle");
     assert!(a.predictions > 30, "{a:?}");
     // The pedestrian ignores the ego, so the first pass's future is exactly what happens.
-    assert!(a.ade.expect("complete") < 1e-9 && a.fde.expect("complete") < 1e-9, "{a:?}");
+    assert!(
+        a.ade.expect("complete") < 1e-9 && a.fde.expect("complete") < 1e-9,
+        "{a:?}"
+    );
     let snap = run_with_predictor(&s, 1, &snapshot()).expect("snapshot");
     let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
     let b = &snap.report.accuracy;
@@ -159,7 +162,10 @@ fn the_oracle_predicts_the_realised_future_and_snapshot_stays_close_on_a_straigh
     // than standing still (which would be off by 4.2 m on average).
     let ade = b.ade.expect("complete");
     assert!(ade < 0.6, "Snapshot closed-loop ADE {ade}");
-    assert!(ade > cvm.report.accuracy.ade.expect("cvm"), "CVM is exact here");
+    assert!(
+        ade > cvm.report.accuracy.ade.expect("cvm"),
+        "CVM is exact here"
+    );
     assert!(b.fde.expect("complete") < 1.5, "{b:?}");
 }
 

@@ -280,8 +280,7 @@ mod weights {
         let path = dir.path().join("nan.bpk");
         with_post(f32::NAN, 0.0).save_burnpack(&path).expect("save");
         let err = Snapshot::load_burnpack(&path, &Device::flex())
-            .err()
-            .expect("NaN weights refused")
+            .expect_err("NaN weights refused")
             .to_string();
         assert!(
             err.contains("nan.bpk") && err.contains("decoder_post.weight") && err.contains("NaN"),
@@ -298,14 +297,12 @@ mod weights {
         let input = one_sample();
         let err = m
             .forward(&input, &Device::flex())
-            .err()
-            .expect("overflowing outputs refused")
+            .expect_err("overflowing outputs refused")
             .to_string();
         assert!(err.contains("sample 0 is not finite"), "{err}");
         let err = FastSnapshot::from_model(&m)
             .forward(&input)
-            .err()
-            .expect("the fast engine refuses them too")
+            .expect_err("the fast engine refuses them too")
             .to_string();
         assert!(err.contains("sample 0 is not finite"), "{err}");
         // And the same network with sane weights answers.

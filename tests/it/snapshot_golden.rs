@@ -68,8 +68,8 @@ fn benchmark_windows_and_feature_matrices_match_the_official_pipeline() {
     );
     for (sel_name, selection) in [("distance", Selection::Distance), ("risk", Selection::Risk)] {
         let mut n = 0;
-        let (mut social_bad, mut map_bad): (Vec<(String, i64)>, Vec<(String, i64)>) =
-            (Vec::new(), Vec::new());
+        let mut social_bad: Vec<(String, i64)> = Vec::new();
+        let mut map_bad: Vec<(String, i64)> = Vec::new();
         for g in gs.iter().filter(|g| g["selection"] == sel_name) {
             let key = (
                 g["track_id"].as_str().expect("id").to_string(),

@@ -203,6 +203,8 @@ pub(crate) mod test_logs {
 
     /// `n` ticks of an ego cruising +x at `speed` from x = 0.
     pub fn cruise(speed: f64, n: usize) -> Vec<(f64, f64, f64)> {
-        (0..n).map(|t| (speed * 0.1 * t as f64, speed, 0.0)).collect()
+        (0..n)
+            .map(|t| (speed * 0.1 * t as f64, speed, 0.0))
+            .collect()
     }
 }

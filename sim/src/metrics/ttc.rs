@@ -108,7 +108,9 @@ mod tests {
         let slow = scripted(&cruise(2.0, 38), &[vec![Some(DVec2::new(10.0, 0.0)); 38]]);
         let (tet, tit) = ego_pedestrian_tet_tit(&slow, TAU_S);
         assert!((tet - 1.5).abs() < 1e-9, "{tet}");
-        let want: f64 = (23..38).map(|t| 0.1 * (1.5 - (7.45 - 0.2 * t as f64) / 2.0)).sum();
+        let want: f64 = (23..38)
+            .map(|t| 0.1 * (1.5 - (7.45 - 0.2 * t as f64) / 2.0))
+            .sum();
         assert!((tit - want).abs() < 1e-4, "{tit} vs {want}");
     }
 }
