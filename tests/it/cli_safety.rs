@@ -217,9 +217,8 @@ fn a_map_with_a_huge_coordinate_is_an_error_not_a_panic() {
     fails_with(&["map", "inspect", s(&map)], "beyond ±10000000 m");
 }
 
-#[test]
-fn eval_refuses_the_map_of_another_log() {
-    let dir = tempfile::tempdir().expect("tmp");
+/// `eval av2` with CVM on the Pittsburgh scenario and `map`: fails with `expect`.
+fn eval_fails_with(map: &Path, out: &Path, expect: &str) {
     let [pit, _] = scenario_files();
     fails_with(
         &[
@@ -230,30 +229,24 @@ fn eval_refuses_the_map_of_another_log() {
             "--scenario",
             s(&pit),
             "--map",
-            s(&austin_map()),
+            s(map),
             "--out",
-            s(&dir.path().join("e.json")),
+            s(out),
         ],
-        "pass the map of the same log",
+        expect,
     );
+    assert!(!out.exists());
+}
+
+#[test]
+fn eval_refuses_the_map_of_another_log() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("e.json");
+    eval_fails_with(&austin_map(), &out, "pass the map of the same log");
     // The same map under a name that does not say its log: refused by where the tracks are.
     let renamed = dir.path().join("map.json");
     fs::copy(austin_map(), &renamed).expect("copy");
-    fails_with(
-        &[
-            "eval",
-            "av2",
-            "--predictor",
-            "cvm",
-            "--scenario",
-            s(&pit),
-            "--map",
-            s(&renamed),
-            "--out",
-            s(&dir.path().join("e.json")),
-        ],
-        "lie on this map",
-    );
+    eval_fails_with(&renamed, &out, "lie on this map");
 }
 
 #[test]

@@ -94,54 +94,8 @@ pub(crate) mod test_logs {
 
     /// An ego driving +x at `ego_speed` from x = 0 and a pedestrian standing at `ped`.
     pub fn ego_and_pedestrian(ego_speed: f64, ped: DVec2, ticks: u64) -> RunLog {
-        let agents = vec![
-            AgentInfo {
-                id: AgentId(0),
-                kind: AgentKind::Ego,
-                footprint: Footprint::CAR,
-                spawn_tick: 0,
-                route_length_m: Some(100.0),
-            },
-            AgentInfo {
-                id: AgentId(1),
-                kind: AgentKind::Pedestrian,
-                footprint: Footprint::PEDESTRIAN,
-                spawn_tick: 0,
-                route_length_m: None,
-            },
-        ];
-        let ticks = (0..ticks)
-            .map(|t| {
-                let x = ego_speed * t as f64 * 0.1;
-                TickRecord {
-                    tick: t,
-                    states: vec![
-                        AgentState {
-                            id: AgentId(0),
-                            position: DVec2::new(x, 0.0),
-                            heading_rad: 0.0,
-                            velocity_mps: DVec2::new(ego_speed, 0.0),
-                            accel_mps2: 0.0,
-                            progress_m: Some(x),
-                        },
-                        AgentState {
-                            id: AgentId(1),
-                            position: ped,
-                            heading_rad: 0.0,
-                            velocity_mps: DVec2::ZERO,
-                            accel_mps2: 0.0,
-                            progress_m: None,
-                        },
-                    ],
-                }
-            })
-            .collect();
-        RunLog {
-            dt_s: 0.1,
-            agents,
-            ticks,
-            ..RunLog::default()
-        }
+        let n = ticks as usize;
+        scripted(&cruise(ego_speed, n), &[vec![Some(ped); n]])
     }
 
     /// An ego on +x (y = 0, route 100 m) with per-tick `(x, speed, accel)`, and pedestrians with

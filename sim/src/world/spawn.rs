@@ -202,16 +202,16 @@ impl Occupancy {
     }
 }
 
-/// The pose and footprint an agent spawns with.
-fn spawn_pose(spec: &SpawnSpec) -> (DVec2, f64, Footprint, AgentKind) {
+/// The position, unit direction, footprint and kind an agent spawns with.
+fn spawn_pose(spec: &SpawnSpec) -> (DVec2, DVec2, Footprint, AgentKind) {
     match spec {
         SpawnSpec::Ego(e) => {
             let (p, t) = e.path.sample(0.0);
-            (p, heading_of(t), e.footprint, AgentKind::Ego)
+            (p, t, e.footprint, AgentKind::Ego)
         }
         SpawnSpec::Vehicle(v) => {
             let (p, t) = v.path.sample(0.0);
-            (p, heading_of(t), v.footprint, AgentKind::Vehicle)
+            (p, t, v.footprint, AgentKind::Vehicle)
         }
         SpawnSpec::Pedestrian(s) => {
             let start = s.waypoints[0];
@@ -219,12 +219,7 @@ fn spawn_pose(spec: &SpawnSpec) -> (DVec2, f64, Footprint, AgentKind) {
                 .waypoints
                 .get(1)
                 .map_or(DVec2::X, |w| (*w - start).normalize_or(DVec2::X));
-            (
-                start,
-                heading_of(dir),
-                Footprint::PEDESTRIAN,
-                AgentKind::Pedestrian,
-            )
+            (start, dir, Footprint::PEDESTRIAN, AgentKind::Pedestrian)
         }
     }
 }
@@ -251,7 +246,8 @@ pub fn spawn_due(
             queue.pending.push((tick, id, spec));
             continue;
         }
-        let (p, h, fp, kind) = spawn_pose(&spec);
+        let (p, dir, fp, kind) = spawn_pose(&spec);
+        let h = heading_of(dir);
         if let Some((other, other_kind)) = occupied.overlapping(p, h, &fp) {
             fault.raise(Fault {
                 tick: clock.tick,
@@ -267,7 +263,6 @@ pub fn spawn_due(
         occupied.insert(id, kind, p, h, &fp);
         match spec {
             SpawnSpec::Ego(e) => {
-                let (p, t) = e.path.sample(0.0);
                 commands.spawn((
                     (
                         id,
@@ -280,10 +275,10 @@ pub fn spawn_due(
                     ),
                     Pose {
                         position: p,
-                        heading_rad: heading_of(t),
+                        heading_rad: h,
                     },
                     Velocity {
-                        linear_mps: t * e.speed_mps,
+                        linear_mps: dir * e.speed_mps,
                         accel_mps2: 0.0,
                     },
                     Bicycle::car(e.speed_mps),
@@ -297,15 +292,14 @@ pub fn spawn_due(
                 ));
             }
             SpawnSpec::Vehicle(v) => {
-                let (p, t) = v.path.sample(0.0);
                 commands.spawn((
                     (id, AgentKind::Vehicle, v.footprint),
                     Pose {
                         position: p,
-                        heading_rad: heading_of(t),
+                        heading_rad: h,
                     },
                     Velocity {
-                        linear_mps: t * v.speed_mps,
+                        linear_mps: dir * v.speed_mps,
                         accel_mps2: 0.0,
                     },
                     Bicycle::car(v.speed_mps),
@@ -324,16 +318,11 @@ pub fn spawn_due(
                 ));
             }
             SpawnSpec::Pedestrian(s) => {
-                let start = s.waypoints[0];
-                let dir = s
-                    .waypoints
-                    .get(1)
-                    .map_or(DVec2::X, |w| (*w - start).normalize_or(DVec2::X));
                 commands.spawn((
                     (id, AgentKind::Pedestrian, Footprint::PEDESTRIAN),
                     Pose {
-                        position: start,
-                        heading_rad: heading_of(dir),
+                        position: p,
+                        heading_rad: h,
                     },
                     Velocity {
                         linear_mps: dir * s.speed_mps,
