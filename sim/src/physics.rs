@@ -106,6 +106,15 @@ fn cuboid(fp: &Footprint) -> Cuboid {
     Cuboid::new(Vec2::new(0.5 * fp.length_m as f32, 0.5 * fp.width_m as f32))
 }
 
+/// Corners `(min, max)` of the box that holds an agent's footprint at both tick poses.
+fn swept_box(pb: &PhysicsBody, fp: &Footprint) -> (glam::DVec2, glam::DVec2) {
+    let r = 0.5 * fp.length_m.hypot(fp.width_m);
+    (
+        pb.prev.position.min(pb.now.position) - glam::DVec2::splat(r),
+        pb.prev.position.max(pb.now.position) + glam::DVec2::splat(r),
+    )
+}
+
 /// Whether two boxes moving linearly from their previous to their current poses (headings held
 /// at the previous ones) touch at some time within the tick.
 fn swept_touch(a: (&PhysicsBody, &Footprint), b: (&PhysicsBody, &Footprint)) -> bool {
@@ -216,7 +225,9 @@ pub fn detect_contacts(
             let Some(Ok((_, opb, _, ofp))) = entity_of(c).map(|e| bodies.get(e)) else {
                 continue;
             };
-            if swept_touch((pb, fp), (opb, ofp)) {
+            let (olo, ohi) = swept_box(opb, ofp);
+            let apart = olo.x > hi.x || olo.y > hi.y || ohi.x < lo.x || ohi.y < lo.y;
+            if !apart && swept_touch((pb, fp), (opb, ofp)) {
                 swept.push(pair);
             }
         }
