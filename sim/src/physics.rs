@@ -145,7 +145,7 @@ pub fn detect_contacts(
     mut state: ResMut<PhysicsState>,
     mut contacts: ResMut<Contacts>,
     fresh: Query<(Entity, &AgentId, &Pose, &Footprint), Without<PhysicsBody>>,
-    mut bodies: Query<(Entity, &mut PhysicsBody, &Pose, &Footprint)>,
+    mut bodies: Query<(Entity, &AgentId, &mut PhysicsBody, &Pose, &Footprint)>,
 ) {
     for (entity, id, pose, fp) in &fresh {
         let body = RigidBodyBuilder::kinematic_position_based().pose(rapier_pose(pose));
@@ -166,7 +166,7 @@ pub fn detect_contacts(
     }
     let mut movers: Vec<Entity> = Vec::new();
     let mut max_move_m: f64 = 0.0;
-    for (entity, mut pb, pose, _) in &mut bodies {
+    for (entity, _, mut pb, pose, _) in &mut bodies {
         pb.prev = pb.now;
         pb.now = *pose;
         let moved = pb.now.position.distance(pb.prev.position);
@@ -185,24 +185,12 @@ pub fn detect_contacts(
     started.dedup();
     let mut swept: Vec<Pair> = Vec::new();
     for &m in &movers {
-        let Ok((_, pb, _, fp)) = bodies.get(m) else {
+        let Ok((_, &own, pb, _, fp)) = bodies.get(m) else {
             continue;
         };
-        let Some(own) = state
-            .world
-            .bodies
-            .get(pb.body)
-            .and_then(|b| b.colliders().first().copied())
-            .and_then(|c| state.world.colliders.get(c))
-            .map(agent_of)
-        else {
-            continue;
-        };
-        let (lo, hi) = (
-            pb.prev.position.min(pb.now.position),
-            pb.prev.position.max(pb.now.position),
-        );
-        let reach = 0.5 * fp.length_m.hypot(fp.width_m) + max_move_m + 3.0;
+        let (lo, hi) = swept_box(pb, fp);
+        // Another agent's current box lies within its own move of its swept box.
+        let reach = max_move_m + 0.1;
         let aabb = Aabb::new(
             Vec2::new((lo.x - reach) as f32, (lo.y - reach) as f32),
             Vec2::new((hi.x + reach) as f32, (hi.y + reach) as f32),
@@ -222,7 +210,7 @@ pub fn detect_contacts(
             {
                 continue;
             }
-            let Some(Ok((_, opb, _, ofp))) = entity_of(c).map(|e| bodies.get(e)) else {
+            let Some(Ok((_, _, opb, _, ofp))) = entity_of(c).map(|e| bodies.get(e)) else {
                 continue;
             };
             let (olo, ohi) = swept_box(opb, ofp);

@@ -6,6 +6,7 @@ use glam::DVec2;
 
 use crate::agents::pedestrian::{KerbWait, PedestrianBehaviour};
 use crate::agents::vehicle::{Controls, IdmDriver};
+use crate::agents::{AgentGrid, GridEntry};
 use crate::components::*;
 use crate::error::SimError;
 use crate::fault::{Fault, RunFault};
@@ -161,45 +162,19 @@ impl SpawnQueue {
     }
 }
 
-/// Cell size of the spawn-overlap check (m): larger than any footprint's diagonal.
-const SPAWN_CELL_M: f64 = 8.0;
+/// Largest footprint diagonal the spawn-overlap search allows for (m; a bus is ≈ 12.2 m).
+const MAX_FOOTPRINT_DIAGONAL_M: f64 = 20.0;
 
-/// Footprints present at a spawn: id, kind, pose and half extents, hashed by cell.
-#[derive(Default)]
-struct Occupancy {
-    boxes: Vec<(AgentId, AgentKind, DVec2, f64, DVec2)>,
-    cells: rustc_hash::FxHashMap<(i64, i64), Vec<usize>>,
-}
-
-impl Occupancy {
-    fn cell(p: DVec2) -> (i64, i64) {
-        (
-            (p.x / SPAWN_CELL_M).floor() as i64,
-            (p.y / SPAWN_CELL_M).floor() as i64,
+/// The first agent in `grid` whose footprint a footprint `fp` at `(p, h)` would overlap.
+fn overlapping<'g>(grid: &'g AgentGrid, p: DVec2, h: f64, fp: &Footprint) -> Option<&'g GridEntry> {
+    let half = |f: &Footprint| DVec2::new(0.5 * f.length_m, 0.5 * f.width_m);
+    let reach = 0.5 * (fp.length_m.hypot(fp.width_m) + MAX_FOOTPRINT_DIAGONAL_M);
+    grid.near(p, reach).find(|e| {
+        boxes_overlap(
+            (p, h, half(fp)),
+            (e.position, e.heading_rad, half(&e.footprint)),
         )
-    }
-
-    fn insert(&mut self, id: AgentId, kind: AgentKind, p: DVec2, h: f64, fp: &Footprint) {
-        let half = DVec2::new(0.5 * fp.length_m, 0.5 * fp.width_m);
-        self.cells
-            .entry(Self::cell(p))
-            .or_default()
-            .push(self.boxes.len());
-        self.boxes.push((id, kind, p, h, half));
-    }
-
-    /// The first footprint that `(p, h, fp)` overlaps.
-    fn overlapping(&self, p: DVec2, h: f64, fp: &Footprint) -> Option<(AgentId, AgentKind)> {
-        let half = DVec2::new(0.5 * fp.length_m, 0.5 * fp.width_m);
-        let (cx, cy) = Self::cell(p);
-        (cx - 1..=cx + 1)
-            .flat_map(|x| (cy - 1..=cy + 1).map(move |y| (x, y)))
-            .filter_map(|c| self.cells.get(&c))
-            .flatten()
-            .map(|&i| self.boxes[i])
-            .find(|&(_, _, q, hq, half_q)| boxes_overlap((p, h, half), (q, hq, half_q)))
-            .map(|(id, kind, ..)| (id, kind))
-    }
+    })
 }
 
 /// The position, unit direction, footprint and kind an agent spawns with.
@@ -236,9 +211,17 @@ pub fn spawn_due(
     if queue.pending.iter().all(|(t, _, _)| *t > clock.tick) {
         return;
     }
-    let mut occupied = Occupancy::default();
+    let entry = |id, kind, position, heading_rad, footprint| GridEntry {
+        id,
+        kind,
+        position,
+        heading_rad,
+        velocity_mps: DVec2::ZERO,
+        footprint,
+    };
+    let mut occupied = AgentGrid::default();
     for (id, kind, pose, fp) in &present {
-        occupied.insert(*id, *kind, pose.position, pose.heading_rad, fp);
+        occupied.insert(entry(*id, *kind, pose.position, pose.heading_rad, *fp));
     }
     let pending = std::mem::take(&mut queue.pending);
     for (tick, id, spec) in pending {
@@ -248,19 +231,19 @@ pub fn spawn_due(
         }
         let (p, dir, fp, kind) = spawn_pose(&spec);
         let h = heading_of(dir);
-        if let Some((other, other_kind)) = occupied.overlapping(p, h, &fp) {
+        if let Some(other) = overlapping(&occupied, p, h, &fp) {
             fault.raise(Fault {
                 tick: clock.tick,
                 agent: Some(id),
                 what: format!(
-                    "{kind:?} spawned at {p} overlapping {other_kind:?} {} (move the spawn or delay it)",
-                    other.0
+                    "{kind:?} spawned at {p} overlapping {:?} {} (move the spawn or delay it)",
+                    other.kind, other.id.0
                 )
                 .to_lowercase(),
             });
             continue;
         }
-        occupied.insert(id, kind, p, h, &fp);
+        occupied.insert(entry(id, kind, p, h, fp));
         match spec {
             SpawnSpec::Ego(e) => {
                 commands.spawn((
