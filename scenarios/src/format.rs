@@ -38,6 +38,9 @@ pub fn kmh_to_mps(kmh: f64) -> f64 {
 /// Errors of reading or validating a scenario.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
+    /// The file could not be read, or is not a regular file of at most 16 MiB (names the file).
+    #[error(transparent)]
+    File(crossloop_sim::SimError),
     /// TOML syntax, an unknown key or a wrong type (the message gives line and column).
     #[error("{path}: {message}")]
     Parse {
@@ -170,12 +173,8 @@ pub struct Scenario {
 impl Scenario {
     /// Reads and validates a scenario file.
     pub fn load(path: &Path) -> Result<Self, ScenarioError> {
-        let text = limits::read_text(path, limits::MAX_SCENARIO_FILE_BYTES).map_err(|source| {
-            ScenarioError::Sim {
-                path: path.to_path_buf(),
-                source,
-            }
-        })?;
+        let text = limits::read_text(path, limits::MAX_SCENARIO_FILE_BYTES)
+            .map_err(ScenarioError::File)?;
         let mut s = Self::parse(&text, path)?;
         s.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
         Ok(s)

@@ -132,10 +132,9 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     let seeds = parse_seeds(&a.seeds)?;
     check_jobs(a.jobs)?;
     let mut outputs = Outputs::reading(
-        super::inputs_of(&scenario)
+        super::inputs_of(&scenario, a.weights.as_deref())
             .iter()
-            .map(PathBuf::as_path)
-            .chain(a.weights.as_deref()),
+            .map(PathBuf::as_path),
     );
     if let Some(out) = &a.out {
         outputs.claim(out)?;

@@ -9,13 +9,14 @@ pub mod render;
 pub mod run;
 pub mod soak;
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use crossloop_scenarios::Scenario;
 
-/// The files a scenario reads: the scenario file itself and its map file (not built-ins).
-pub fn inputs_of(scenario: &Scenario) -> Vec<PathBuf> {
-    let mut files = Vec::new();
+/// The files a run of `scenario` reads: the scenario file, its map file (not built-ins) and the
+/// weights, if given.
+pub fn inputs_of(scenario: &Scenario, weights: Option<&Path>) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = weights.map(Path::to_path_buf).into_iter().collect();
     if !scenario.source.to_string_lossy().starts_with("builtin:") {
         files.push(scenario.source.clone());
     }

@@ -49,10 +49,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         scenario.check_duration(d).context("--duration")?;
     }
     let mut outputs = Outputs::reading(
-        super::inputs_of(&scenario)
+        super::inputs_of(&scenario, args.weights.as_deref())
             .iter()
-            .map(PathBuf::as_path)
-            .chain(args.weights.as_deref()),
+            .map(PathBuf::as_path),
     );
     for p in args.out.iter().chain(&args.log) {
         outputs.claim(p)?;
