@@ -129,6 +129,14 @@ impl StateDict {
         &self.path
     }
 
+    /// How many tensors' data has been read so far (names, shapes and dtypes are read up front).
+    pub fn tensors_read(&self) -> usize {
+        self.tensors
+            .values()
+            .filter(|e| e.values.get().is_some())
+            .count()
+    }
+
     /// Tensor names in the file.
     pub fn names(&self) -> impl Iterator<Item = &str> {
         self.tensors.keys().map(String::as_str)

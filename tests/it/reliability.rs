@@ -275,6 +275,32 @@ mod weights {
     }
 
     #[test]
+    fn pth_tensor_data_is_read_only_for_tensors_the_network_takes() {
+        use crossloop_predictor::model::is_unused_leftover;
+        use crossloop_predictor::weights::StateDict;
+        let sd = StateDict::load_pth(&super::super::helpers::shared(
+            "snapshot/weights/snapshot_main.pth",
+        ))
+        .expect("official weights");
+        assert_eq!(
+            sd.tensors_read(),
+            0,
+            "nothing read before names are checked"
+        );
+        Snapshot::from_state_dict(&sd, &Device::flex()).expect("loads");
+        let names: Vec<&str> = sd.names().collect();
+        let leftovers = names.iter().filter(|n| is_unused_leftover(n)).count();
+        assert!(leftovers > 0);
+        // The `upsample` leftovers (and the integer counters) are never read.
+        assert!(
+            sd.tensors_read() <= names.len() - leftovers,
+            "{} of {} read",
+            sd.tensors_read(),
+            names.len()
+        );
+    }
+
+    #[test]
     fn a_burnpack_with_nan_tensors_is_refused_naming_the_tensor() {
         let dir = tempfile::tempdir().expect("tmp");
         let path = dir.path().join("nan.bpk");
