@@ -2,6 +2,7 @@
 //! speed, treating agents observed *now* inside its corridor as obstacles (no prediction).
 
 use bevy_ecs::prelude::*;
+use crossloop_sim::agents::route::envelope_over;
 use crossloop_sim::agents::vehicle::{
     IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit,
 };
@@ -42,6 +43,7 @@ pub type EgoQuery<'a> = (
     &'a Pose,
     &'a Bicycle,
     &'a RoutePath,
+    &'a RoutePlan,
     &'a Footprint,
     &'a EgoGoal,
     &'a mut EgoCommand,
@@ -53,13 +55,14 @@ pub fn plan(
     mut ego: Query<EgoQuery, With<Ego>>,
     others: Query<(&ObservedHistory, &Footprint, &AgentKind), Without<Ego>>,
 ) {
-    for (pose, bike, route, fp, goal, mut cmd) in &mut ego {
+    for (pose, bike, route, plan, fp, goal, mut cmd) in &mut ego {
         let reach = cfg.range_m + fp.length_m;
         let seen = others.iter().filter_map(|(h, f, k)| {
             h.latest()
                 .filter(|s| s.position.distance_squared(pose.position) <= reach * reach)
                 .map(|s| Obstacle {
                     position: s.position,
+                    heading_rad: s.heading_rad,
                     velocity_mps: s.velocity_mps,
                     footprint: *f,
                     kind: *k,
@@ -73,13 +76,18 @@ pub fn plan(
             cfg.range_m,
             seen,
         );
+        let front = route.progress_m + 0.5 * fp.length_m;
         let idm = IdmDriver {
-            desired_speed_mps: goal.target_speed_mps,
+            desired_speed_mps: goal.target_speed_mps.min(envelope_over(
+                &plan.speed_envelope,
+                2.0 * route.progress_m - front,
+                front,
+            )),
             time_headway_s: cfg.time_headway_s,
             min_gap_m: cfg.min_gap_m,
             accel_mps2: cfg.accel_mps2,
             comfort_decel_mps2: cfg.comfort_decel_mps2,
-            attentive: true,
+            ..IdmDriver::default()
         };
         let v = bike.speed_mps;
         let remaining = route.path.length() - route.progress_m;

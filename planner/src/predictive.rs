@@ -10,11 +10,13 @@
 use std::collections::{BTreeMap, VecDeque};
 
 use bevy_ecs::prelude::*;
+use crossloop_sim::agents::crossing;
+use crossloop_sim::agents::route::envelope_over;
 use crossloop_sim::agents::vehicle::{
     IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit,
 };
 use crossloop_sim::components::*;
-use crossloop_sim::map::{RoadMap, path_inside_intervals, polygon_contains};
+use crossloop_sim::map::RoadMap;
 use crossloop_sim::world::Clock;
 
 use crate::baseline::EgoQuery;
@@ -60,23 +62,6 @@ enum Profile {
     Brake(f64),
     StopAt(f64),
     Creep,
-}
-
-/// Arc lengths (from the route start) where the route enters and leaves each crossing, in
-/// route order.
-fn route_crossings(route: &RoutePath, map: &RoadMap) -> Vec<(usize, f64, f64)> {
-    let mut out: Vec<(usize, f64, f64)> = map
-        .crosswalks
-        .iter()
-        .enumerate()
-        .flat_map(|(ci, c)| {
-            path_inside_intervals(&route.path, &c.polygon())
-                .into_iter()
-                .map(move |(a, b)| (ci, a, b))
-        })
-        .collect();
-    out.sort_by(|a, b| a.1.total_cmp(&b.1));
-    out
 }
 
 /// Speed and arc length at each 0.1 s step of a profile (60 steps).
@@ -126,7 +111,7 @@ fn conflicts(
     route: &RoutePath,
     fp: &Footprint,
     roll: &[(f64, f64)],
-    peds: &[Vec<DVec2>],
+    peds: &[(DVec2, Vec<DVec2>)],
     cfg: &PredictivePlanner,
 ) -> bool {
     let (hl, hw) = (
@@ -135,7 +120,7 @@ fn conflicts(
     );
     roll.iter().enumerate().any(|(k, &(_, s))| {
         let (p, t) = route.path.sample(s);
-        peds.iter().any(|traj| {
+        peds.iter().any(|(_, traj)| {
             traj.get(k).or(traj.last()).is_some_and(|q| {
                 let q = *q - p;
                 q.dot(t).abs() <= hl && q.perp_dot(t).abs() <= hw
@@ -144,27 +129,27 @@ fn conflicts(
     })
 }
 
-/// The ego's command queue (reaction latency) and the crossings on its route.
+/// The ego's command queue (reaction latency).
 #[derive(Default)]
 pub struct PlannerMemory {
-    crossings: BTreeMap<Entity, Vec<(usize, f64, f64)>>,
     pending: BTreeMap<Entity, VecDeque<f64>>,
 }
 
-/// Pedestrian futures at steps 1…60 from now, as the planner sees them.
+/// Each pedestrian's observed position now and its future at steps 1…60, as the planner sees
+/// them.
 fn pedestrian_futures<'a>(
     tick: u64,
     others: impl Iterator<Item = (&'a ObservedHistory, &'a AgentKind, &'a Prediction)>,
-) -> Vec<Vec<DVec2>> {
+) -> Vec<(DVec2, Vec<DVec2>)> {
     others
         .filter(|(_, k, _)| **k == AgentKind::Pedestrian)
         .filter_map(|(h, _, p)| {
             let now = h.latest()?.position;
             let fresh = !p.positions.is_empty() && p.made_at_tick == tick;
             Some(if fresh {
-                p.positions.clone()
+                (now, p.positions.clone())
             } else {
-                vec![now; PREDICTION_STEPS]
+                (now, vec![now; PREDICTION_STEPS])
             })
         })
         .collect()
@@ -180,29 +165,32 @@ pub fn plan(
     mut ego: Query<(Entity, EgoQuery), With<Ego>>,
     others: Query<(&ObservedHistory, &AgentKind, &Prediction, &Footprint), Without<Ego>>,
 ) {
-    let PlannerMemory { crossings, pending } = &mut *memory;
-    for (entity, (pose, bike, route, fp, goal, mut cmd)) in &mut ego {
-        let crossings = crossings
-            .entry(entity)
-            .or_insert_with(|| route_crossings(route, &map));
+    let PlannerMemory { pending } = &mut *memory;
+    for (entity, (pose, bike, route, plan, fp, goal, mut cmd)) in &mut ego {
+        let crossings = &plan.crossings;
         let peds = pedestrian_futures(clock.tick, others.iter().map(|(h, k, p, _)| (h, k, p)));
         let (v, s0) = (bike.speed_mps, route.progress_m);
         let front = s0 + 0.5 * fp.length_m;
-        // Yield: a pedestrian on, or about to step onto, a crossing still ahead of the ego's front.
-        let look = ((cfg.yield_lookahead_s / DT) as usize).min(PREDICTION_STEPS);
-        let must_yield = crossings.iter().find(|(ci, entry, _)| {
-            *entry > front - 0.1 && {
-                let poly = map.crosswalks[*ci].polygon();
-                peds.iter().any(|traj| {
-                    let occupied_now = traj.first().is_some_and(|p| polygon_contains(&poly, *p));
-                    occupied_now || traj.iter().take(look).any(|p| polygon_contains(&poly, *p))
-                })
-            }
+        let target = goal.target_speed_mps.min(envelope_over(
+            &plan.speed_envelope,
+            2.0 * route.progress_m - front,
+            front,
+        ));
+        // Yield: the one rule every driver shares, on this planner's predictions.
+        let yield_stop = crossing::yield_line(crossings, front, v, cfg.max_decel_mps2, |ci| {
+            let poly = map.crosswalks[ci].polygon();
+            peds.iter().any(|(now, traj)| {
+                crossing::claims(
+                    &poly,
+                    cfg.yield_lookahead_s,
+                    std::iter::once(*now).chain(traj.iter().copied()),
+                )
+            })
         });
         let next_crossing = crossings
             .iter()
             .find(|(_, entry, _)| *entry > front)
-            .map(|(_, e, _)| *e - 0.5 * fp.length_m - 1.0);
+            .map(|(_, e, _)| *e - 0.5 * fp.length_m - crossing::STOP_LINE_M);
         let mut candidates = vec![
             Profile::Keep,
             Profile::Creep,
@@ -214,21 +202,15 @@ pub fn plan(
         if let Some(stop) = next_crossing {
             candidates.push(Profile::StopAt(stop));
         }
-        let feasible_yield = must_yield.and_then(|(_, entry, _)| {
-            let stop = entry - 0.5 * fp.length_m - 1.0;
-            let d = stop - s0;
-            // Still before the stop line (or on it, up to half a metre over it, front short of
-            // the crossing): hold there. Too late to stop: drive on (a violation is scored).
-            let reachable = d <= 0.0 || v * v / (2.0 * d) <= cfg.max_decel_mps2;
-            (d > -0.5 && reachable).then_some(stop)
-        });
+        // The planner's stop line is its centre's: the shared line is for the front.
+        let feasible_yield = yield_stop.map(|line| line - 0.5 * fp.length_m);
         if let Some(stop) = feasible_yield {
             candidates.retain(|p| matches!(p, Profile::StopAt(_) | Profile::Brake(_)));
             candidates.push(Profile::StopAt(stop));
         }
         let mut best: Option<(f64, f64)> = None;
         for p in candidates {
-            let roll = rollout(p, v, s0, goal.target_speed_mps, &cfg);
+            let roll = rollout(p, v, s0, target, &cfg);
             if conflicts(route, fp, &roll, &peds, &cfg) {
                 continue;
             }
@@ -250,6 +232,7 @@ pub fn plan(
             .filter_map(|(h, k, _, f)| {
                 h.latest().map(|s| Obstacle {
                     position: s.position,
+                    heading_rad: s.heading_rad,
                     velocity_mps: s.velocity_mps,
                     footprint: *f,
                     kind: *k,
@@ -258,7 +241,7 @@ pub fn plan(
         let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.5, 80.0, vehicles);
         let remaining = route.path.length() - s0;
         let idm = IdmDriver {
-            desired_speed_mps: goal.target_speed_mps,
+            desired_speed_mps: target,
             min_gap_m: 2.5,
             comfort_decel_mps2: 3.0,
             ..IdmDriver::default()

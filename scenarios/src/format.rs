@@ -16,13 +16,14 @@
 //! waypoints = [[100.0, -8.0], [100.0, 8.0]]
 //! speed_kmh = 5.0
 //! spawn_s = 2.0
-//! kerb_wait = { at_waypoint = 0, min_gap_s = 3.0 }   # optional
+//! kerb_wait = { at_waypoint = 0, min_gap_s = 3.0 }   # optional; startup_s drawn if absent
 //!
 //! [[vehicle]]
 //! start = [190.0, 1.75]
 //! goal = [10.0, 1.75]
 //! speed_kmh = 30.0
 //! attentive = true
+//! reaction_time_s = 1.0   # optional
 //! ```
 
 use std::path::{Path, PathBuf};
@@ -89,6 +90,9 @@ pub struct KerbWaitEntry {
     pub at_waypoint: usize,
     /// Smallest accepted gap (s).
     pub min_gap_s: f64,
+    /// Start-up and safety time added to the time to clear a vehicle's path (s); drawn per
+    /// pedestrian (normal, 2.0 ± 0.5 s) when absent.
+    pub startup_s: Option<f64>,
 }
 
 /// A pedestrian.
@@ -125,9 +129,16 @@ pub struct VehicleEntry {
     /// Spawn time (s).
     #[serde(default)]
     pub spawn_s: f64,
-    /// Whether the driver brakes for pedestrians.
+    /// Whether the driver brakes for pedestrians and waits for right of way.
     #[serde(default = "yes")]
     pub attentive: bool,
+    /// Driver reaction time (s).
+    #[serde(default = "default_reaction_s")]
+    pub reaction_time_s: f64,
+}
+
+fn default_reaction_s() -> f64 {
+    crossloop_sim::agents::vehicle::IdmDriver::default().reaction_time_s
 }
 
 fn yes() -> bool {
@@ -301,11 +312,13 @@ impl Scenario {
             let bad_wait = p.kerb_wait.is_some_and(|k| {
                 k.at_waypoint + 1 >= p.waypoints.len()
                     || !(k.min_gap_s.is_finite() && (0.0..=60.0).contains(&k.min_gap_s))
+                    || k.startup_s
+                        .is_some_and(|t| !(t.is_finite() && (0.0..=30.0).contains(&t)))
             });
             if bad_wait {
                 return Err(bad(
                     format!("pedestrian.{i}.kerb_wait"),
-                    "at_waypoint must name a waypoint before the last; min_gap_s in [0, 60] s",
+                    "at_waypoint must name a waypoint before the last; min_gap_s in [0, 60] s; startup_s in [0, 30] s",
                 ));
             }
         }
@@ -326,6 +339,12 @@ impl Scenario {
                 return Err(bad(
                     format!("vehicle.{i}.spawn_s"),
                     &format!("must be in [0, {}] s", limits::MAX_DURATION_S),
+                ));
+            }
+            if !(v.reaction_time_s.is_finite() && (0.0..=3.0).contains(&v.reaction_time_s)) {
+                return Err(bad(
+                    format!("vehicle.{i}.reaction_time_s"),
+                    "must be in [0, 3] s",
                 ));
             }
         }

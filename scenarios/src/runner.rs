@@ -137,6 +137,7 @@ pub fn queue_agents(
             kerb_wait: p.kerb_wait.map(|k| KerbWait {
                 at_waypoint: k.at_waypoint,
                 min_gap_s: k.min_gap_s,
+                startup_s: k.startup_s,
             }),
         };
         let spawn = p.spawn_s + jitter(p.spawn_jitter_s);
@@ -148,6 +149,7 @@ pub fn queue_agents(
         let mut spec = VehicleSpec::on_route(map, pt(v.start), pt(v.goal), kmh_to_mps(v.speed_kmh))
             .map_err(sim_err)?;
         spec.attentive = v.attentive;
+        spec.reaction_time_s = v.reaction_time_s;
         queue
             .push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec))
             .map_err(sim_err)?;

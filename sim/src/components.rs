@@ -186,3 +186,16 @@ pub struct EgoGoal {
     /// Cruise speed (m/s).
     pub target_speed_mps: f64,
 }
+
+/// What lies along a vehicle's route, found once when it spawns.
+#[derive(Component, Clone, Debug, Default)]
+pub struct RoutePlan {
+    /// Crossings on the route: (crosswalk index, enter, leave arc length in m), in route order.
+    pub crossings: Vec<(usize, f64, f64)>,
+    /// Intersection passes, in route order.
+    pub passes: Vec<crate::map::JunctionPass>,
+    /// Speed envelope every [`crate::agents::route::ENVELOPE_STEP_M`] of the route (m/s): the
+    /// highest speed from which every curve ahead can be reached at its lateral-acceleration
+    /// limit braking comfortably.
+    pub speed_envelope: Vec<f64>,
+}

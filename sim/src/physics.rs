@@ -23,6 +23,7 @@ pub const CCD_MIN_MOVE_M: f64 = 0.25;
 pub struct PhysicsState {
     world: PhysicsWorld,
     touching: BTreeSet<Pair>,
+    bodies: rustc_hash::FxHashMap<Entity, (RigidBodyHandle, AgentId)>,
 }
 
 /// A pair of agents, smaller id first.
@@ -144,9 +145,16 @@ pub fn detect_contacts(
     mut commands: Commands,
     mut state: ResMut<PhysicsState>,
     mut contacts: ResMut<Contacts>,
+    mut departed: RemovedComponents<PhysicsBody>,
     fresh: Query<(Entity, &AgentId, &Pose, &Footprint), Without<PhysicsBody>>,
     mut bodies: Query<(Entity, &AgentId, &mut PhysicsBody, &Pose, &Footprint)>,
 ) {
+    for entity in departed.read() {
+        if let Some((body, id)) = state.bodies.remove(&entity) {
+            state.world.remove_body(body);
+            state.touching.retain(|(a, b)| *a != id && *b != id);
+        }
+    }
     for (entity, id, pose, fp) in &fresh {
         let body = RigidBodyBuilder::kinematic_position_based().pose(rapier_pose(pose));
         let collider = ColliderBuilder::cuboid(0.5 * fp.length_m as f32, 0.5 * fp.width_m as f32)
@@ -158,6 +166,7 @@ pub fn detect_contacts(
             .active_events(ActiveEvents::COLLISION_EVENTS)
             .user_data(u128::from(id.0) | (u128::from(entity.to_bits()) << 64));
         let (body, _) = state.world.insert(body, collider);
+        state.bodies.insert(entity, (body, *id));
         commands.entity(entity).insert(PhysicsBody {
             body,
             prev: *pose,

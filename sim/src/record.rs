@@ -24,6 +24,9 @@ pub struct AgentInfo {
     pub spawn_tick: u64,
     /// Route length for agents that follow a route (m).
     pub route_length_m: Option<f64>,
+    /// Tick of the last recorded state of an agent that left the world.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub left_tick: Option<u64>,
 }
 
 /// True state of one agent at one tick.
@@ -188,6 +191,7 @@ pub fn record_tick(
             footprint: *fp,
             spawn_tick: clock.tick,
             route_length_m: route.map(|r| r.path.length()),
+            left_tick: None,
         });
     }
     if log.agents.len() > known {

@@ -11,7 +11,7 @@ use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec
 use crossloop_sim::{SimConfig, Simulation};
 use glam::DVec2;
 
-use crate::output::print;
+use crate::output::{note, print};
 use rand::{Rng, SeedableRng};
 
 /// Benchmark subcommands.
@@ -90,6 +90,9 @@ pub struct TickArgs {
     /// Print JSON lines instead of a table.
     #[arg(long)]
     pub json: bool,
+    /// Also print where each tick goes, per phase (ms).
+    #[arg(long)]
+    pub phases: bool,
 }
 
 /// Runs the command.
@@ -128,6 +131,7 @@ pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
                 path,
                 speed_mps: 10.0,
                 attentive: true,
+                reaction_time_s: 1.0,
                 footprint: crossloop_sim::components::Footprint::CAR,
             }),
         )?;
@@ -178,11 +182,26 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
         for _ in 0..10 {
             sim.step()?;
         }
+        if args.phases {
+            sim.app
+                .insert_resource(crossloop_sim::profile::TickProfile::default());
+        }
         let t0 = Instant::now();
         for _ in 0..args.ticks {
             sim.step()?;
         }
         let ms = t0.elapsed().as_secs_f64() * 1e3 / args.ticks as f64;
+        if let Some(profile) = sim
+            .world()
+            .get_resource::<crossloop_sim::profile::TickProfile>()
+        {
+            let split: Vec<String> = crossloop_sim::profile::PHASES
+                .iter()
+                .zip(&profile.phases)
+                .map(|(name, d)| format!("{name} {:.3}", d.as_secs_f64() * 1e3 / args.ticks as f64))
+                .collect();
+            note(&format!("{n} agents, ms per tick: {}", split.join(" / ")));
+        }
         if args.json {
             print(&format!(
                 "{}\n",

@@ -33,6 +33,7 @@ start = [10.0, -1.75]
 goal = [190.0, -1.75]
 speed_kmh = 50.0
 attentive = ATTENTIVE
+reaction_time_s = REACTION
 
 [[pedestrian]]
 waypoints = [[60.0, -4.5], [60.0, 4.0]]
@@ -44,7 +45,11 @@ spawn_s = 2.0
 fn pedestrian_stepping_in_front_of_a_vehicle_that_cannot_stop_is_one_collision_at_the_right_speed()
 {
     let distracted = run(
-        &scenario(&STEP_OUT.replace("ATTENTIVE", "false")),
+        &scenario(
+            &STEP_OUT
+                .replace("ATTENTIVE", "false")
+                .replace("REACTION", "1.0"),
+        ),
         &RunOptions::default(),
     )
     .expect("run");
@@ -62,18 +67,34 @@ fn pedestrian_stepping_in_front_of_a_vehicle_that_cannot_stop_is_one_collision_a
         c[0].relative_speed_mps
     );
 
-    // An attentive driver brakes (8 m/s² at most) but the stopping distance is too long: still one
-    // collision, at a lower speed.
-    let attentive = run(
-        &scenario(&STEP_OUT.replace("ATTENTIVE", "true")),
-        &RunOptions::default(),
-    )
-    .expect("run");
-    let c2 = &attentive.report.collisions;
+    // An attentive driver with no reaction time brakes (8 m/s² at most) but the stopping
+    // distance is too long: still one collision, at a lower speed.
+    let attentive = |reaction: &str| {
+        run(
+            &scenario(
+                &STEP_OUT
+                    .replace("ATTENTIVE", "true")
+                    .replace("REACTION", reaction),
+            ),
+            &RunOptions::default(),
+        )
+        .expect("run")
+    };
+    let instant = attentive("0.0");
+    let c2 = &instant.report.collisions;
     assert_eq!(c2.len(), 1, "{c2:?}");
     assert!(
         c2[0].relative_speed_mps < c[0].relative_speed_mps - 1.0,
         "{c2:?}"
+    );
+    // With the default 1 s reaction time the pedestrian (in the path 0.5 s before impact) is hit
+    // before the driver's foot reaches the brake: the distracted driver's impact speed.
+    let human = attentive("1.0");
+    let c3 = &human.report.collisions;
+    assert_eq!(c3.len(), 1, "{c3:?}");
+    assert!(
+        (c3[0].relative_speed_mps - c[0].relative_speed_mps).abs() < 0.3,
+        "{c3:?} vs {c:?}"
     );
 }
 

@@ -12,3 +12,4 @@ mod properties;
 mod reliability;
 mod snapshot_golden;
 mod snapshot_model;
+mod traffic;

@@ -1,10 +1,12 @@
 //! Pedestrians: holonomic walkers following waypoints, with social-force avoidance of other
-//! pedestrians and optional wait-at-kerb gap acceptance.
+//! pedestrians, repulsion from vehicle footprints, and (for those that wait at a kerb) gap
+//! acceptance at the conflict point with every approaching vehicle. Numbers and their sources:
+//! `docs/traffic.md`.
 
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
-use super::AgentGrid;
+use super::{AgentGrid, GridEntry};
 use crate::components::{AgentId, AgentKind, Pose, Velocity};
 use crate::world::Clock;
 
@@ -19,15 +21,42 @@ const SOCIAL_B_M: f64 = 0.3;
 const BODY_DIAMETER_M: f64 = 0.6;
 /// Neighbours considered by the social force (m).
 const SOCIAL_RANGE_M: f64 = 2.0;
+/// A pedestrian's radius against vehicle footprints (m).
+const BODY_RADIUS_M: f64 = 0.3;
+/// Repulsion from a vehicle footprint: strength (m/s²) and range (m).
+const VEHICLE_A_MPS2: f64 = 4.0;
+const VEHICLE_B_M: f64 = 0.2;
+/// Vehicles whose footprint is nearer than this repel (m).
+const VEHICLE_RANGE_M: f64 = 4.0;
+/// Closer than this to a footprint, a pedestrian cannot step toward it (m).
+const CONTACT_GUARD_M: f64 = 0.15;
+/// Vehicles within this distance take part in gap acceptance (m; 7 s at 50 km/h).
+const GAP_RANGE_M: f64 = 100.0;
+/// A vehicle slower than this is not approaching (m/s).
+const MOVING_MPS: f64 = 0.5;
+/// Lateral margin each side of a vehicle's footprint that a pedestrian must clear (m).
+const LANE_MARGIN_M: f64 = 0.5;
 
 /// Gap acceptance at a kerb: before leaving waypoint `at_waypoint`, wait until every approaching
-/// vehicle is at least `min_gap_s` away from the pedestrian's crossing line.
+/// vehicle leaves a gap at the conflict point of at least the critical gap: the time to clear
+/// that vehicle's path plus the start-up time, and never less than `min_gap_s`.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct KerbWait {
     /// Index of the kerb waypoint.
     pub at_waypoint: usize,
-    /// Smallest accepted time gap (s).
+    /// Smallest accepted gap (s).
     pub min_gap_s: f64,
+    /// Start-up and safety time added to the clearance time (s); drawn per pedestrian when
+    /// `None` ([`draw_startup_s`]).
+    pub startup_s: Option<f64>,
+}
+
+/// Start-up time distribution: normal, mean 2.0 s, s.d. 0.5 s, kept within 0.5…4 s (HCM 2010
+/// uses t_s = 2 s in the pedestrian critical gap t_c = L/S_p + t_s).
+pub fn draw_startup_s(rng: &mut impl rand::Rng) -> f64 {
+    // Irwin–Hall: the sum of 12 uniforms minus 6 is a standard normal to within 1e-2.
+    let z: f64 = (0..12).map(|_| rng.random::<f64>()).sum::<f64>() - 6.0;
+    (2.0 + 0.5 * z).clamp(0.5, 4.0)
 }
 
 /// Walking state of a pedestrian.
@@ -43,7 +72,7 @@ pub struct PedestrianBehaviour {
     pub max_speed_mps: f64,
     /// Largest acceleration magnitude (m/s²).
     pub max_accel_mps2: f64,
-    /// Optional gap acceptance.
+    /// Optional gap acceptance (pedestrians without one ignore traffic).
     pub kerb_wait: Option<KerbWait>,
     /// Whether the gap at the kerb was accepted.
     pub gap_accepted: bool,
@@ -69,16 +98,114 @@ impl PedestrianBehaviour {
     }
 }
 
-/// Whether every vehicle approaching `p` will take at least `min_gap_s` to get there.
-fn gap_is_acceptable(grid: &AgentGrid, p: DVec2, min_gap_s: f64) -> bool {
-    grid.near(p, 80.0).filter(|e| e.kind.is_vehicle()).all(|e| {
-        let h = DVec2::from_angle(e.heading_rad);
-        let rel = p - e.position;
-        let lon = rel.dot(h) - e.footprint.length_m * 0.5;
-        let lat = rel.perp_dot(h).abs();
-        let speed = e.velocity_mps.dot(h);
-        lat > 6.0 || lon < -e.footprint.length_m || speed < 0.5 || lon / speed >= min_gap_s
+/// Where a vehicle's path meets a pedestrian's crossing leg, and the times that decide the gap.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Conflict {
+    /// Time until the vehicle's front reaches the pedestrian's path (s).
+    pub vehicle_s: f64,
+    /// Time the pedestrian needs to clear the vehicle's path (s).
+    pub clear_s: f64,
+    /// Distance along the leg before the pedestrian enters the vehicle's path (m, ≤ 0 inside).
+    pub entry_m: f64,
+}
+
+/// The conflict between a pedestrian at `p` walking at `speed` toward `to` and vehicle `e` (its
+/// straight-ahead path), or `None` if the vehicle is not approaching a point of the leg.
+pub fn conflict(p: DVec2, to: DVec2, speed: f64, e: &GridEntry) -> Option<Conflict> {
+    let h = DVec2::from_angle(e.heading_rad);
+    let v = e.velocity_mps.dot(h);
+    let leg = to - p;
+    let len = leg.length();
+    if v < MOVING_MPS || len < 1e-6 {
+        return None;
+    }
+    let u = leg / len;
+    let sin = h.perp_dot(u);
+    if sin.abs() < 0.2 {
+        return None;
+    }
+    // p + u·x = e + h·t  ⇒  x along the leg, t along the vehicle's heading.
+    let rel = e.position - p;
+    let x = rel.perp_dot(h) / u.perp_dot(h);
+    let t = -rel.perp_dot(u) / h.perp_dot(u);
+    let band = (0.5 * e.footprint.width_m + LANE_MARGIN_M) / sin.abs() + BODY_RADIUS_M;
+    let front_to_path = t - 0.5 * e.footprint.length_m - BODY_RADIUS_M;
+    if x + band < 0.0 || x - band > len || front_to_path < -e.footprint.length_m {
+        return None;
+    }
+    Some(Conflict {
+        vehicle_s: front_to_path.max(0.0) / v,
+        clear_s: (x + band) / speed.max(0.1),
+        entry_m: x - band,
     })
+}
+
+/// Whether every vehicle approaching the leg from `p` to `to` leaves at least the critical gap.
+fn gap_is_acceptable(grid: &AgentGrid, p: DVec2, to: DVec2, speed: f64, k: &KerbWait) -> bool {
+    let startup = k.startup_s.unwrap_or(2.0);
+    grid.near_vehicles(p, GAP_RANGE_M)
+        .filter_map(|e| conflict(p, to, speed, e))
+        .all(|c| c.vehicle_s >= (c.clear_s + startup).max(k.min_gap_s))
+}
+
+/// Distance (m) from `p` to the footprint of `e`, the outward unit normal there, and the way
+/// around it: along the nearest face toward that face's nearer end.
+fn footprint_distance(p: DVec2, e: &GridEntry) -> (f64, DVec2, DVec2) {
+    let h = DVec2::from_angle(e.heading_rad);
+    let local = DVec2::new((p - e.position).dot(h), (p - e.position).dot(h.perp()));
+    let half = DVec2::new(0.5 * e.footprint.length_m, 0.5 * e.footprint.width_m);
+    let outside = (local.abs() - half).max(DVec2::ZERO);
+    let dist = outside.length();
+    let n_local = if dist > 1e-9 {
+        outside * local.signum() / dist
+    } else {
+        // Inside: out through the nearest side.
+        let depth = half - local.abs();
+        if depth.x < depth.y {
+            DVec2::new(local.x.signum(), 0.0)
+        } else {
+            DVec2::new(0.0, local.y.signum())
+        }
+    };
+    let side = |x: f64| if x >= 0.0 { 1.0 } else { -1.0 };
+    let around_local = if n_local.y.abs() >= n_local.x.abs() {
+        DVec2::new(side(local.x), 0.0)
+    } else {
+        DVec2::new(0.0, side(local.y))
+    };
+    let world = |v: DVec2| h * v.x + h.perp() * v.y;
+    (dist, world(n_local), world(around_local))
+}
+
+/// The velocity a waiting-at-the-kerb pedestrian wants this tick (`None`: walk on as planned).
+/// Committed pedestrians re-check every vehicle: one that would reach their path before they
+/// clear it makes them stop short of its path if they have not entered it, or run if they have.
+fn traffic_response(grid: &AgentGrid, p: DVec2, b: &mut PedestrianBehaviour) -> Option<DVec2> {
+    let k = b.kerb_wait?;
+    if b.next != k.at_waypoint + 1 || b.finished() {
+        return None;
+    }
+    let to = b.waypoints[b.next];
+    if !b.gap_accepted {
+        if gap_is_acceptable(grid, p, to, b.desired_speed_mps, &k) {
+            b.gap_accepted = true;
+        } else {
+            return Some(DVec2::ZERO);
+        }
+    }
+    let mut run = false;
+    for c in grid
+        .near_vehicles(p, GAP_RANGE_M)
+        .filter_map(|e| conflict(p, to, b.desired_speed_mps, e))
+    {
+        if c.vehicle_s < c.clear_s {
+            if c.entry_m > 0.3 {
+                return Some(DVec2::ZERO);
+            }
+            run = true;
+        }
+    }
+    run.then(|| (to - p).normalize_or_zero() * b.max_speed_mps)
 }
 
 /// Sets each pedestrian's velocity for this tick.
@@ -95,27 +222,30 @@ pub fn walk(
         }
         let mut desired = DVec2::ZERO;
         if !b.finished() {
-            let waiting = match b.kerb_wait {
-                Some(k) if !b.gap_accepted && b.next == k.at_waypoint + 1 => {
-                    if gap_is_acceptable(&grid, p, k.min_gap_s) {
-                        b.gap_accepted = true;
-                        false
+            desired = match traffic_response(&grid, p, &mut b) {
+                Some(d) => d,
+                None => {
+                    let to = b.waypoints[b.next] - p;
+                    let dist = to.length();
+                    // Slow down on the last approach instead of overshooting.
+                    let speed = if b.next + 1 == b.waypoints.len() {
+                        b.desired_speed_mps.min(dist / RELAXATION_S)
                     } else {
-                        true
-                    }
+                        b.desired_speed_mps
+                    };
+                    to / dist.max(1e-9) * speed
                 }
-                _ => false,
             };
-            if !waiting {
-                let to = b.waypoints[b.next] - p;
-                let dist = to.length();
-                // Slow down on the last approach instead of overshooting.
-                let speed = if b.next + 1 == b.waypoints.len() {
-                    b.desired_speed_mps.min(dist / RELAXATION_S)
-                } else {
-                    b.desired_speed_mps
-                };
-                desired = to / dist.max(1e-9) * speed;
+        }
+        let near_cars: Vec<(f64, DVec2, DVec2)> = grid
+            .near_vehicles(p, VEHICLE_RANGE_M)
+            .map(|e| footprint_distance(p, e))
+            .collect();
+        // Walking into a footprint it touches: walk around it instead, along its side toward
+        // the nearer end.
+        for &(dist, n, around) in &near_cars {
+            if dist < BODY_RADIUS_M + CONTACT_GUARD_M && desired.dot(n) < 0.0 {
+                desired = around * desired.length();
             }
         }
         let mut accel = (desired - vel.linear_mps) / RELAXATION_S;
@@ -129,8 +259,88 @@ pub fn walk(
                 accel += d / dist * SOCIAL_A_MPS2 * ((BODY_DIAMETER_M - dist) / SOCIAL_B_M).exp();
             }
         }
+        let mut guards: Vec<DVec2> = Vec::new();
+        for &(dist, n, _) in &near_cars {
+            accel += n * VEHICLE_A_MPS2 * ((BODY_RADIUS_M - dist) / VEHICLE_B_M).exp();
+            if dist < BODY_RADIUS_M + CONTACT_GUARD_M {
+                guards.push(n);
+            }
+        }
         let accel = accel.clamp_length_max(b.max_accel_mps2);
-        vel.linear_mps = (vel.linear_mps + accel * dt).clamp_length_max(b.max_speed_mps);
-        vel.accel_mps2 = accel.length();
+        let mut v = (vel.linear_mps + accel * dt).clamp_length_max(b.max_speed_mps);
+        for n in guards {
+            let into = v.dot(n);
+            if into < 0.0 {
+                v -= n * into;
+            }
+        }
+        vel.accel_mps2 = (v - vel.linear_mps).length() / dt;
+        vel.linear_mps = v;
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::components::Footprint;
+
+    fn car(x: f64, speed: f64) -> GridEntry {
+        GridEntry {
+            id: AgentId(1),
+            kind: AgentKind::Vehicle,
+            position: DVec2::new(x, -1.75),
+            heading_rad: 0.0,
+            velocity_mps: DVec2::new(speed, 0.0),
+            footprint: Footprint::CAR,
+        }
+    }
+
+    #[test]
+    fn conflict_times_are_the_vehicle_arrival_and_the_clearance_of_its_path() {
+        // Pedestrian at the kerb (y = −6) crossing north at 1.25 m/s; car 50 m west at 10 m/s.
+        let p = DVec2::new(100.0, -6.0);
+        let to = DVec2::new(100.0, 6.0);
+        let c = conflict(p, to, 1.25, &car(50.0, 10.0)).expect("conflict");
+        // Front reaches the pedestrian's path: 50 − 2.3 − 0.3 m at 10 m/s.
+        assert!((c.vehicle_s - 4.74).abs() < 1e-9, "{c:?}");
+        // Clear the car's band: from y = −6 to −1.75 + 0.95 + 0.5 + 0.3 = 0.0, 6 m at 1.25 m/s.
+        assert!((c.clear_s - 4.8).abs() < 1e-9, "{c:?}");
+        assert!((c.entry_m - (4.25 - 1.75)).abs() < 1e-9, "{c:?}");
+        // A car that has passed, a stopped car, and one 60 m away on a parallel line: none.
+        assert!(conflict(p, to, 1.25, &car(110.0, 10.0)).is_none());
+        assert!(conflict(p, to, 1.25, &car(50.0, 0.0)).is_none());
+        let along = GridEntry {
+            heading_rad: std::f64::consts::FRAC_PI_2,
+            velocity_mps: DVec2::new(0.0, 10.0),
+            position: DVec2::new(60.0, -40.0),
+            ..car(0.0, 0.0)
+        };
+        assert!(conflict(p, to, 1.25, &along).is_none());
+    }
+
+    #[test]
+    fn footprint_distance_and_normal() {
+        let e = car(0.0, 0.0);
+        let (d, n, around) = footprint_distance(DVec2::new(-0.5, 1.0), &e);
+        assert!((d - 1.8).abs() < 1e-9, "{d}");
+        assert!((n - DVec2::Y).length() < 1e-9, "{n}");
+        // Beside the long side, left of centre: around by the rear.
+        assert!((around + DVec2::X).length() < 1e-9, "{around}");
+        let (d, n, _) = footprint_distance(DVec2::new(3.3, -1.75), &e);
+        assert!((d - 1.0).abs() < 1e-9 && (n - DVec2::X).length() < 1e-9);
+    }
+
+    #[test]
+    fn startup_times_follow_the_documented_distribution() {
+        use rand::SeedableRng;
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let xs: Vec<f64> = (0..20_000).map(|_| draw_startup_s(&mut rng)).collect();
+        let mean = xs.iter().sum::<f64>() / xs.len() as f64;
+        let sd = (xs.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / xs.len() as f64).sqrt();
+        assert!(
+            (mean - 2.0).abs() < 0.02 && (sd - 0.5).abs() < 0.02,
+            "{mean} {sd}"
+        );
+        assert!(xs.iter().all(|x| (0.5..=4.0).contains(x)));
     }
 }

@@ -1,11 +1,15 @@
-//! Vehicles: pure-pursuit steering along the route and IDM car-following that also stops for a
-//! pedestrian inside the path. The ego uses the same laws through the planner.
+//! Vehicles: pure-pursuit steering along the route, IDM car-following behind the leader in the
+//! corridor, stops for crossings and intersections, curve speeds and reaction time. The ego uses
+//! the same laws through the planner.
 
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
-use super::{AgentGrid, GridEntry};
-use crate::components::{AgentId, AgentKind, Bicycle, Footprint, Pose, RoutePath};
+use super::junction::JunctionState;
+use super::{AgentGrid, GridEntry, crossing, route};
+use crate::components::{AgentId, AgentKind, Bicycle, Footprint, Pose, RoutePath, RoutePlan};
+use crate::map::RoadMap;
+use crate::world::Clock;
 
 /// Intelligent Driver Model parameters (Treiber, Hennecke & Helbing 2000).
 #[derive(Component, Clone, Copy, Debug, PartialEq)]
@@ -20,8 +24,12 @@ pub struct IdmDriver {
     pub accel_mps2: f64,
     /// Comfortable deceleration b (m/s², positive).
     pub comfort_decel_mps2: f64,
-    /// Whether the driver reacts to pedestrians (false: a distracted driver).
+    /// Whether the driver reacts to pedestrians and waits for right of way (false: distracted).
     pub attentive: bool,
+    /// Reaction time: delay between what the driver sees and the pedal (s).
+    pub reaction_time_s: f64,
+    /// Lateral acceleration the driver accepts in curves (m/s²).
+    pub lateral_accel_mps2: f64,
 }
 
 impl Default for IdmDriver {
@@ -33,6 +41,8 @@ impl Default for IdmDriver {
             accel_mps2: 1.5,
             comfort_decel_mps2: 2.0,
             attentive: true,
+            reaction_time_s: 1.0,
+            lateral_accel_mps2: 2.0,
         }
     }
 }
@@ -49,7 +59,12 @@ pub struct Controls {
 /// IDM acceleration at speed `v` behind an obstacle `gap_m` ahead closing at `dv` (m/s, own minus
 /// its speed); `None` means free road.
 pub fn idm_accel(p: &IdmDriver, v: f64, obstacle: Option<(f64, f64)>) -> f64 {
-    let free = 1.0 - (v / p.desired_speed_mps.max(0.1)).powi(4);
+    // A driver who wants to stand (a parked car) brakes to rest.
+    let free = if p.desired_speed_mps <= 0.0 {
+        -(v.min(1.0))
+    } else {
+        1.0 - (v / p.desired_speed_mps).powi(4)
+    };
     match obstacle {
         None => p.accel_mps2 * free,
         Some((gap, dv)) => {
@@ -74,11 +89,13 @@ pub fn pure_pursuit(pose: &Pose, bicycle: &Bicycle, route: &RoutePath) -> f64 {
         .clamp(-bicycle.max_steer_rad, bicycle.max_steer_rad)
 }
 
-/// Something seen by a driver: position, velocity, footprint and kind.
+/// Something seen by a driver: position, heading, velocity, footprint and kind.
 #[derive(Clone, Copy, Debug)]
 pub struct Obstacle {
     /// Position (m).
     pub position: DVec2,
+    /// Heading (rad).
+    pub heading_rad: f64,
     /// Velocity (m/s).
     pub velocity_mps: DVec2,
     /// Footprint.
@@ -87,9 +104,14 @@ pub struct Obstacle {
     pub kind: AgentKind,
 }
 
-/// The nearest obstacle inside the corridor ahead along `route` (width of the vehicle plus
-/// `margin_m` each side, up to `range_m` ahead): its bumper-to-body gap (m) and its speed along the
-/// path (m/s).
+/// A vehicle heading within 120° of the opposite of the path is oncoming: never a leader.
+const ONCOMING_COS: f64 = -0.5;
+
+/// The nearest obstacle whose footprint overlaps the corridor ahead along `route` (the vehicle's
+/// width plus `margin_m` each side, up to `range_m` ahead of its centre): its bumper-to-footprint
+/// gap (m) and its speed along the path (m/s). Oncoming vehicles (heading against the path) are
+/// never leaders: in their own lane their footprint stays out of the corridor, and in the
+/// vehicle's own lane car-following cannot resolve them.
 pub fn nearest_in_corridor(
     route: &RoutePath,
     own_length_m: f64,
@@ -100,23 +122,39 @@ pub fn nearest_in_corridor(
 ) -> Option<(f64, f64)> {
     let s0 = route.progress_m;
     let (here, heading) = route.path.sample(s0);
+    let half_w = 0.5 * own_width_m + margin_m;
+    let window = range_m + own_length_m;
     let mut best: Option<(f64, f64)> = None;
     for o in obstacles {
-        // Anything behind the vehicle cannot be ahead along the path.
-        if (o.position - here).dot(heading) < -own_length_m {
+        let half_diag = 0.5 * o.footprint.length_m.hypot(o.footprint.width_m);
+        // Anything wholly behind the vehicle cannot be ahead along the path.
+        if (o.position - here).dot(heading) < -own_length_m - half_diag {
             continue;
         }
-        let (s, lat) = route
-            .path
-            .project_near(o.position, s0, range_m + own_length_m);
-        let ahead = s - s0;
-        let half_other = 0.5 * o.footprint.width_m.max(o.footprint.length_m);
-        if ahead <= 0.0 || ahead > range_m || lat.abs() > 0.5 * own_width_m + margin_m + half_other
-        {
+        let (s, lat) = route.path.project_near(o.position, s0, window);
+        if s <= s0 || s - s0 > range_m + half_diag || lat.abs() > half_w + half_diag {
             continue;
         }
-        let gap = ahead - 0.5 * own_length_m - half_other;
         let (_, tangent) = route.path.sample(s);
+        let h = DVec2::from_angle(o.heading_rad);
+        if o.kind.is_vehicle() && h.dot(tangent) <= ONCOMING_COS {
+            continue;
+        }
+        let (ux, uy) = (
+            h * 0.5 * o.footprint.length_m,
+            h.perp() * 0.5 * o.footprint.width_m,
+        );
+        let (mut near_s, mut lo, mut hi) = (f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY);
+        for c in [ux + uy, ux - uy, -ux + uy, -ux - uy] {
+            let (cs, cl) = route.path.project_near(o.position + c, s0, window);
+            near_s = near_s.min(cs);
+            lo = lo.min(cl);
+            hi = hi.max(cl);
+        }
+        if hi < -half_w || lo > half_w || near_s - s0 > range_m {
+            continue;
+        }
+        let gap = near_s - s0 - 0.5 * own_length_m;
         let speed = o.velocity_mps.dot(tangent);
         if best.is_none_or(|(g, _)| gap < g) {
             best = Some((gap, speed));
@@ -143,37 +181,130 @@ pub fn near_path_ahead<'g>(
     found
 }
 
-/// Sets each non-ego vehicle's acceleration (IDM) and steering (pure pursuit).
+/// When the driver first saw each kind of hazard it is now facing (reaction time). A driver
+/// enters the world aware of what is already there.
+#[derive(Component, Clone, Debug)]
+pub struct DriverMemory {
+    /// Tick since which a leader has been in the corridor.
+    leader_since: Option<i64>,
+    /// Tick since which the driver has had a stop line to hold at.
+    line_since: Option<i64>,
+}
+
+impl Default for DriverMemory {
+    fn default() -> Self {
+        Self {
+            leader_since: Some(i64::MIN / 2),
+            line_since: Some(i64::MIN / 2),
+        }
+    }
+}
+
+/// Whether a hazard present now (`present`) has been seen for at least `delay` ticks; tracks
+/// its onset in `since`.
+fn reacted(since: &mut Option<i64>, present: bool, tick: u64, delay: u64) -> bool {
+    if !present {
+        *since = None;
+        return false;
+    }
+    let now = i64::try_from(tick).unwrap_or(i64::MAX);
+    now - *since.get_or_insert(now) >= i64::try_from(delay).unwrap_or(i64::MAX)
+}
+
+/// How far ahead drivers look for leaders, crossings and stop lines (m).
+const LOOK_AHEAD_M: f64 = 60.0;
+
+/// Whether a pedestrian claims crossing `ci` as another driver sees it (constant velocity).
+fn crossing_claimed(grid: &AgentGrid, map: &RoadMap, ci: usize) -> bool {
+    let poly = map.crosswalks[ci].polygon();
+    let centre = poly.iter().copied().sum::<DVec2>() * 0.25;
+    let reach = poly.iter().map(|p| p.distance(centre)).fold(0.0, f64::max) + 6.0;
+    grid.near(centre, reach)
+        .filter(|e| e.kind == AgentKind::Pedestrian)
+        .any(|e| {
+            crossing::claims(
+                &poly,
+                crossing::YIELD_LOOKAHEAD_S,
+                crossing::constant_velocity(e.position, e.velocity_mps),
+            )
+        })
+}
+
+/// What a driver reads and writes.
+type DriverQuery<'a> = (
+    &'a AgentId,
+    &'a Pose,
+    &'a Bicycle,
+    &'a RoutePath,
+    &'a RoutePlan,
+    &'a Footprint,
+    &'a IdmDriver,
+    &'a JunctionState,
+    &'a mut Controls,
+    &'a mut DriverMemory,
+);
+
+/// Sets each non-ego vehicle's acceleration and steering: IDM behind the leader in its corridor
+/// and at the stop line of a crossing it must yield at or of an intersection it has no grant for,
+/// each acted on once it has been there for the driver's reaction time; the speed envelope of its
+/// curves; pure-pursuit steering.
 pub fn drive(
+    clock: Res<Clock>,
     grid: Res<AgentGrid>,
-    mut vehicles: Query<(
-        &AgentId,
-        &Pose,
-        &Bicycle,
-        &RoutePath,
-        &Footprint,
-        &IdmDriver,
-        &mut Controls,
-    )>,
+    map: Res<RoadMap>,
+    mut vehicles: Query<DriverQuery>,
 ) {
-    for (id, pose, bike, route, fp, idm, mut controls) in &mut vehicles {
-        let range = 60.0;
-        let seen = near_path_ahead(&grid, route, range)
+    for (id, pose, bike, route, plan, fp, idm, junction, mut controls, mut memory) in &mut vehicles
+    {
+        let seen = near_path_ahead(&grid, route, LOOK_AHEAD_M)
             .into_iter()
             .filter(|e| e.id != *id && (idm.attentive || e.kind != AgentKind::Pedestrian))
             .map(|e| Obstacle {
                 position: e.position,
+                heading_rad: e.heading_rad,
                 velocity_mps: e.velocity_mps,
                 footprint: e.footprint,
                 kind: e.kind,
             });
-        let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, range, seen);
         let v = bike.speed_mps;
-        let mut a = idm_accel(idm, v, lead.map(|(gap, speed)| (gap, v - speed)));
-        if route.progress_m >= route.path.length() - 0.5 {
-            a = -bike.max_decel_mps2;
+        let front = route.progress_m + 0.5 * fp.length_m;
+        let delay = (idm.reaction_time_s / clock.dt_s).round() as u64;
+        let mut obstacles: Vec<(f64, f64)> = Vec::new();
+        let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, LOOK_AHEAD_M, seen);
+        if reacted(&mut memory.leader_since, lead.is_some(), clock.tick, delay)
+            && let Some((gap, speed)) = lead
+        {
+            obstacles.push((gap, v - speed));
         }
-        controls.accel_mps2 = a.clamp(-bike.max_decel_mps2, bike.max_accel_mps2);
+        let crossing_stop = if idm.attentive {
+            crossing::yield_line(&plan.crossings, front, v, bike.max_decel_mps2, |ci| {
+                crossing_claimed(&grid, &map, ci)
+            })
+        } else {
+            None
+        };
+        let line = crossing_stop
+            .into_iter()
+            .chain(junction.wait_line(plan, front))
+            .filter(|l| l - front < LOOK_AHEAD_M)
+            .reduce(f64::min);
+        if reacted(&mut memory.line_since, line.is_some(), clock.tick, delay)
+            && let Some(line) = line
+        {
+            // The standstill gap is added back so the front comes to rest on the line.
+            obstacles.push((line - front + idm.min_gap_m, v));
+        }
+        let a_idm = obstacles
+            .iter()
+            .map(|&(gap, dv)| idm_accel(idm, v, Some((gap, dv))))
+            .fold(idm_accel(idm, v, None), f64::min);
+        // Curves: track the speed envelope (it already slopes at the comfortable deceleration).
+        let dt = clock.dt_s;
+        let rear = route.progress_m - 0.5 * fp.length_m;
+        let a_curve = (route::envelope_over(&plan.speed_envelope, rear, front + v * dt) - v) / dt;
+        controls.accel_mps2 = a_idm
+            .min(a_curve)
+            .clamp(-bike.max_decel_mps2, bike.max_accel_mps2);
         controls.steer_rad = pure_pursuit(pose, bike, route);
     }
 }

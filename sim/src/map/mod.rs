@@ -2,6 +2,7 @@
 
 pub mod av2;
 pub mod builtin;
+pub mod conflicts;
 pub mod lane_graph;
 pub mod spatial;
 
@@ -11,6 +12,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Path, resample};
+pub use conflicts::{JunctionPass, Movement};
 pub use spatial::{MapSegment, SegmentIndex, SegmentKind};
 
 /// AV2 lane type.
@@ -187,6 +189,7 @@ pub struct RoadMap {
     pub drivable_areas: Vec<DrivableArea>,
     lane_index: BTreeMap<i64, usize>,
     index: SegmentIndex,
+    conflicts: BTreeMap<i64, Vec<i64>>,
 }
 
 impl RoadMap {
@@ -199,6 +202,7 @@ impl RoadMap {
     ) -> Self {
         let lane_index = lanes.iter().enumerate().map(|(i, l)| (l.id, i)).collect();
         let index = SegmentIndex::build(&lanes, &crosswalks, &drivable_areas);
+        let conflicts = conflicts::conflict_table(&lanes);
         Self {
             source,
             lanes,
@@ -206,12 +210,20 @@ impl RoadMap {
             drivable_areas,
             lane_index,
             index,
+            conflicts,
         }
     }
 
     /// The lane with AV2 id `id`.
     pub fn lane(&self, id: i64) -> Option<&Lane> {
         self.lane_index.get(&id).map(|&i| &self.lanes[i])
+    }
+
+    /// Whether `p` lies on a drivable area.
+    pub fn on_road(&self, p: DVec2) -> bool {
+        self.drivable_areas
+            .iter()
+            .any(|a| polygon_contains(&a.boundary, p))
     }
 
     /// The segment index ("segments near a point").

@@ -107,6 +107,7 @@ pub(crate) mod test_logs {
             footprint: Footprint::CAR,
             spawn_tick: 0,
             route_length_m: Some(100.0),
+            left_tick: None,
         }];
         for i in 0..peds.len() {
             agents.push(AgentInfo {
@@ -115,6 +116,7 @@ pub(crate) mod test_logs {
                 footprint: Footprint::PEDESTRIAN,
                 spawn_tick: 0,
                 route_length_m: None,
+                left_tick: None,
             });
         }
         let ticks = ego

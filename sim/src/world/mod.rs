@@ -119,7 +119,8 @@ impl Plugin for SimPlugin {
             .init_resource::<physics::PhysicsState>()
             .init_resource::<physics::Contacts>()
             .init_resource::<record::RunLog>()
-            .init_resource::<RunFault>();
+            .init_resource::<RunFault>()
+            .init_resource::<agents::junction::RightOfWay>();
         for w in TickSystems::ORDER.windows(2) {
             app.configure_sets(SimTick, w[1].after(w[0]));
         }
@@ -185,6 +186,7 @@ impl Plugin for SimPlugin {
             (
                 agents::index_agents,
                 agents::pedestrian::walk,
+                agents::junction::assign_right_of_way,
                 agents::vehicle::drive,
             )
                 .chain()
@@ -212,6 +214,7 @@ impl Plugin for SimPlugin {
                 check_states,
                 record::record_tick,
                 record::record_predictions,
+                agents::exit::leave_world,
                 record::advance_clock,
             )
                 .chain()

@@ -4,15 +4,16 @@
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
-use crate::agents::pedestrian::{KerbWait, PedestrianBehaviour};
-use crate::agents::vehicle::{Controls, IdmDriver};
+use crate::agents::junction::JunctionState;
+use crate::agents::pedestrian::{KerbWait, PedestrianBehaviour, draw_startup_s};
+use crate::agents::vehicle::{Controls, DriverMemory, IdmDriver};
 use crate::agents::{AgentGrid, GridEntry};
 use crate::components::*;
 use crate::error::SimError;
 use crate::fault::{Fault, RunFault};
 use crate::geometry::{Path, boxes_overlap, heading_of};
 use crate::map::RoadMap;
-use crate::world::Clock;
+use crate::world::{Clock, SimRng};
 
 /// The ego vehicle: a route to follow and a cruise speed.
 #[derive(Clone, Debug)]
@@ -65,6 +66,8 @@ pub struct VehicleSpec {
     pub speed_mps: f64,
     /// Whether the driver brakes for pedestrians (false: a distracted driver).
     pub attentive: bool,
+    /// Driver reaction time (s).
+    pub reaction_time_s: f64,
     /// Footprint.
     pub footprint: Footprint,
 }
@@ -82,6 +85,7 @@ impl VehicleSpec {
             path,
             speed_mps,
             attentive: true,
+            reaction_time_s: IdmDriver::default().reaction_time_s,
             footprint: Footprint::CAR,
         })
     }
@@ -162,6 +166,9 @@ impl SpawnQueue {
     }
 }
 
+/// Comfortable deceleration of the ego's curve-speed envelope (m/s²).
+pub const EGO_COMFORT_DECEL_MPS2: f64 = 3.0;
+
 /// Largest footprint diagonal the spawn-overlap search allows for (m; a bus is ≈ 12.2 m).
 const MAX_FOOTPRINT_DIAGONAL_M: f64 = 20.0;
 
@@ -199,12 +206,15 @@ fn spawn_pose(spec: &SpawnSpec) -> (DVec2, DVec2, Footprint, AgentKind) {
     }
 }
 
-/// Spawns every queued agent whose tick has come. An agent whose footprint would overlap one
-/// already there (or spawned in the same tick) is a fault of the run, not a silent collision.
+/// Spawns every queued agent whose tick has come. A vehicle whose spawn area is occupied waits
+/// there until it is free; an ego or pedestrian whose footprint would overlap an agent already
+/// there (or spawned in the same tick) is a fault of the run, not a silent collision.
 pub fn spawn_due(
     mut commands: Commands,
     mut queue: ResMut<SpawnQueue>,
     clock: Res<Clock>,
+    map: Res<RoadMap>,
+    mut rng: ResMut<SimRng>,
     mut fault: ResMut<RunFault>,
     present: Query<(&AgentId, &AgentKind, &Pose, &Footprint)>,
 ) {
@@ -231,6 +241,18 @@ pub fn spawn_due(
         }
         let (p, dir, fp, kind) = spawn_pose(&spec);
         let h = heading_of(dir);
+        if let SpawnSpec::Vehicle(v) = &spec {
+            // A vehicle waits until its footprint and the headway ahead of it are free.
+            let ahead = v.speed_mps * v.reaction_time_s + IdmDriver::default().min_gap_m;
+            let area = Footprint {
+                length_m: fp.length_m + ahead,
+                ..fp
+            };
+            if overlapping(&occupied, p + dir * 0.5 * ahead, h, &area).is_some() {
+                queue.pending.push((tick, id, spec));
+                continue;
+            }
+        }
         if let Some(other) = overlapping(&occupied, p, h, &fp) {
             fault.raise(Fault {
                 tick: clock.tick,
@@ -265,6 +287,13 @@ pub fn spawn_due(
                         accel_mps2: 0.0,
                     },
                     Bicycle::car(e.speed_mps),
+                    RoutePlan::new(
+                        &map,
+                        &e.path,
+                        IdmDriver::default().lateral_accel_mps2,
+                        EGO_COMFORT_DECEL_MPS2,
+                    ),
+                    JunctionState::default(),
                     RoutePath {
                         path: e.path,
                         progress_m: 0.0,
@@ -275,6 +304,18 @@ pub fn spawn_due(
                 ));
             }
             SpawnSpec::Vehicle(v) => {
+                let driver = IdmDriver {
+                    desired_speed_mps: v.speed_mps,
+                    attentive: v.attentive,
+                    reaction_time_s: v.reaction_time_s,
+                    ..IdmDriver::default()
+                };
+                let plan = RoutePlan::new(
+                    &map,
+                    &v.path,
+                    driver.lateral_accel_mps2,
+                    driver.comfort_decel_mps2,
+                );
                 commands.spawn((
                     (id, AgentKind::Vehicle, v.footprint),
                     Pose {
@@ -290,11 +331,10 @@ pub fn spawn_due(
                         path: v.path,
                         progress_m: 0.0,
                     },
-                    IdmDriver {
-                        desired_speed_mps: v.speed_mps,
-                        attentive: v.attentive,
-                        ..IdmDriver::default()
-                    },
+                    driver,
+                    plan,
+                    JunctionState::default(),
+                    DriverMemory::default(),
                     Controls::default(),
                     ObservedHistory::default(),
                     Prediction::default(),
@@ -311,7 +351,16 @@ pub fn spawn_due(
                         linear_mps: dir * s.speed_mps,
                         accel_mps2: 0.0,
                     },
-                    PedestrianBehaviour::new(s.waypoints, s.speed_mps, s.kerb_wait),
+                    PedestrianBehaviour::new(
+                        s.waypoints,
+                        s.speed_mps,
+                        s.kerb_wait.map(|k| KerbWait {
+                            startup_s: Some(
+                                k.startup_s.unwrap_or_else(|| draw_startup_s(&mut rng.0)),
+                            ),
+                            ..k
+                        }),
+                    ),
                     ObservedHistory::default(),
                     Prediction::default(),
                 ));
