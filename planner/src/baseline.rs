@@ -60,13 +60,7 @@ pub fn plan(
         let seen = others.iter().filter_map(|(h, f, k)| {
             h.latest()
                 .filter(|s| s.position.distance_squared(pose.position) <= reach * reach)
-                .map(|s| Obstacle {
-                    position: s.position,
-                    heading_rad: s.heading_rad,
-                    velocity_mps: s.velocity_mps,
-                    footprint: *f,
-                    kind: *k,
-                })
+                .map(|s| Obstacle::observed(s, *f, *k))
         });
         let lead = nearest_in_corridor(
             route,

@@ -229,15 +229,7 @@ pub fn plan(
         let vehicles = others
             .iter()
             .filter(|(_, k, _, _)| k.is_vehicle())
-            .filter_map(|(h, k, _, f)| {
-                h.latest().map(|s| Obstacle {
-                    position: s.position,
-                    heading_rad: s.heading_rad,
-                    velocity_mps: s.velocity_mps,
-                    footprint: *f,
-                    kind: *k,
-                })
-            });
+            .filter_map(|(h, k, _, f)| h.latest().map(|s| Obstacle::observed(s, *f, *k)));
         let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.5, 80.0, vehicles);
         let remaining = route.path.length() - s0;
         let idm = IdmDriver {

@@ -67,21 +67,7 @@ fn an_output_that_names_an_input_or_another_output_is_refused_and_nothing_is_los
     let copy = dir.path().join("scenario.parquet");
     fs::copy(&parquet, &copy).expect("copy");
     let before = fs::read(&copy).expect("read");
-    fails_with(
-        &[
-            "eval",
-            "av2",
-            "--predictor",
-            "cvm",
-            "--scenario",
-            s(&copy),
-            "--map",
-            s(&pit_map()),
-            "--out",
-            s(&copy),
-        ],
-        "would overwrite the input",
-    );
+    eval_fails_with(&copy, &pit_map(), &copy, "would overwrite the input");
     assert_eq!(fs::read(&copy).expect("kept"), before);
 
     let weights = dir.path().join("w.pth");
@@ -217,9 +203,8 @@ fn a_map_with_a_huge_coordinate_is_an_error_not_a_panic() {
     fails_with(&["map", "inspect", s(&map)], "beyond ±10000000 m");
 }
 
-/// `eval av2` with CVM on the Pittsburgh scenario and `map`: fails with `expect`.
-fn eval_fails_with(map: &Path, out: &Path, expect: &str) {
-    let [pit, _] = scenario_files();
+/// `eval av2` with CVM on `scenario` and `map`, writing `out`: fails with `expect`.
+fn eval_fails_with(scenario: &Path, map: &Path, out: &Path, expect: &str) {
     fails_with(
         &[
             "eval",
@@ -227,7 +212,7 @@ fn eval_fails_with(map: &Path, out: &Path, expect: &str) {
             "--predictor",
             "cvm",
             "--scenario",
-            s(&pit),
+            s(scenario),
             "--map",
             s(map),
             "--out",
@@ -235,18 +220,20 @@ fn eval_fails_with(map: &Path, out: &Path, expect: &str) {
         ],
         expect,
     );
-    assert!(!out.exists());
 }
 
 #[test]
 fn eval_refuses_the_map_of_another_log() {
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("e.json");
-    eval_fails_with(&austin_map(), &out, "pass the map of the same log");
+    let [pit, _] = scenario_files();
+    eval_fails_with(&pit, &austin_map(), &out, "pass the map of the same log");
+    assert!(!out.exists());
     // The same map under a name that does not say its log: refused by where the tracks are.
     let renamed = dir.path().join("map.json");
     fs::copy(austin_map(), &renamed).expect("copy");
-    eval_fails_with(&renamed, &out, "lie on this map");
+    eval_fails_with(&pit, &renamed, &out, "lie on this map");
+    assert!(!out.exists());
 }
 
 #[test]

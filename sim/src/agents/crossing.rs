@@ -2,10 +2,12 @@
 //! pedestrian on a crossing, or expected on it within [`YIELD_LOOKAHEAD_S`], must be yielded to
 //! by a driver whose front has not reached the crossing, if the driver can still stop before it.
 
+use bevy_ecs::prelude::*;
 use glam::DVec2;
 
-use crate::components::PREDICTION_DT_S;
-use crate::map::polygon_contains;
+use super::AgentGrid;
+use crate::components::{AgentKind, PREDICTION_DT_S};
+use crate::map::{RoadMap, polygon_contains};
 
 /// How far ahead an expected entry onto a crossing makes a driver yield (s).
 pub const YIELD_LOOKAHEAD_S: f64 = 2.0;
@@ -55,6 +57,39 @@ pub fn yield_line(
     let d = stop - front_m;
     let reachable = d <= 0.0 || v * v / (2.0 * d) <= max_decel_mps2;
     (d > -HOLD_OVER_M && reachable).then_some(stop)
+}
+
+/// Which crossings a pedestrian claims this tick, as other drivers see it (constant velocity):
+/// found once per tick for every driver.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct CrossingClaims {
+    claimed: Vec<bool>,
+}
+
+impl CrossingClaims {
+    /// Whether crossing `index` of the map is claimed.
+    pub fn claimed(&self, index: usize) -> bool {
+        self.claimed.get(index).copied().unwrap_or(false)
+    }
+}
+
+/// Finds the crossings claimed this tick from the agent grid.
+pub fn find_claims(map: Res<RoadMap>, grid: Res<AgentGrid>, mut found: ResMut<CrossingClaims>) {
+    found.claimed.clear();
+    found.claimed.extend(map.crosswalks.iter().map(|c| {
+        let poly = c.polygon();
+        let centre = poly.iter().copied().sum::<DVec2>() * 0.25;
+        let reach = poly.iter().map(|p| p.distance(centre)).fold(0.0, f64::max) + 6.0;
+        grid.near(centre, reach)
+            .filter(|e| e.kind == AgentKind::Pedestrian)
+            .any(|e| {
+                claims(
+                    &poly,
+                    YIELD_LOOKAHEAD_S,
+                    constant_velocity(e.position, e.velocity_mps),
+                )
+            })
+    }));
 }
 
 #[cfg(test)]

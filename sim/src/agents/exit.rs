@@ -7,7 +7,6 @@ use bevy_ecs::prelude::*;
 use super::pedestrian::PedestrianBehaviour;
 use super::vehicle::IdmDriver;
 use crate::components::{AgentId, RoutePath};
-use crate::map::RoadMap;
 use crate::record::RunLog;
 use crate::world::Clock;
 
@@ -18,7 +17,6 @@ const ROUTE_END_M: f64 = 0.1;
 pub fn leave_world(
     mut commands: Commands,
     clock: Res<Clock>,
-    map: Res<RoadMap>,
     mut log: ResMut<RunLog>,
     vehicles: Query<(Entity, &AgentId, &RoutePath), With<IdmDriver>>,
     peds: Query<(Entity, &AgentId, &PedestrianBehaviour)>,
@@ -29,7 +27,7 @@ pub fn leave_world(
         .map(|(e, id, _)| (e, *id));
     let done_walking = peds
         .iter()
-        .filter(|(_, _, b)| b.finished() && b.waypoints.last().is_some_and(|w| !map.on_road(*w)))
+        .filter(|(_, _, b)| b.finished() && b.leaves_at_end)
         .map(|(e, id, _)| (e, *id));
     for (entity, id) in done_driving.chain(done_walking) {
         if let Ok(i) = log.agents.binary_search_by_key(&id, |a| a.id) {

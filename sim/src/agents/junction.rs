@@ -75,20 +75,13 @@ pub struct JunctionState {
     pub arrived_tick: Option<u64>,
     /// Whether the driver may enter that pass.
     pub granted: bool,
+    /// Arc length of the stop line where the driver must wait this tick (no grant yet).
+    pub wait_at_m: Option<f64>,
 }
 
 impl JunctionState {
-    /// The arc length of the stop line where the driver must wait, if it must: before the pass,
+    /// The stop line of the next pass, if the front has not entered the pass: before the pass,
     /// or before a crossing that reaches the pass's stop line (drivers do not wait on one).
-    pub fn wait_line(&self, plan: &RoutePlan, front_m: f64) -> Option<f64> {
-        if self.granted {
-            return None;
-        }
-        self.stop_line(plan, front_m)
-    }
-
-    /// The stop line of the next pass (before a crossing that reaches it), if the front has not
-    /// entered the pass.
     pub fn stop_line(&self, plan: &RoutePlan, front_m: f64) -> Option<f64> {
         let pass = plan.passes.get(self.next)?;
         if front_m >= pass.enter_m {
@@ -121,7 +114,8 @@ struct Row<'a> {
     id: AgentId,
     pass: &'a JunctionPass,
     distance_m: f64,
-    to_line_m: f64,
+    line_m: Option<f64>,
+    front_m: f64,
     speed_mps: f64,
     takes: bool,
     state: Mut<'a, JunctionState>,
@@ -160,6 +154,7 @@ pub fn assign_right_of_way(
             state.arrived_tick = None;
         }
         let Some(pass) = plan.passes.get(state.next) else {
+            state.wait_at_m = None;
             continue;
         };
         let takes = *kind == AgentKind::Ego || idm.is_some_and(|d| !d.attentive);
@@ -168,12 +163,13 @@ pub fn assign_right_of_way(
         if distance_m <= 0.0 || (takes && distance_m <= v * v / (2.0 * COMFORT_DECEL_MPS2) + 1.0) {
             state.granted = true;
         }
-        let to_line_m = state.stop_line(plan, front).map_or(0.0, |l| l - front);
+        let line_m = state.stop_line(plan, front);
         rows.push(Row {
             id: *id,
             pass,
             distance_m,
-            to_line_m,
+            line_m,
+            front_m: front,
             speed_mps: v,
             takes,
             state,
@@ -190,7 +186,9 @@ pub fn assign_right_of_way(
         let approach = APPROACH_M.max(v * v / (2.0 * COMFORT_DECEL_MPS2) + 10.0);
         let arrived = match rules.rule {
             JunctionRule::Priority => r.distance_m <= approach,
-            JunctionRule::AllWayStop => v < STOPPED_MPS && r.to_line_m < AT_LINE_M,
+            JunctionRule::AllWayStop => {
+                v < STOPPED_MPS && r.line_m.is_none_or(|l| l - r.front_m < AT_LINE_M)
+            }
         };
         if !arrived {
             r.state.arrived_tick = None;
@@ -231,5 +229,8 @@ pub fn assign_right_of_way(
     }
     for &i in &holders {
         rows[i].state.granted = true;
+    }
+    for r in &mut rows {
+        r.state.wait_at_m = if r.state.granted { None } else { r.line_m };
     }
 }

@@ -44,7 +44,7 @@ pub struct AgentGrid {
 }
 
 /// The grid cell holding `p`.
-pub fn cell_of(p: DVec2) -> (i32, i32) {
+fn cell_of(p: DVec2) -> (i32, i32) {
     ((p.x / CELL_M).floor() as i32, (p.y / CELL_M).floor() as i32)
 }
 
@@ -110,11 +110,6 @@ impl AgentGrid {
     /// Every vehicle (ego included) within `radius` of `p`, in a deterministic order.
     pub fn near_vehicles(&self, p: DVec2, radius: f64) -> Near<'_> {
         Self::query(&self.vehicle_cells, p, radius)
-    }
-
-    /// Every agent in cell `c`.
-    pub fn in_cell(&self, c: (i32, i32)) -> &[GridEntry] {
-        self.cells.get(&c).map_or(&[], Vec::as_slice)
     }
 
     fn query(cells: &FxHashMap<(i32, i32), Vec<GridEntry>>, p: DVec2, radius: f64) -> Near<'_> {

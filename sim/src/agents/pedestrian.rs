@@ -51,12 +51,14 @@ pub struct KerbWait {
     pub startup_s: Option<f64>,
 }
 
-/// Start-up time distribution: normal, mean 2.0 s, s.d. 0.5 s, kept within 0.5…4 s (HCM 2010
-/// uses t_s = 2 s in the pedestrian critical gap t_c = L/S_p + t_s).
+/// Mean start-up time (s): HCM 2010 uses t_s = 2 s in the pedestrian critical gap
+/// t_c = L/S_p + t_s.
+const STARTUP_MEAN_S: f64 = 2.0;
+
+/// Start-up time distribution: normal, mean 2.0 s, s.d. 0.5 s, kept within 0.5…4 s.
 pub fn draw_startup_s(rng: &mut impl rand::Rng) -> f64 {
-    // Irwin–Hall: the sum of 12 uniforms minus 6 is a standard normal to within 1e-2.
-    let z: f64 = (0..12).map(|_| rng.random::<f64>()).sum::<f64>() - 6.0;
-    (2.0 + 0.5 * z).clamp(0.5, 4.0)
+    let z: f64 = rng.sample(rand_distr::StandardNormal);
+    (STARTUP_MEAN_S + 0.5 * z).clamp(0.5, 4.0)
 }
 
 /// Walking state of a pedestrian.
@@ -76,6 +78,8 @@ pub struct PedestrianBehaviour {
     pub kerb_wait: Option<KerbWait>,
     /// Whether the gap at the kerb was accepted.
     pub gap_accepted: bool,
+    /// Whether it leaves the world at its last waypoint (the path ends off the road).
+    pub leaves_at_end: bool,
 }
 
 impl PedestrianBehaviour {
@@ -89,6 +93,7 @@ impl PedestrianBehaviour {
             max_accel_mps2: 3.0,
             kerb_wait,
             gap_accepted: false,
+            leaves_at_end: false,
         }
     }
 
@@ -140,11 +145,11 @@ pub fn conflict(p: DVec2, to: DVec2, speed: f64, e: &GridEntry) -> Option<Confli
     })
 }
 
-/// Whether every vehicle approaching the leg from `p` to `to` leaves at least the critical gap.
-fn gap_is_acceptable(grid: &AgentGrid, p: DVec2, to: DVec2, speed: f64, k: &KerbWait) -> bool {
-    let startup = k.startup_s.unwrap_or(2.0);
-    grid.near_vehicles(p, GAP_RANGE_M)
-        .filter_map(|e| conflict(p, to, speed, e))
+/// Whether every conflict leaves at least the critical gap of `k`.
+fn gap_is_acceptable(conflicts: &[Conflict], k: &KerbWait) -> bool {
+    let startup = k.startup_s.unwrap_or(STARTUP_MEAN_S);
+    conflicts
+        .iter()
         .all(|c| c.vehicle_s >= (c.clear_s + startup).max(k.min_gap_s))
 }
 
@@ -186,24 +191,22 @@ fn traffic_response(grid: &AgentGrid, p: DVec2, b: &mut PedestrianBehaviour) -> 
         return None;
     }
     let to = b.waypoints[b.next];
-    if !b.gap_accepted {
-        if gap_is_acceptable(grid, p, to, b.desired_speed_mps, &k) {
-            b.gap_accepted = true;
-        } else {
-            return Some(DVec2::ZERO);
-        }
-    }
-    let mut run = false;
-    for c in grid
+    let conflicts: Vec<Conflict> = grid
         .near_vehicles(p, GAP_RANGE_M)
         .filter_map(|e| conflict(p, to, b.desired_speed_mps, e))
-    {
-        if c.vehicle_s < c.clear_s {
-            if c.entry_m > 0.3 {
-                return Some(DVec2::ZERO);
-            }
-            run = true;
+        .collect();
+    if !b.gap_accepted {
+        if !gap_is_acceptable(&conflicts, &k) {
+            return Some(DVec2::ZERO);
         }
+        b.gap_accepted = true;
+    }
+    let mut run = false;
+    for c in conflicts.iter().filter(|c| c.vehicle_s < c.clear_s) {
+        if c.entry_m > 0.3 {
+            return Some(DVec2::ZERO);
+        }
+        run = true;
     }
     run.then(|| (to - p).normalize_or_zero() * b.max_speed_mps)
 }

@@ -5,10 +5,12 @@
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
+use super::crossing::{self, CrossingClaims};
 use super::junction::JunctionState;
-use super::{AgentGrid, GridEntry, crossing, route};
-use crate::components::{AgentId, AgentKind, Bicycle, Footprint, Pose, RoutePath, RoutePlan};
-use crate::map::RoadMap;
+use super::{AgentGrid, GridEntry, route};
+use crate::components::{
+    AgentId, AgentKind, Bicycle, Footprint, ObservedState, Pose, RoutePath, RoutePlan,
+};
 use crate::world::Clock;
 
 /// Intelligent Driver Model parameters (Treiber, Hennecke & Helbing 2000).
@@ -104,6 +106,31 @@ pub struct Obstacle {
     pub kind: AgentKind,
 }
 
+impl From<&GridEntry> for Obstacle {
+    fn from(e: &GridEntry) -> Self {
+        Self {
+            position: e.position,
+            heading_rad: e.heading_rad,
+            velocity_mps: e.velocity_mps,
+            footprint: e.footprint,
+            kind: e.kind,
+        }
+    }
+}
+
+impl Obstacle {
+    /// An agent as last observed by perception.
+    pub fn observed(s: &ObservedState, footprint: Footprint, kind: AgentKind) -> Self {
+        Self {
+            position: s.position,
+            heading_rad: s.heading_rad,
+            velocity_mps: s.velocity_mps,
+            footprint,
+            kind,
+        }
+    }
+}
+
 /// A vehicle heading within 120° of the opposite of the path is oncoming: never a leader.
 const ONCOMING_COS: f64 = -0.5;
 
@@ -181,54 +208,38 @@ pub fn near_path_ahead<'g>(
     found
 }
 
-/// When the driver first saw each kind of hazard it is now facing (reaction time). A driver
-/// enters the world aware of what is already there.
-#[derive(Component, Clone, Debug)]
+/// From which tick the driver acts on each kind of hazard it now faces (its onset plus the
+/// reaction time). A driver enters the world aware of what is already there.
+#[derive(Component, Clone, Debug, Default)]
 pub struct DriverMemory {
-    /// Tick since which a leader has been in the corridor.
-    leader_since: Option<i64>,
-    /// Tick since which the driver has had a stop line to hold at.
-    line_since: Option<i64>,
+    /// Tick from which the driver follows the leader in its corridor.
+    leader_from: Option<u64>,
+    /// Tick from which the driver holds at its stop line.
+    line_from: Option<u64>,
 }
 
-impl Default for DriverMemory {
-    fn default() -> Self {
+impl DriverMemory {
+    /// A driver who has seen what is there when it enters the world.
+    pub fn aware() -> Self {
         Self {
-            leader_since: Some(i64::MIN / 2),
-            line_since: Some(i64::MIN / 2),
+            leader_from: Some(0),
+            line_from: Some(0),
         }
     }
 }
 
-/// Whether a hazard present now (`present`) has been seen for at least `delay` ticks; tracks
-/// its onset in `since`.
-fn reacted(since: &mut Option<i64>, present: bool, tick: u64, delay: u64) -> bool {
+/// Whether the driver acts on a hazard present now (`present`) at `tick`: `delay` ticks after it
+/// first appeared; `from` tracks that tick.
+fn reacted(from: &mut Option<u64>, present: bool, tick: u64, delay: u64) -> bool {
     if !present {
-        *since = None;
+        *from = None;
         return false;
     }
-    let now = i64::try_from(tick).unwrap_or(i64::MAX);
-    now - *since.get_or_insert(now) >= i64::try_from(delay).unwrap_or(i64::MAX)
+    tick >= *from.get_or_insert(tick + delay)
 }
 
 /// How far ahead drivers look for leaders, crossings and stop lines (m).
 const LOOK_AHEAD_M: f64 = 60.0;
-
-/// Whether a pedestrian claims crossing `ci` as another driver sees it (constant velocity).
-fn crossing_claimed(grid: &AgentGrid, map: &RoadMap, ci: usize) -> bool {
-    let poly = map.crosswalks[ci].polygon();
-    let centre = poly.iter().copied().sum::<DVec2>() * 0.25;
-    let reach = poly.iter().map(|p| p.distance(centre)).fold(0.0, f64::max) + 6.0;
-    grid.near(centre, reach)
-        .filter(|e| e.kind == AgentKind::Pedestrian)
-        .any(|e| {
-            crossing::claims(
-                &poly,
-                crossing::YIELD_LOOKAHEAD_S,
-                crossing::constant_velocity(e.position, e.velocity_mps),
-            )
-        })
-}
 
 /// What a driver reads and writes.
 type DriverQuery<'a> = (
@@ -251,7 +262,7 @@ type DriverQuery<'a> = (
 pub fn drive(
     clock: Res<Clock>,
     grid: Res<AgentGrid>,
-    map: Res<RoadMap>,
+    claims: Res<CrossingClaims>,
     mut vehicles: Query<DriverQuery>,
 ) {
     for (id, pose, bike, route, plan, fp, idm, junction, mut controls, mut memory) in &mut vehicles
@@ -259,45 +270,35 @@ pub fn drive(
         let seen = near_path_ahead(&grid, route, LOOK_AHEAD_M)
             .into_iter()
             .filter(|e| e.id != *id && (idm.attentive || e.kind != AgentKind::Pedestrian))
-            .map(|e| Obstacle {
-                position: e.position,
-                heading_rad: e.heading_rad,
-                velocity_mps: e.velocity_mps,
-                footprint: e.footprint,
-                kind: e.kind,
-            });
+            .map(Obstacle::from);
         let v = bike.speed_mps;
         let front = route.progress_m + 0.5 * fp.length_m;
         let delay = (idm.reaction_time_s / clock.dt_s).round() as u64;
-        let mut obstacles: Vec<(f64, f64)> = Vec::new();
+        let mut a_idm = idm_accel(idm, v, None);
         let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, LOOK_AHEAD_M, seen);
-        if reacted(&mut memory.leader_since, lead.is_some(), clock.tick, delay)
+        if reacted(&mut memory.leader_from, lead.is_some(), clock.tick, delay)
             && let Some((gap, speed)) = lead
         {
-            obstacles.push((gap, v - speed));
+            a_idm = a_idm.min(idm_accel(idm, v, Some((gap, v - speed))));
         }
         let crossing_stop = if idm.attentive {
             crossing::yield_line(&plan.crossings, front, v, bike.max_decel_mps2, |ci| {
-                crossing_claimed(&grid, &map, ci)
+                claims.claimed(ci)
             })
         } else {
             None
         };
         let line = crossing_stop
             .into_iter()
-            .chain(junction.wait_line(plan, front))
+            .chain(junction.wait_at_m)
             .filter(|l| l - front < LOOK_AHEAD_M)
             .reduce(f64::min);
-        if reacted(&mut memory.line_since, line.is_some(), clock.tick, delay)
+        if reacted(&mut memory.line_from, line.is_some(), clock.tick, delay)
             && let Some(line) = line
         {
             // The standstill gap is added back so the front comes to rest on the line.
-            obstacles.push((line - front + idm.min_gap_m, v));
+            a_idm = a_idm.min(idm_accel(idm, v, Some((line - front + idm.min_gap_m, v))));
         }
-        let a_idm = obstacles
-            .iter()
-            .map(|&(gap, dv)| idm_accel(idm, v, Some((gap, dv))))
-            .fold(idm_accel(idm, v, None), f64::min);
         // Curves: track the speed envelope (it already slopes at the comfortable deceleration).
         let dt = clock.dt_s;
         let rear = route.progress_m - 0.5 * fp.length_m;

@@ -120,7 +120,8 @@ impl Plugin for SimPlugin {
             .init_resource::<physics::Contacts>()
             .init_resource::<record::RunLog>()
             .init_resource::<RunFault>()
-            .init_resource::<agents::junction::RightOfWay>();
+            .init_resource::<agents::junction::RightOfWay>()
+            .init_resource::<agents::crossing::CrossingClaims>();
         for w in TickSystems::ORDER.windows(2) {
             app.configure_sets(SimTick, w[1].after(w[0]));
         }
@@ -185,6 +186,7 @@ impl Plugin for SimPlugin {
             SimTick,
             (
                 agents::index_agents,
+                agents::crossing::find_claims,
                 agents::pedestrian::walk,
                 agents::junction::assign_right_of_way,
                 agents::vehicle::drive,

@@ -252,8 +252,7 @@ pub fn spawn_due(
                 queue.pending.push((tick, id, spec));
                 continue;
             }
-        }
-        if let Some(other) = overlapping(&occupied, p, h, &fp) {
+        } else if let Some(other) = overlapping(&occupied, p, h, &fp) {
             fault.raise(Fault {
                 tick: clock.tick,
                 agent: Some(id),
@@ -351,16 +350,19 @@ pub fn spawn_due(
                         linear_mps: dir * s.speed_mps,
                         accel_mps2: 0.0,
                     },
-                    PedestrianBehaviour::new(
-                        s.waypoints,
-                        s.speed_mps,
-                        s.kerb_wait.map(|k| KerbWait {
-                            startup_s: Some(
-                                k.startup_s.unwrap_or_else(|| draw_startup_s(&mut rng.0)),
-                            ),
-                            ..k
-                        }),
-                    ),
+                    PedestrianBehaviour {
+                        leaves_at_end: s.waypoints.last().is_some_and(|w| !map.on_road(*w)),
+                        ..PedestrianBehaviour::new(
+                            s.waypoints,
+                            s.speed_mps,
+                            s.kerb_wait.map(|k| KerbWait {
+                                startup_s: Some(
+                                    k.startup_s.unwrap_or_else(|| draw_startup_s(&mut rng.0)),
+                                ),
+                                ..k
+                            }),
+                        )
+                    },
                     ObservedHistory::default(),
                     Prediction::default(),
                 ));
