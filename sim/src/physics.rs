@@ -12,7 +12,7 @@ use rapier2d::glamx::{Pose2, Vec2};
 use rapier2d::parry::query::{self, ShapeCastOptions};
 use rapier2d::prelude::*;
 
-use crate::components::{AgentId, Footprint, Pose};
+use crate::components::{AgentId, AgentKind, Footprint, Pose};
 
 /// An agent that moves less than this in one tick cannot pass through any footprint unseen
 /// (half the smallest footprint extent, the pedestrian's 0.5 m), so its motion is not swept (m).
@@ -96,6 +96,16 @@ pub struct Contacts {
     pub started: Vec<(AgentId, AgentId)>,
 }
 
+/// Pedestrians touch vehicles only (their spacing is the social force's business, not a
+/// collision); vehicles touch everything.
+fn groups_of(kind: AgentKind) -> InteractionGroups {
+    if kind == AgentKind::Pedestrian {
+        InteractionGroups::new(Group::GROUP_1, Group::GROUP_2, InteractionTestMode::And)
+    } else {
+        InteractionGroups::new(Group::GROUP_2, Group::ALL, InteractionTestMode::And)
+    }
+}
+
 fn rapier_pose(p: &Pose) -> Pose2 {
     Pose2::new(
         Vec2::new(p.position.x as f32, p.position.y as f32),
@@ -146,8 +156,15 @@ pub fn detect_contacts(
     mut state: ResMut<PhysicsState>,
     mut contacts: ResMut<Contacts>,
     mut departed: RemovedComponents<PhysicsBody>,
-    fresh: Query<(Entity, &AgentId, &Pose, &Footprint), Without<PhysicsBody>>,
-    mut bodies: Query<(Entity, &AgentId, &mut PhysicsBody, &Pose, &Footprint)>,
+    fresh: Query<(Entity, &AgentId, &AgentKind, &Pose, &Footprint), Without<PhysicsBody>>,
+    mut bodies: Query<(
+        Entity,
+        &AgentId,
+        &AgentKind,
+        &mut PhysicsBody,
+        &Pose,
+        &Footprint,
+    )>,
 ) {
     for entity in departed.read() {
         if let Some((body, id)) = state.bodies.remove(&entity) {
@@ -155,7 +172,7 @@ pub fn detect_contacts(
             state.touching.retain(|(a, b)| *a != id && *b != id);
         }
     }
-    for (entity, id, pose, fp) in &fresh {
+    for (entity, id, kind, pose, fp) in &fresh {
         let body = RigidBodyBuilder::kinematic_position_based().pose(rapier_pose(pose));
         let collider = ColliderBuilder::cuboid(0.5 * fp.length_m as f32, 0.5 * fp.width_m as f32)
             .active_collision_types(
@@ -164,6 +181,7 @@ pub fn detect_contacts(
                     | ActiveCollisionTypes::KINEMATIC_FIXED,
             )
             .active_events(ActiveEvents::COLLISION_EVENTS)
+            .collision_groups(groups_of(*kind))
             .user_data(u128::from(id.0) | (u128::from(entity.to_bits()) << 64));
         let (body, _) = state.world.insert(body, collider);
         state.bodies.insert(entity, (body, *id));
@@ -175,7 +193,7 @@ pub fn detect_contacts(
     }
     let mut movers: Vec<Entity> = Vec::new();
     let mut max_move_m: f64 = 0.0;
-    for (entity, _, mut pb, pose, _) in &mut bodies {
+    for (entity, _, _, mut pb, pose, _) in &mut bodies {
         pb.prev = pb.now;
         pb.now = *pose;
         let moved = pb.now.position.distance(pb.prev.position);
@@ -194,7 +212,7 @@ pub fn detect_contacts(
     started.dedup();
     let mut swept: Vec<Pair> = Vec::new();
     for &m in &movers {
-        let Ok((_, &own, pb, _, fp)) = bodies.get(m) else {
+        let Ok((_, &own, &kind, pb, _, fp)) = bodies.get(m) else {
             continue;
         };
         let (lo, hi) = swept_box(pb, fp);
@@ -206,7 +224,7 @@ pub fn detect_contacts(
         );
         for (_, c) in state
             .world
-            .intersect_aabb_conservative(aabb, QueryFilter::default())
+            .intersect_aabb_conservative(aabb, QueryFilter::default().groups(groups_of(kind)))
         {
             let other = agent_of(c);
             if other == own {
@@ -219,7 +237,7 @@ pub fn detect_contacts(
             {
                 continue;
             }
-            let Some(Ok((_, _, opb, _, ofp))) = entity_of(c).map(|e| bodies.get(e)) else {
+            let Some(Ok((_, _, _, opb, _, ofp))) = entity_of(c).map(|e| bodies.get(e)) else {
                 continue;
             };
             let (olo, ohi) = swept_box(opb, ofp);

@@ -227,25 +227,25 @@ pub fn record_predictions(
     mut log: ResMut<RunLog>,
     preds: Query<(&AgentId, &AgentKind, &crate::components::Prediction)>,
 ) {
-    let mut new: Vec<PredictionRecord> = preds
-        .iter()
-        .filter(|(_, k, p)| {
-            **k == AgentKind::Pedestrian
-                && p.made_at_tick == clock.tick
-                && !p.positions.is_empty()
-                && &*p.predictor != FALLBACK
-        })
-        .map(|(id, _, p)| PredictionRecord {
-            tick: clock.tick,
-            id: *id,
-            positions: p.positions.clone(),
-        })
-        .collect();
-    if let Some((_, _, p)) = preds.iter().find(|(_, k, p)| {
-        **k == AgentKind::Pedestrian && &*p.predictor != FALLBACK && !p.predictor.is_empty()
-    }) && log.predictor != *p.predictor
+    let mut new: Vec<PredictionRecord> = Vec::new();
+    let mut name: Option<&std::sync::Arc<str>> = None;
+    for (id, k, p) in &preds {
+        if *k != AgentKind::Pedestrian || p.predictor.is_empty() || &*p.predictor == FALLBACK {
+            continue;
+        }
+        name.get_or_insert(&p.predictor);
+        if p.made_at_tick == clock.tick && !p.positions.is_empty() {
+            new.push(PredictionRecord {
+                tick: clock.tick,
+                id: *id,
+                positions: p.positions.clone(),
+            });
+        }
+    }
+    if let Some(name) = name
+        && log.predictor != **name
     {
-        log.predictor = p.predictor.to_string();
+        log.predictor = name.to_string();
     }
     new.sort_by_key(|r| r.id);
     log.predictions.extend(new);
