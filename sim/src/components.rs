@@ -192,6 +192,8 @@ pub struct EgoGoal {
 pub struct RoutePlan {
     /// Crossings on the route: (crosswalk index, enter, leave arc length in m), in route order.
     pub crossings: Vec<(usize, f64, f64)>,
+    /// The lanes the route follows, in route order.
+    pub lanes: Vec<crate::map::LaneSpan>,
     /// Intersection passes, in route order.
     pub passes: Vec<crate::map::JunctionPass>,
     /// Speed envelope every [`crate::agents::route::ENVELOPE_STEP_M`] of the route (m/s): the

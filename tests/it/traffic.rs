@@ -600,3 +600,117 @@ fn curves_are_taken_within_the_lateral_acceleration_limit() {
         assert!(log.agents[0].left_tick.is_some());
     }
 }
+
+#[test]
+fn lane_changes_go_only_into_a_safe_gap_and_move_sideways_over_seconds() {
+    use crossloop_sim::agents::lane_change::SAFE_DECEL_MPS2;
+    let map = builtin::load("two_lane").expect("map");
+    let (inner, outer) = (-1.75, -5.25);
+    let car = |x: f64, y: f64, kmh: f64| {
+        VehicleSpec::on_route(&map, DVec2::new(x, y), DVec2::new(395.0, y), kmh / 3.6)
+            .expect("route")
+    };
+    let mut queue = SpawnQueue::default();
+    // A slow car, a fast one behind it, and a platoon in the outer lane 1.5 s apart.
+    queue
+        .push(0, SpawnSpec::Vehicle(car(60.0, inner, 20.0)))
+        .expect("queue");
+    queue
+        .push(0, SpawnSpec::Vehicle(car(10.0, inner, 50.0)))
+        .expect("queue");
+    for k in 0..6 {
+        queue
+            .push(15 * k, SpawnSpec::Vehicle(car(5.0, outer, 45.0)))
+            .expect("queue");
+    }
+    let mut sim = Simulation::new(map, SimConfig::default());
+    sim.app.insert_resource(queue);
+    for _ in 0..400 {
+        sim.step().expect("tick");
+    }
+    let log = sim.world().resource::<RunLog>().clone();
+    assert!(log.collisions.is_empty(), "{:?}", log.collisions);
+    let lane_of = |y: f64| [inner, outer].into_iter().find(|c| (y - c).abs() < 0.1);
+    let mut changes = 0;
+    let mut with_follower = 0;
+    for a in &log.agents {
+        let track: Vec<_> = log
+            .ticks
+            .iter()
+            .filter_map(|t| t.state(a.id).map(|s| (t.tick, *s)))
+            .collect();
+        let mut i = 0;
+        while i < track.len() {
+            let Some(from) = lane_of(track[i].1.position.y) else {
+                i += 1;
+                continue;
+            };
+            // Leaving the lane: find where it settles.
+            let Some(leave) = (i..track.len()).find(|&j| lane_of(track[j].1.position.y).is_none())
+            else {
+                break;
+            };
+            let Some(arrive) =
+                (leave..track.len()).find(|&j| lane_of(track[j].1.position.y).is_some())
+            else {
+                break;
+            };
+            let to = lane_of(track[arrive].1.position.y).expect("lane");
+            i = arrive;
+            if to == from {
+                continue;
+            }
+            changes += 1;
+            let seconds = (track[arrive].0 - track[leave].0) as f64 * 0.1;
+            assert!(
+                (2.5..=6.0).contains(&seconds),
+                "vehicle {} changed lanes in {seconds} s",
+                a.id.0
+            );
+            // The new follower at the start of the change never brakes harder than b_safe.
+            let (t0, me) = track[leave];
+            let follower = log.ticks[t0 as usize]
+                .states
+                .iter()
+                .filter(|s| {
+                    s.id != a.id && (s.position.y - to).abs() < 1.0 && s.position.x < me.position.x
+                })
+                .max_by(|p, q| p.position.x.total_cmp(&q.position.x))
+                .map(|s| s.id);
+            if let Some(f) = follower {
+                with_follower += 1;
+                let worst = log
+                    .ticks
+                    .iter()
+                    .filter(|t| t.tick >= t0 && t.tick < t0 + 50)
+                    .filter_map(|t| t.state(f))
+                    .map(|s| s.accel_mps2)
+                    .fold(f64::INFINITY, f64::min);
+                assert!(
+                    worst >= -SAFE_DECEL_MPS2,
+                    "vehicle {}'s change made follower {} brake at {worst} m/s²",
+                    a.id.0,
+                    f.0
+                );
+            }
+        }
+    }
+    // The fast car overtook the slow one.
+    let fast = log
+        .ticks
+        .iter()
+        .filter_map(|t| t.state(AgentId(1)))
+        .map(|s| s.position.x)
+        .fold(0.0, f64::max);
+    let slow = log
+        .ticks
+        .iter()
+        .filter_map(|t| t.state(AgentId(0)))
+        .map(|s| s.position.x)
+        .fold(0.0, f64::max);
+    assert!(
+        changes >= 1 && fast > slow,
+        "{changes} changes; fast car at {fast}, slow at {slow}"
+    );
+    assert!(with_follower >= 1, "no change had a follower to protect");
+}

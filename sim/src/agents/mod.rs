@@ -4,6 +4,7 @@ pub mod crossing;
 pub mod exit;
 pub mod junction;
 pub mod kinematics;
+pub mod lane_change;
 pub mod pedestrian;
 pub mod route;
 pub mod vehicle;

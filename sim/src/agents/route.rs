@@ -79,9 +79,11 @@ pub fn envelope_over(envelope: &[f64], from: f64, to: f64) -> f64 {
 impl RoutePlan {
     /// The plan of `path` on `map` for a driver with the given curve limits.
     pub fn new(map: &RoadMap, path: &Path, lateral_accel_mps2: f64, decel_mps2: f64) -> Self {
+        let lanes = map.lane_spans(path);
         Self {
             crossings: route_crossings(path, map),
-            passes: map.junction_passes(path),
+            passes: map.passes_of(&lanes),
+            lanes,
             speed_envelope: speed_envelope(path, lateral_accel_mps2, decel_mps2),
         }
     }

@@ -208,34 +208,51 @@ pub fn near_path_ahead<'g>(
     found
 }
 
-/// From which tick the driver acts on each kind of hazard it now faces (its onset plus the
-/// reaction time). A driver enters the world aware of what is already there.
-#[derive(Component, Clone, Debug, Default)]
+/// One kind of hazard as a driver has seen it: since when it acts on it, and when it last saw
+/// one.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+struct Hazard {
+    from: Option<u64>,
+    last_seen: Option<u64>,
+}
+
+impl Hazard {
+    /// Whether the driver acts on a hazard present now (`present`) at `tick`: `delay` ticks
+    /// after it appeared, or at once if the driver saw one within the last `delay` ticks (it was
+    /// already alert: a leader replaced by another, a cut-out).
+    fn acts(&mut self, present: bool, tick: u64, delay: u64) -> bool {
+        if !present {
+            self.from = None;
+            return false;
+        }
+        let alert = self.last_seen.is_some_and(|t| tick <= t + delay);
+        self.last_seen = Some(self.last_seen.map_or(tick, |t| t.max(tick)));
+        tick >= *self
+            .from
+            .get_or_insert(if alert { tick } else { tick + delay })
+    }
+}
+
+/// What the driver has seen of leaders and stop lines (reaction time).
+#[derive(Component, Clone, Debug, Default, PartialEq)]
 pub struct DriverMemory {
-    /// Tick from which the driver follows the leader in its corridor.
-    leader_from: Option<u64>,
-    /// Tick from which the driver holds at its stop line.
-    line_from: Option<u64>,
+    leader: Hazard,
+    line: Hazard,
 }
 
 impl DriverMemory {
-    /// A driver who has seen what is there when it enters the world.
-    pub fn aware() -> Self {
+    /// A driver alert up to `tick`: it acts at once on hazards that appear until then (it
+    /// enters the world seeing what is there; it looks ahead while changing lanes).
+    pub fn alert_until(tick: u64) -> Self {
+        let seen = Hazard {
+            from: None,
+            last_seen: Some(tick),
+        };
         Self {
-            leader_from: Some(0),
-            line_from: Some(0),
+            leader: seen,
+            line: seen,
         }
     }
-}
-
-/// Whether the driver acts on a hazard present now (`present`) at `tick`: `delay` ticks after it
-/// first appeared; `from` tracks that tick.
-fn reacted(from: &mut Option<u64>, present: bool, tick: u64, delay: u64) -> bool {
-    if !present {
-        *from = None;
-        return false;
-    }
-    tick >= *from.get_or_insert(tick + delay)
 }
 
 /// How far ahead drivers look for leaders, crossings and stop lines (m).
@@ -276,7 +293,7 @@ pub fn drive(
         let delay = (idm.reaction_time_s / clock.dt_s).round() as u64;
         let mut a_idm = idm_accel(idm, v, None);
         let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, LOOK_AHEAD_M, seen);
-        if reacted(&mut memory.leader_from, lead.is_some(), clock.tick, delay)
+        if memory.leader.acts(lead.is_some(), clock.tick, delay)
             && let Some((gap, speed)) = lead
         {
             a_idm = a_idm.min(idm_accel(idm, v, Some((gap, v - speed))));
@@ -293,7 +310,7 @@ pub fn drive(
             .chain(junction.wait_at_m)
             .filter(|l| l - front < LOOK_AHEAD_M)
             .reduce(f64::min);
-        if reacted(&mut memory.line_from, line.is_some(), clock.tick, delay)
+        if memory.line.acts(line.is_some(), clock.tick, delay)
             && let Some(line) = line
         {
             // The standstill gap is added back so the front comes to rest on the line.

@@ -3,6 +3,9 @@
 //! - `straight_crosswalk`: a 200 m straight two-lane road (3.5 m lanes, eastbound south of y = 0),
 //!   2.5 m parking strips on both sides (part of the drivable area) and a 4 m mid-block crossing at
 //!   x = 98…102 m.
+//! - `two_lane`: a 400 m straight road with two eastbound lanes (inner at y = −1.75, outer at
+//!   y = −5.25, neighbours of each other) and one westbound lane, 2.5 m parking strips, and a 4 m
+//!   mid-block crossing at x = 198…202 m.
 //! - `four_way`: two such roads crossing at the origin (junction box ±6 m, arms to ±67 m), straight,
 //!   left- and right-turn connectors, and a crossing on each arm at 7…11 m from the centre.
 
@@ -12,7 +15,7 @@ use super::{Crosswalk, DrivableArea, Lane, LaneType, RoadMap};
 use crate::error::SimError;
 
 /// Names of the built-in maps.
-pub const NAMES: &[&str] = &["straight_crosswalk", "four_way"];
+pub const NAMES: &[&str] = &["straight_crosswalk", "four_way", "two_lane"];
 
 /// Lane width of the built-in maps (m).
 pub const LANE_WIDTH_M: f64 = 3.5;
@@ -22,6 +25,7 @@ pub fn load(name: &str) -> Result<RoadMap, SimError> {
     match name.strip_prefix("builtin:").unwrap_or(name) {
         "straight_crosswalk" => Ok(straight_crosswalk()),
         "four_way" => Ok(four_way()),
+        "two_lane" => Ok(two_lane()),
         other => Err(SimError::UnknownMap(other.to_string())),
     }
 }
@@ -120,6 +124,45 @@ fn straight_crosswalk() -> RoadMap {
         crosswalks,
         areas,
     )
+}
+
+fn two_lane() -> RoadMap {
+    let mut b = LaneBuilder::new();
+    let h = LANE_WIDTH_M * 0.5;
+    let pieces = 4;
+    let (inner, _) = b.chain(DVec2::new(0.0, -h), DVec2::new(400.0, -h), pieces);
+    let (outer, _) = b.chain(
+        DVec2::new(0.0, -h - LANE_WIDTH_M),
+        DVec2::new(400.0, -h - LANE_WIDTH_M),
+        pieces,
+    );
+    b.chain(DVec2::new(400.0, h), DVec2::new(0.0, h), pieces);
+    for k in 0..pieces as i64 {
+        for l in &mut b.lanes {
+            if l.id == inner + k {
+                l.right_neighbor = Some(outer + k);
+            }
+            if l.id == outer + k {
+                l.left_neighbor = Some(inner + k);
+            }
+        }
+    }
+    let (south, north) = (-2.0 * LANE_WIDTH_M - 2.5, LANE_WIDTH_M + 2.5);
+    let crosswalks = vec![Crosswalk {
+        id: 1,
+        edge1: [DVec2::new(198.0, south), DVec2::new(198.0, north)],
+        edge2: [DVec2::new(202.0, south), DVec2::new(202.0, north)],
+    }];
+    let areas = vec![DrivableArea {
+        id: 1,
+        boundary: vec![
+            DVec2::new(0.0, south),
+            DVec2::new(400.0, south),
+            DVec2::new(400.0, north),
+            DVec2::new(0.0, north),
+        ],
+    }];
+    RoadMap::new("builtin:two_lane".into(), b.lanes, crosswalks, areas)
 }
 
 fn four_way() -> RoadMap {

@@ -105,6 +105,17 @@ pub fn conflict_table(lanes: &[Lane]) -> BTreeMap<i64, Vec<i64>> {
     table
 }
 
+/// Where a path follows one lane.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LaneSpan {
+    /// Lane id.
+    pub lane: i64,
+    /// Arc length where the path enters the lane (m).
+    pub enter_m: f64,
+    /// Arc length where the path leaves it (m).
+    pub leave_m: f64,
+}
+
 /// One pass of a path through an intersection: the intersection lanes it follows there
 /// (consecutive, so claimed together) and the arc lengths where it enters and leaves them.
 #[derive(Clone, Debug, PartialEq)]
@@ -132,18 +143,18 @@ impl RoadMap {
         })
     }
 
-    /// The intersection passes of `path`: every intersection lane whose centre line the path
-    /// follows (start, middle and end within 0.5 m of it, in the path's direction), merged into
-    /// one pass where they are consecutive.
-    pub fn junction_passes(&self, path: &Path) -> Vec<JunctionPass> {
+    /// The lanes whose centre line `path` follows (start, middle and end within 0.5 m of it, in
+    /// the path's direction), with the arc lengths where the path enters and leaves each, in
+    /// route order.
+    pub fn lane_spans(&self, path: &Path) -> Vec<LaneSpan> {
         if path.points.len() < 2 {
             return Vec::new();
         }
         let (plo, phi) = bounds(&path.points, FOLLOW_TOLERANCE_M);
-        let mut spans: Vec<(f64, f64, &Lane)> = self
+        let mut spans: Vec<LaneSpan> = self
             .lanes
             .iter()
-            .filter(|l| l.is_intersection && l.centerline.len() >= 2)
+            .filter(|l| l.centerline.len() >= 2)
             .filter_map(|l| {
                 let c = &l.centerline;
                 let (llo, lhi) = bounds(c, 0.0);
@@ -159,10 +170,33 @@ impl RoadMap {
                     }
                     s[k] = sk;
                 }
-                (s[0] < s[1] && s[1] < s[2]).then_some((s[0], s[2], l))
+                (s[0] < s[1] && s[1] < s[2]).then_some(LaneSpan {
+                    lane: l.id,
+                    enter_m: s[0],
+                    leave_m: s[2],
+                })
             })
             .collect();
-        spans.sort_by(|a, b| a.0.total_cmp(&b.0));
+        spans.sort_by(|a, b| a.enter_m.total_cmp(&b.enter_m));
+        spans
+    }
+
+    /// The intersection passes of `path`: its [`RoadMap::lane_spans`] on intersection lanes,
+    /// merged into one pass where they are consecutive.
+    pub fn junction_passes(&self, path: &Path) -> Vec<JunctionPass> {
+        self.passes_of(&self.lane_spans(path))
+    }
+
+    /// The intersection passes of a path that follows `spans`.
+    pub fn passes_of(&self, spans: &[LaneSpan]) -> Vec<JunctionPass> {
+        let spans: Vec<(f64, f64, &Lane)> = spans
+            .iter()
+            .filter_map(|sp| {
+                let lane = self.lane(sp.lane)?;
+                lane.is_intersection
+                    .then_some((sp.enter_m, sp.leave_m, lane))
+            })
+            .collect();
         let mut out: Vec<JunctionPass> = Vec::new();
         for (enter, leave, lane) in spans {
             match out.last_mut() {

@@ -12,7 +12,7 @@ use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::{Path, resample};
-pub use conflicts::{JunctionPass, Movement};
+pub use conflicts::{JunctionPass, LaneSpan, Movement};
 pub use spatial::{MapSegment, SegmentIndex, SegmentKind};
 
 /// AV2 lane type.

@@ -188,6 +188,7 @@ impl Plugin for SimPlugin {
                 agents::index_agents,
                 agents::crossing::find_claims,
                 agents::pedestrian::walk,
+                agents::lane_change::change_lanes,
                 agents::junction::assign_right_of_way,
                 agents::vehicle::drive,
             )

@@ -5,6 +5,7 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 
 use crate::agents::junction::JunctionState;
+use crate::agents::lane_change::LaneChange;
 use crate::agents::pedestrian::{KerbWait, PedestrianBehaviour, draw_startup_s};
 use crate::agents::vehicle::{Controls, DriverMemory, IdmDriver};
 use crate::agents::{AgentGrid, GridEntry};
@@ -242,8 +243,9 @@ pub fn spawn_due(
         let (p, dir, fp, kind) = spawn_pose(&spec);
         let h = heading_of(dir);
         if let SpawnSpec::Vehicle(v) = &spec {
-            // A vehicle waits until its footprint and the headway ahead of it are free.
-            let ahead = v.speed_mps * v.reaction_time_s + IdmDriver::default().min_gap_m;
+            // A vehicle waits until its footprint and its desired gap ahead (IDM s₀ + v·T) are free.
+            let idm = IdmDriver::default();
+            let ahead = idm.min_gap_m + v.speed_mps * idm.time_headway_s;
             let area = Footprint {
                 length_m: fp.length_m + ahead,
                 ..fp
@@ -333,7 +335,8 @@ pub fn spawn_due(
                     driver,
                     plan,
                     JunctionState::default(),
-                    DriverMemory::default(),
+                    DriverMemory::alert_until(clock.tick),
+                    LaneChange::default(),
                     Controls::default(),
                     ObservedHistory::default(),
                     Prediction::default(),
