@@ -17,6 +17,8 @@
 //! speed_kmh = 5.0
 //! spawn_s = 2.0
 //! kerb_wait = { at_waypoint = 0, min_gap_s = 3.0 }   # optional; startup_s drawn if absent
+//! # or: walker = "adult" (child, elderly, runner) instead of speed_kmh, speed drawn per seed
+//! # hesitate = { at_waypoint = 1, wait_s = 2.0, then = "return" }   # optional
 //!
 //! [[vehicle]]
 //! start = [190.0, 1.75]
@@ -28,6 +30,7 @@
 
 use std::path::{Path, PathBuf};
 
+pub use crossloop_sim::agents::pedestrian::Walker;
 use crossloop_sim::limits::{self, MAX_COORD_M, coord_ok};
 use serde::Deserialize;
 
@@ -101,8 +104,10 @@ pub struct KerbWaitEntry {
 pub struct PedestrianEntry {
     /// Waypoints (m); the first is the start.
     pub waypoints: Vec<[f64; 2]>,
-    /// Walking speed (km/h).
-    pub speed_kmh: f64,
+    /// Walking speed (km/h); or give `walker` to draw one.
+    pub speed_kmh: Option<f64>,
+    /// Kind of walker whose speed is drawn per seed (`adult`, `child`, `elderly`, `runner`).
+    pub walker: Option<Walker>,
     /// Spawn time (s).
     #[serde(default)]
     pub spawn_s: f64,
@@ -114,6 +119,32 @@ pub struct PedestrianEntry {
     pub spawn_jitter_s: f64,
     /// Optional gap acceptance.
     pub kerb_wait: Option<KerbWaitEntry>,
+    /// Optional stop on the way.
+    pub hesitate: Option<HesitateEntry>,
+}
+
+/// A stop on the way: stand at a waypoint, then go on or turn back.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HesitateEntry {
+    /// Index of the waypoint where the pedestrian stops (before the last).
+    pub at_waypoint: usize,
+    /// How long it stands (s); drawn per seed (uniform 1…3 s) when absent.
+    pub wait_s: Option<f64>,
+    /// What it does then.
+    #[serde(default)]
+    pub then: AfterHesitation,
+}
+
+/// What a hesitating pedestrian does after standing.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum AfterHesitation {
+    /// Walk on.
+    #[default]
+    Continue,
+    /// Turn back to where it started.
+    Return,
 }
 
 /// Another vehicle.
@@ -291,10 +322,31 @@ impl Scenario {
                     &format!("every waypoint {far}"),
                 ));
             }
-            if !speed_ok(p.speed_kmh, pmax) {
+            match (p.speed_kmh, p.walker) {
+                (Some(v), None) if speed_ok(v, pmax) => {}
+                (None, Some(_)) => {}
+                (Some(_), Some(_)) | (None, None) => {
+                    return Err(bad(
+                        format!("pedestrian.{i}"),
+                        "give speed_kmh or walker (adult, child, elderly, runner), one of them",
+                    ));
+                }
+                (Some(_), None) => {
+                    return Err(bad(
+                        format!("pedestrian.{i}.speed_kmh"),
+                        &format!("must be a speed in [0, {:.0}] km/h", pmax * 3.6),
+                    ));
+                }
+            }
+            let bad_stop = p.hesitate.is_some_and(|h| {
+                h.at_waypoint + 1 >= p.waypoints.len()
+                    || h.wait_s
+                        .is_some_and(|t| !(t.is_finite() && (0.0..=60.0).contains(&t)))
+            });
+            if bad_stop {
                 return Err(bad(
-                    format!("pedestrian.{i}.speed_kmh"),
-                    &format!("must be a speed in [0, {:.0}] km/h", pmax * 3.6),
+                    format!("pedestrian.{i}.hesitate"),
+                    "at_waypoint must name a waypoint before the last; wait_s in [0, 60] s",
                 ));
             }
             if !time_ok(p.spawn_s) {

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use bevy_app::App;
 use crossloop_planner::{PlannerKind, PlannerPlugin};
-use crossloop_sim::agents::pedestrian::KerbWait;
+use crossloop_sim::agents::pedestrian::{Hesitation, KerbWait, draw_hesitation_s};
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
 use crossloop_sim::map::{RoadMap, av2, builtin};
 use crossloop_sim::metrics::SafetyMetrics;
@@ -16,7 +16,7 @@ use glam::DVec2;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::format::{Scenario, ScenarioError, kmh_to_mps};
+use crate::format::{AfterHesitation, Scenario, ScenarioError, kmh_to_mps};
 
 /// Command-line overrides of a scenario, and the planner.
 #[derive(Clone, Debug, Default)]
@@ -118,7 +118,7 @@ pub fn queue_agents(
     };
     let tick_of = |s: f64| (s.max(0.0) / scenario.dt_s).round() as u64;
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-    let mut jitter = |j: f64| {
+    let jitter = |rng: &mut rand_chacha::ChaCha8Rng, j: f64| {
         if j > 0.0 {
             rng.random_range(-j..=j)
         } else {
@@ -131,16 +131,27 @@ pub fn queue_agents(
         queue.push(0, SpawnSpec::Ego(spec)).map_err(sim_err)?;
     }
     for p in &scenario.pedestrian {
+        let speed_mps = match (p.speed_kmh, p.walker) {
+            (Some(kmh), _) => kmh_to_mps((kmh + jitter(&mut rng, p.speed_jitter_kmh)).max(0.0)),
+            (None, Some(w)) => w.draw_speed_mps(&mut rng),
+            (None, None) => 0.0,
+        };
+        let spawn = p.spawn_s + jitter(&mut rng, p.spawn_jitter_s);
+        let hesitation = p.hesitate.map(|h| Hesitation {
+            at_waypoint: h.at_waypoint,
+            wait_s: h.wait_s.unwrap_or_else(|| draw_hesitation_s(&mut rng)),
+            turn_back: h.then == AfterHesitation::Return,
+        });
         let spec = PedestrianSpec {
             waypoints: p.waypoints.iter().copied().map(pt).collect(),
-            speed_mps: kmh_to_mps((p.speed_kmh + jitter(p.speed_jitter_kmh)).max(0.0)),
+            speed_mps,
             kerb_wait: p.kerb_wait.map(|k| KerbWait {
                 at_waypoint: k.at_waypoint,
                 min_gap_s: k.min_gap_s,
                 startup_s: k.startup_s,
             }),
+            hesitation,
         };
-        let spawn = p.spawn_s + jitter(p.spawn_jitter_s);
         queue
             .push(tick_of(spawn), SpawnSpec::Pedestrian(spec))
             .map_err(sim_err)?;

@@ -1,5 +1,5 @@
 //! Soak variants: randomly drawn scenarios (map, ego route and speed, pedestrians with speeds,
-//! spawn times, kerb waits and jitter, vehicles attentive or not, tick length) written in the
+//! spawn times, kerb waits, hesitations and jitter, vehicles attentive or not, tick length) written in the
 //! scenario format, so every variant passes through the same validation as a user's file.
 
 use glam::DVec2;
@@ -151,6 +151,17 @@ pub fn draw(
             s += &format!(
                 "kerb_wait = {{ at_waypoint = 1, min_gap_s = {:.1} }}\n",
                 rng.random_range(1.0..6.0)
+            );
+        }
+        if rng.random_bool(0.2) {
+            s += &format!(
+                "hesitate = {{ at_waypoint = 1, wait_s = {:.1}, then = \"{}\" }}\n",
+                rng.random_range(0.0..4.0),
+                if rng.random_bool(0.5) {
+                    "return"
+                } else {
+                    "continue"
+                }
             );
         }
     }

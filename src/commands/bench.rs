@@ -147,6 +147,7 @@ pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
                 waypoints: vec![start, goal],
                 speed_mps: 1.4,
                 kerb_wait: None,
+                hesitation: None,
             }),
         )?;
     }

@@ -452,6 +452,7 @@ fn a_waiting_pedestrian_crosses_only_in_a_gap_of_at_least_its_critical_gap() {
                     min_gap_s: 0.0,
                     startup_s: Some(startup),
                 }),
+                hesitation: None,
             }),
         )
         .expect("queue");
@@ -529,6 +530,7 @@ fn a_pedestrian_never_walks_into_a_standing_car_and_a_blocked_spawn_waits() {
                 waypoints: vec![DVec2::new(50.3, -6.0), DVec2::new(49.7, 5.0)],
                 speed_mps: 1.4,
                 kerb_wait: None,
+                hesitation: None,
             }),
         )
         .expect("queue");
@@ -713,4 +715,85 @@ fn lane_changes_go_only_into_a_safe_gap_and_move_sideways_over_seconds() {
         "{changes} changes; fast car at {fast}, slow at {slow}"
     );
     assert!(with_follower >= 1, "no change had a follower to protect");
+}
+
+const HESITATE: &str = r#"
+name = "hesitate"
+map = "builtin:straight_crosswalk"
+duration_s = 20.0
+
+[[pedestrian]]
+waypoints = [[100.0, -8.0], [100.0, -1.0], [100.0, 8.0]]
+speed_kmh = 5.0
+hesitate = { at_waypoint = 1, wait_s = 2.0, then = "THEN" }
+"#;
+
+#[test]
+fn a_hesitating_pedestrian_stands_in_the_lane_then_goes_on_or_turns_back() {
+    for then in ["continue", "return"] {
+        let s =
+            Scenario::parse(&HESITATE.replace("THEN", then), Path::new("t.toml")).expect("valid");
+        let out = run(&s, &RunOptions::default()).expect("run");
+        let track: Vec<_> = out
+            .log
+            .ticks
+            .iter()
+            .filter_map(|t| t.state(AgentId(0)).map(|s| (t.tick, *s)))
+            .collect();
+        // Standing (below 0.5 m/s) at the mid-lane waypoint for about its 2 s: the waypoint
+        // counts as reached 0.3 m before it, and it slows and starts again over a few ticks.
+        let standing = track
+            .iter()
+            .filter(|(_, s)| s.velocity_mps.length() < 0.5 && (s.position.y + 1.0).abs() < 0.6)
+            .count();
+        assert!(
+            (16..=26).contains(&standing),
+            "{then}: stood {standing} ticks"
+        );
+        let last = track.last().expect("track").1.position;
+        let furthest = track
+            .iter()
+            .map(|(_, s)| s.position.y)
+            .fold(f64::NEG_INFINITY, f64::max);
+        match then {
+            "continue" => assert!(furthest > 7.0, "went on to {furthest}"),
+            _ => assert!(
+                furthest < -0.5 && last.y < -7.0,
+                "turned back: furthest {furthest}, last {last}"
+            ),
+        }
+    }
+}
+
+#[test]
+fn walker_kinds_draw_their_documented_speeds_and_a_scenario_needs_one_speed() {
+    use crossloop_sim::agents::pedestrian::Walker;
+    use rand::SeedableRng;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    for (w, mean, lo, hi) in [
+        (Walker::Adult, 1.34, 1.30, 1.38),
+        (Walker::Child, 1.1, 1.07, 1.13),
+        (Walker::Elderly, 1.25, 1.21, 1.29),
+        (Walker::Runner, 2.75, 2.73, 2.77),
+    ] {
+        let xs: Vec<f64> = (0..5000).map(|_| w.draw_speed_mps(&mut rng)).collect();
+        let m = xs.iter().sum::<f64>() / xs.len() as f64;
+        assert!((lo..hi).contains(&m), "{w:?}: mean {m} vs {mean}");
+    }
+    let head = "name = \"t\"\nmap = \"builtin:straight_crosswalk\"\nduration_s = 5.0\n[[pedestrian]]\nwaypoints = [[0.0, 0.0], [1.0, 0.0]]\n";
+    for (extra, ok) in [
+        ("walker = \"child\"\n", true),
+        ("speed_kmh = 5.0\n", true),
+        ("", false),
+        ("speed_kmh = 5.0\nwalker = \"adult\"\n", false),
+        ("walker = \"toddler\"\n", false),
+    ] {
+        let r = Scenario::parse(&format!("{head}{extra}"), Path::new("w.toml"));
+        assert_eq!(
+            r.is_ok(),
+            ok,
+            "{extra:?}: {:?}",
+            r.err().map(|e| e.to_string())
+        );
+    }
 }

@@ -57,8 +57,58 @@ const STARTUP_MEAN_S: f64 = 2.0;
 
 /// Start-up time distribution: normal, mean 2.0 s, s.d. 0.5 s, kept within 0.5…4 s.
 pub fn draw_startup_s(rng: &mut impl rand::Rng) -> f64 {
+    normal(rng, STARTUP_MEAN_S, 0.5).clamp(0.5, 4.0)
+}
+
+/// A draw from the normal distribution of `mean` and `sd`.
+fn normal(rng: &mut impl rand::Rng, mean: f64, sd: f64) -> f64 {
     let z: f64 = rng.sample(rand_distr::StandardNormal);
-    (STARTUP_MEAN_S + 0.5 * z).clamp(0.5, 4.0)
+    mean + sd * z
+}
+
+/// A kind of walker, whose speed is drawn per pedestrian (`docs/traffic.md` gives the sources).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Walker {
+    /// Adult: normal, 1.34 ± 0.26 m/s (Weidmann 1993, free walking speed).
+    Adult,
+    /// Child: normal, 1.1 ± 0.2 m/s (an assumption within the range reported for children).
+    Child,
+    /// Older pedestrian: normal, 1.25 ± 0.27 m/s (Knoblauch, Pietrucha & Nitzburg 1996: mean
+    /// 1.25 m/s, 15th percentile 0.97 m/s).
+    Elderly,
+    /// Running: uniform 2.5…3.0 m/s.
+    Runner,
+}
+
+impl Walker {
+    /// A speed drawn for one pedestrian (m/s), kept within 0.3…4 m/s.
+    pub fn draw_speed_mps(self, rng: &mut impl rand::Rng) -> f64 {
+        let v = match self {
+            Walker::Adult => normal(rng, 1.34, 0.26),
+            Walker::Child => normal(rng, 1.1, 0.2),
+            Walker::Elderly => normal(rng, 1.25, 0.27),
+            Walker::Runner => rng.random_range(2.5..=3.0),
+        };
+        v.clamp(0.3, 4.0)
+    }
+}
+
+/// A stop on the way: on reaching waypoint `at_waypoint` the pedestrian stands for `wait_s`,
+/// then walks on, or turns back along the way it came.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Hesitation {
+    /// Index of the waypoint where it stops.
+    pub at_waypoint: usize,
+    /// How long it stands (s).
+    pub wait_s: f64,
+    /// Whether it then returns to its start instead of going on.
+    pub turn_back: bool,
+}
+
+/// A hesitation's stand time when the scenario does not give one: uniform 1…3 s (our choice).
+pub fn draw_hesitation_s(rng: &mut impl rand::Rng) -> f64 {
+    rng.random_range(1.0..=3.0)
 }
 
 /// Walking state of a pedestrian.
@@ -80,6 +130,10 @@ pub struct PedestrianBehaviour {
     pub gap_accepted: bool,
     /// Whether it leaves the world at its last waypoint (the path ends off the road).
     pub leaves_at_end: bool,
+    /// A stop still to come.
+    pub hesitation: Option<Hesitation>,
+    /// Time until which it stands for its hesitation (s).
+    pub standing_until_s: Option<f64>,
 }
 
 impl PedestrianBehaviour {
@@ -94,6 +148,8 @@ impl PedestrianBehaviour {
             kerb_wait,
             gap_accepted: false,
             leaves_at_end: false,
+            hesitation: None,
+            standing_until_s: None,
         }
     }
 
@@ -211,6 +267,32 @@ fn traffic_response(grid: &AgentGrid, p: DVec2, b: &mut PedestrianBehaviour) -> 
     run.then(|| (to - p).normalize_or_zero() * b.max_speed_mps)
 }
 
+/// Whether the pedestrian stands for its hesitation at `now`; when the stand is over it walks
+/// on, or turns back (its remaining way becomes the way it came, reversed).
+fn hesitating(b: &mut PedestrianBehaviour, now: f64) -> bool {
+    let Some(h) = b.hesitation else {
+        return false;
+    };
+    if b.next <= h.at_waypoint {
+        return false;
+    }
+    let until = *b.standing_until_s.get_or_insert(now + h.wait_s);
+    if now < until {
+        return true;
+    }
+    b.hesitation = None;
+    if h.turn_back {
+        b.waypoints = b.waypoints[..=h.at_waypoint]
+            .iter()
+            .rev()
+            .copied()
+            .collect();
+        b.next = usize::from(b.waypoints.len() > 1);
+        b.kerb_wait = None;
+    }
+    false
+}
+
 /// Sets each pedestrian's velocity for this tick.
 pub fn walk(
     clock: Res<Clock>,
@@ -224,7 +306,9 @@ pub fn walk(
             b.next += 1;
         }
         let mut desired = DVec2::ZERO;
-        if !b.finished() {
+        if hesitating(&mut b, clock.time_s()) {
+            // Standing.
+        } else if !b.finished() {
             desired = match traffic_response(&grid, p, &mut b) {
                 Some(d) => d,
                 None => {

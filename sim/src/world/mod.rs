@@ -29,7 +29,8 @@ pub enum TickSystems {
     Prediction,
     /// Reads the ego's state, observations and predictions; writes `EgoCommand` (planner plugin).
     Planning,
-    /// Reads observations of others; sets pedestrian velocities and vehicle accelerations.
+    /// Reads the agent grid; crossing claims, pedestrian velocities, lane changes, right of way,
+    /// vehicle accelerations.
     Behaviours,
     /// Integrates poses from velocities (holonomic pedestrians, kinematic bicycles).
     Kinematics,

@@ -6,7 +6,7 @@ use glam::DVec2;
 
 use crate::agents::junction::JunctionState;
 use crate::agents::lane_change::LaneChange;
-use crate::agents::pedestrian::{KerbWait, PedestrianBehaviour, draw_startup_s};
+use crate::agents::pedestrian::{Hesitation, KerbWait, PedestrianBehaviour, draw_startup_s};
 use crate::agents::vehicle::{Controls, DriverMemory, IdmDriver};
 use crate::agents::{AgentGrid, GridEntry};
 use crate::components::*;
@@ -101,6 +101,8 @@ pub struct PedestrianSpec {
     pub speed_mps: f64,
     /// Optional wait-at-kerb gap acceptance before leaving waypoint `at_waypoint`.
     pub kerb_wait: Option<KerbWait>,
+    /// Optional stop on the way (then on, or back).
+    pub hesitation: Option<Hesitation>,
 }
 
 /// What to spawn.
@@ -355,6 +357,7 @@ pub fn spawn_due(
                     },
                     PedestrianBehaviour {
                         leaves_at_end: s.waypoints.last().is_some_and(|w| !map.on_road(*w)),
+                        hesitation: s.hesitation,
                         ..PedestrianBehaviour::new(
                             s.waypoints,
                             s.speed_mps,
