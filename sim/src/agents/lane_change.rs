@@ -35,6 +35,8 @@ const DECIDE_EVERY_TICKS: u64 = 5;
 const AFTER_CHANGE_TICKS: u64 = 50;
 /// How far the goal may lie beside the target lane (m).
 const GOAL_BESIDE_M: f64 = 5.0;
+/// Most lanes a target-lane chain is made of (degenerate maps: zero-length lanes in a cycle).
+const MAX_CHAIN_LANES: usize = 256;
 /// How far behind a driver looks for followers (m).
 const FOLLOWER_RANGE_M: f64 = 60.0;
 
@@ -64,7 +66,10 @@ fn lane_chain(map: &RoadMap, lane: i64) -> Option<Path> {
     let mut back: Vec<&Lane> = Vec::new();
     let mut behind = 0.0;
     let mut id = lane;
-    while behind < FOLLOWER_RANGE_M {
+    for _ in 0..MAX_CHAIN_LANES {
+        if behind >= FOLLOWER_RANGE_M {
+            break;
+        }
         let Some(prev) = map.lane(id).and_then(|l| match l.predecessors.as_slice() {
             [p] if *p != lane => map.lane(*p),
             _ => None,
@@ -82,7 +87,8 @@ fn lane_chain(map: &RoadMap, lane: i64) -> Option<Path> {
         .collect();
     let mut id = lane;
     let mut ahead = 0.0;
-    while let Some(l) = map.lane(id) {
+    for _ in 0..MAX_CHAIN_LANES {
+        let Some(l) = map.lane(id) else { break };
         pts.extend(&l.centerline);
         ahead += polyline_length(&l.centerline);
         if ahead > 2000.0 {
@@ -167,9 +173,10 @@ fn follower(
 /// IDM acceleration of a follower at speed `v` behind a vehicle `gap` ahead moving at `lead`
 /// (default driver: its own parameters are not known).
 fn follower_accel(v: f64, lead: Option<(f64, f64)>) -> f64 {
+    let d = IdmDriver::default();
     let d = IdmDriver {
-        desired_speed_mps: v.max(13.9),
-        ..IdmDriver::default()
+        desired_speed_mps: d.desired_speed_mps.max(v),
+        ..d
     };
     idm_accel(&d, v, lead.map(|(gap, speed)| (gap, v - speed)))
 }
