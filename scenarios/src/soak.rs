@@ -194,10 +194,10 @@ mod tests {
 
     #[test]
     fn drawn_variants_are_valid_scenarios_and_repeat_with_the_seed() {
-        let maps = [
-            SoakMap::load("builtin:straight_crosswalk").expect("map"),
-            SoakMap::load("builtin:four_way").expect("map"),
-        ];
+        let maps: Vec<SoakMap> = crossloop_sim::map::builtin::NAMES
+            .iter()
+            .map(|n| SoakMap::load(&format!("builtin:{n}")).expect("map"))
+            .collect();
         let mut a = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         let mut b = rand_chacha::ChaCha8Rng::seed_from_u64(5);
         for i in 0..200 {

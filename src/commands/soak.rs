@@ -61,10 +61,10 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
         "--variants must be 1…10000000"
     );
     super::compare::check_jobs(a.jobs)?;
-    let mut sources: Vec<String> = vec![
-        "builtin:straight_crosswalk".into(),
-        "builtin:four_way".into(),
-    ];
+    let mut sources: Vec<String> = crossloop_sim::map::builtin::NAMES
+        .iter()
+        .map(|n| format!("builtin:{n}"))
+        .collect();
     let shared = Path::new("../shared/av2");
     if let Ok(dirs) = std::fs::read_dir(shared) {
         let mut found: Vec<String> = dirs
