@@ -3,6 +3,7 @@
 //! Planning phase.
 
 pub mod baseline;
+pub mod cruise;
 pub mod predictive;
 
 use bevy_app::{App, Plugin};
@@ -19,6 +20,8 @@ pub enum PlannerKind {
     Baseline(BaselinePlanner),
     /// Speed profiles checked against predicted pedestrian positions.
     Predictive(PredictivePlanner),
+    /// Holds the cruise speed and reacts to nothing (no AEB).
+    Cruise,
 }
 
 impl Default for PlannerKind {
@@ -44,6 +47,9 @@ impl Plugin for PlannerPlugin {
             PlannerKind::Predictive(cfg) => {
                 app.insert_resource(cfg.clone())
                     .add_systems(SimTick, predictive::plan.in_set(TickSystems::Planning));
+            }
+            PlannerKind::Cruise => {
+                app.add_systems(SimTick, cruise::plan.in_set(TickSystems::Planning));
             }
         }
     }

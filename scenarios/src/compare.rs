@@ -3,7 +3,6 @@
 
 use std::sync::Arc;
 
-use crossloop_planner::{PlannerKind, PredictivePlanner};
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_predictor::features::Selection;
 use crossloop_predictor::plugin::{
@@ -14,8 +13,8 @@ use crossloop_sim::metrics::accuracy::AccuracyMetrics;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::format::{Scenario, ScenarioError};
-use crate::runner::{RunOptions, RunOutput, run_with};
+use crate::format::{PlannerName, Scenario, ScenarioError};
+use crate::runner::{RunOptions, RunOutput, planner_for, run_with};
 
 /// A predictor to put in the loop.
 #[derive(Clone)]
@@ -83,11 +82,12 @@ pub fn run_predicting(
     let opts = RunOptions {
         seed: Some(seed),
         duration_s,
-        planner: PlannerKind::Predictive(PredictivePlanner::default()),
+        planner: planner_for(scenario, PlannerName::Predictive),
     };
     if !matches!(choice, PredictorChoice::None) && (scenario.dt_s - 0.1).abs() > 1e-9 {
         return Err(ScenarioError::Invalid {
             path: scenario.source.clone(),
+            line_col: None,
             field: "dt_s".into(),
             message: "predictors work at 10 Hz: dt_s must be 0.1".into(),
         });
@@ -127,6 +127,7 @@ pub fn compare(
         .build()
         .map_err(|e| ScenarioError::Invalid {
             path: scenario.source.clone(),
+            line_col: None,
             field: "jobs".into(),
             message: e.to_string(),
         })?;

@@ -4,6 +4,7 @@
 pub mod compare;
 pub mod format;
 pub mod library;
+pub mod ncap;
 pub mod runner;
 pub mod soak;
 

@@ -36,6 +36,7 @@ pub fn load(name: &str) -> Result<Scenario, ScenarioError> {
         _ => {
             return Err(ScenarioError::Invalid {
                 path: name.into(),
+                line_col: None,
                 field: "name".into(),
                 message: format!("unknown built-in scenario (known: {})", NAMES.join(", ")),
             });

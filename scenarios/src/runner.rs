@@ -3,20 +3,27 @@
 use std::path::PathBuf;
 
 use bevy_app::App;
-use crossloop_planner::{PlannerKind, PlannerPlugin};
+use crossloop_planner::{BaselinePlanner, PlannerKind, PlannerPlugin, PredictivePlanner};
 use crossloop_sim::agents::pedestrian::{Hesitation, KerbWait, draw_hesitation_s};
+use crossloop_sim::agents::trigger::{SpeedProfile, StartTrigger};
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
+use crossloop_sim::geometry::{Path, heading_of};
 use crossloop_sim::map::{RoadMap, av2, builtin};
 use crossloop_sim::metrics::SafetyMetrics;
 use crossloop_sim::metrics::accuracy::{self, AccuracyMetrics};
 use crossloop_sim::record::{CollisionRecord, RunLog};
-use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec};
+use crossloop_sim::world::spawn::{
+    EgoSpec, ParkedSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec,
+};
 use crossloop_sim::{SimConfig, Simulation};
 use glam::DVec2;
 use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
-use crate::format::{AfterHesitation, Scenario, ScenarioError, kmh_to_mps};
+use crate::format::{
+    AfterHesitation, EgoEntry, Motion, PlannerName, Position, Scenario, ScenarioError, Side,
+    SizeClass, SizeEntry, TriggerEntry, kmh_to_mps,
+};
 
 /// Command-line overrides of a scenario, and the planner.
 #[derive(Clone, Debug, Default)]
@@ -79,29 +86,211 @@ pub struct RunOutput {
 
 /// Loads the scenario's map (built-in or AV2 JSON relative to the scenario file).
 pub fn load_map(scenario: &Scenario) -> Result<RoadMap, ScenarioError> {
-    let sim_err = |source| ScenarioError::Sim {
-        path: scenario.source.clone(),
-        source,
+    load_map_at(&scenario.map, &scenario.base_dir, &scenario.source)
+}
+
+/// Loads map `map` (`builtin:NAME`, or a path resolved against `base_dir`); errors name `source`.
+pub fn load_map_at(
+    map: &str,
+    base_dir: &std::path::Path,
+    source: &std::path::Path,
+) -> Result<RoadMap, ScenarioError> {
+    let sim_err = |e| ScenarioError::Sim {
+        path: source.to_path_buf(),
+        source: e,
     };
-    if scenario.map.starts_with("builtin:") {
-        builtin::load(&scenario.map).map_err(sim_err)
+    if map.starts_with("builtin:") {
+        builtin::load(map).map_err(sim_err)
     } else {
-        av2::load(&map_path(scenario)).map_err(sim_err)
+        av2::load(&resolve_map_path(map, base_dir)).map_err(sim_err)
     }
 }
 
 /// The scenario's map file, resolved against the scenario's folder (for a non-built-in map).
 pub fn map_path(scenario: &Scenario) -> PathBuf {
-    let p = PathBuf::from(&scenario.map);
-    if p.is_absolute() {
-        p
-    } else {
-        scenario.base_dir.join(p)
+    resolve_map_path(&scenario.map, &scenario.base_dir)
+}
+
+fn resolve_map_path(map: &str, base_dir: &std::path::Path) -> PathBuf {
+    let p = PathBuf::from(map);
+    if p.is_absolute() { p } else { base_dir.join(p) }
+}
+
+/// Turns file positions into world points on the scenario's map.
+struct Resolver<'a> {
+    scenario: &'a Scenario,
+    map: &'a RoadMap,
+    ego_path: Option<&'a Path>,
+}
+
+impl Resolver<'_> {
+    /// The world point of `p`, written at `field`.
+    fn point(&self, p: &Position, field: &str) -> Result<DVec2, ScenarioError> {
+        match *p {
+            Position::Point([x, y]) => Ok(DVec2::new(x, y)),
+            Position::Lane {
+                lane,
+                s_m,
+                offset_m,
+            } => {
+                let l = self.map.lane(lane).ok_or_else(|| {
+                    self.scenario
+                        .invalid(field, format!("no lane {lane} on {}", self.map.source))
+                })?;
+                let path = l.path();
+                if !(0.0..=path.length() + 1e-6).contains(&s_m) {
+                    return Err(self.scenario.invalid(
+                        field,
+                        format!(
+                            "s = {s_m} m is off lane {lane} (its length is {:.2} m)",
+                            path.length()
+                        ),
+                    ));
+                }
+                let (q, t) = path.sample(s_m);
+                Ok(q + t.perp() * offset_m)
+            }
+            Position::Crosswalk {
+                crosswalk,
+                side,
+                offset_m,
+            } => {
+                let c = self
+                    .map
+                    .crosswalks
+                    .iter()
+                    .find(|c| c.id == crosswalk)
+                    .ok_or_else(|| {
+                        self.scenario.invalid(
+                            field,
+                            format!("no crosswalk {crosswalk} on {}", self.map.source),
+                        )
+                    })?;
+                let [a, b] = c.centerline();
+                // The nearside end is the one further to the ego's right.
+                let a_is_near = self
+                    .ego_path
+                    .is_none_or(|path| path.project(a).1 <= path.project(b).1);
+                let (from, to) = match (side, a_is_near) {
+                    (Side::Near, true) | (Side::Far, false) => (a, b),
+                    _ => (b, a),
+                };
+                Ok(from + (to - from).normalize_or_zero() * offset_m)
+            }
+        }
     }
 }
 
-fn pt(p: [f64; 2]) -> DVec2 {
-    DVec2::new(p[0], p[1])
+/// The ego spec of the scenario's ego entry.
+fn ego_spec(r: &Resolver, e: &EgoEntry) -> Result<EgoSpec, ScenarioError> {
+    let scenario = r.scenario;
+    let start = r.point(&e.start, "ego.start")?;
+    let speed = kmh_to_mps(e.speed_kmh);
+    if let Some(goal) = &e.goal {
+        let goal = r.point(goal, "ego.goal")?;
+        return EgoSpec::on_route(r.map, start, goal, speed)
+            .map_err(|m| scenario.invalid("ego", m.to_string()));
+    }
+    let ids = e.route.as_deref().unwrap_or_default();
+    let mut points: Vec<DVec2> = Vec::new();
+    for (k, id) in ids.iter().enumerate() {
+        let field = format!("ego.route.{k}");
+        let lane = r
+            .map
+            .lane(*id)
+            .ok_or_else(|| scenario.invalid(&field, format!("no lane {id} on {}", r.map.source)))?;
+        if k > 0 && !lane.predecessors.contains(&ids[k - 1]) {
+            return Err(scenario.invalid(
+                &field,
+                format!("lane {id} does not continue lane {}", ids[k - 1]),
+            ));
+        }
+        points.extend(&lane.centerline);
+    }
+    let path = Path::new(points);
+    let (s0, _) = path.project(start);
+    Ok(EgoSpec {
+        path: path.after(s0),
+        speed_mps: speed,
+        target_speed_mps: speed,
+        footprint: Footprint::CAR,
+    })
+}
+
+/// The pedestrian's footprint.
+fn pedestrian_footprint(size: Option<SizeEntry>) -> Footprint {
+    match size {
+        None => Footprint::PEDESTRIAN,
+        Some(SizeEntry::Class(SizeClass::Adult)) => Footprint {
+            length_m: 0.6,
+            width_m: 0.5,
+        },
+        Some(SizeEntry::Class(SizeClass::Child)) => Footprint {
+            length_m: 0.711,
+            width_m: 0.298,
+        },
+        Some(SizeEntry::Explicit { length_m, width_m }) => Footprint { length_m, width_m },
+    }
+}
+
+/// The start trigger of pedestrian `i`, resolved against the ego's route; an impossible
+/// synchronisation is an error before the run.
+fn trigger(
+    scenario: &Scenario,
+    i: usize,
+    t: TriggerEntry,
+    ego: Option<&EgoSpec>,
+    waypoints: &[DVec2],
+    profile: SpeedProfile,
+    spawn_s: f64,
+) -> Result<StartTrigger, ScenarioError> {
+    let field = format!("pedestrian.{i}.start");
+    let meet = |offset: f64| -> Result<(&EgoSpec, f64, f64), ScenarioError> {
+        let e = ego.ok_or_else(|| {
+            scenario.invalid(&field, "this trigger watches the ego, and there is none")
+        })?;
+        let (ego_s, ped_s) = e.path.crossing(waypoints, offset).ok_or_else(|| {
+            scenario.invalid(
+                &field,
+                "the pedestrian's path never crosses the ego's route there",
+            )
+        })?;
+        Ok((e, ego_s, ped_s))
+    };
+    Ok(match t {
+        TriggerEntry::Time { at_s } => StartTrigger::AtTime { at_s },
+        TriggerEntry::EgoDistance { distance_m } => StartTrigger::EgoWithin { distance_m },
+        TriggerEntry::EgoTimeToArrival { tta_s } => {
+            let (_, ego_s, _) = meet(0.0)?;
+            StartTrigger::EgoTimeToArrival {
+                ego_s_m: ego_s,
+                tta_s,
+            }
+        }
+        TriggerEntry::Sync { impact_pct } => {
+            let w = ego.map_or(0.0, |e| e.footprint.width_m);
+            let (e, ego_s, ped_s) = meet((impact_pct / 100.0 - 0.5) * w)?;
+            let walk_s = profile.time_to_cover(ped_s);
+            let front0 = 0.5 * e.footprint.length_m + e.speed_mps * spawn_s;
+            let ego_s_left = if e.speed_mps > 0.0 {
+                (ego_s - front0) / e.speed_mps
+            } else {
+                f64::INFINITY
+            };
+            if !ego_s_left.is_finite() || ego_s_left + scenario.dt_s < walk_s {
+                return Err(scenario.invalid(
+                    &field,
+                    format!(
+                        "impossible: the pedestrian needs {walk_s:.2} s to reach the conflict point, and the ego's front gets there {ego_s_left:.2} s after the pedestrian appears (move the ego back or the pedestrian closer)"
+                    ),
+                ));
+            }
+            StartTrigger::Sync {
+                ego_s_m: ego_s,
+                walk_s,
+            }
+        }
+    })
 }
 
 /// Queues every agent of the scenario through the spawn builder API; per-seed jitter is drawn
@@ -125,25 +314,80 @@ pub fn queue_agents(
             0.0
         }
     };
-    if let Some(e) = &scenario.ego {
-        let spec = EgoSpec::on_route(map, pt(e.start), pt(e.goal), kmh_to_mps(e.speed_kmh))
+    let mut r = Resolver {
+        scenario,
+        map,
+        ego_path: None,
+    };
+    let ego = scenario.ego.as_ref().map(|e| ego_spec(&r, e)).transpose()?;
+    r.ego_path = ego.as_ref().map(|e| &e.path);
+    if let Some(spec) = &ego {
+        queue
+            .push(0, SpawnSpec::Ego(spec.clone()))
             .map_err(sim_err)?;
-        queue.push(0, SpawnSpec::Ego(spec)).map_err(sim_err)?;
     }
-    for p in &scenario.pedestrian {
+    for (i, o) in scenario.obstacle.iter().enumerate() {
+        let field = format!("obstacle.{i}.position");
+        let position = r.point(&o.position, &field)?;
+        let heading_rad = match o.heading_deg {
+            Some(h) => h.to_radians(),
+            None => map.nearest_lane(position, None).map_or(0.0, |(lane, _)| {
+                let path = lane.path();
+                let (s, _) = path.project(position);
+                heading_of(path.sample(s).1)
+            }),
+        };
+        let (length_m, width_m) = o.size_m();
+        queue
+            .push(
+                0,
+                SpawnSpec::Parked(ParkedSpec {
+                    position,
+                    heading_rad,
+                    footprint: Footprint { length_m, width_m },
+                }),
+            )
+            .map_err(sim_err)?;
+    }
+    for (i, p) in scenario.pedestrian.iter().enumerate() {
         let speed_mps = match (p.speed_kmh, p.walker) {
             (Some(kmh), _) => kmh_to_mps((kmh + jitter(&mut rng, p.speed_jitter_kmh)).max(0.0)),
             (None, Some(w)) => w.draw_speed_mps(&mut rng),
             (None, None) => 0.0,
         };
-        let spawn = p.spawn_s + jitter(&mut rng, p.spawn_jitter_s);
+        let spawn = (p.spawn_s + jitter(&mut rng, p.spawn_jitter_s)).max(0.0);
         let hesitation = p.hesitate.map(|h| Hesitation {
             at_waypoint: h.at_waypoint,
             wait_s: h.wait_s.unwrap_or_else(|| draw_hesitation_s(&mut rng)),
             turn_back: h.then == AfterHesitation::Return,
         });
+        let waypoints = p
+            .waypoints
+            .iter()
+            .enumerate()
+            .map(|(k, w)| r.point(w, &format!("pedestrian.{i}.waypoints.{k}")))
+            .collect::<Result<Vec<DVec2>, _>>()?;
+        let profile = SpeedProfile {
+            speed_mps,
+            accel_distance_m: p.accel_distance_m.unwrap_or(0.0),
+        };
+        let spawn_tick = tick_of(spawn);
+        let trigger = p
+            .start
+            .map(|t| {
+                trigger(
+                    scenario,
+                    i,
+                    t,
+                    ego.as_ref(),
+                    &waypoints,
+                    profile,
+                    spawn_tick as f64 * scenario.dt_s,
+                )
+            })
+            .transpose()?;
         let spec = PedestrianSpec {
-            waypoints: p.waypoints.iter().copied().map(pt).collect(),
+            waypoints,
             speed_mps,
             kerb_wait: p.kerb_wait.map(|k| KerbWait {
                 at_waypoint: k.at_waypoint,
@@ -151,14 +395,19 @@ pub fn queue_agents(
                 startup_s: k.startup_s,
             }),
             hesitation,
+            footprint: pedestrian_footprint(p.size),
+            trigger,
+            script: (p.motion == Motion::Scripted).then_some(profile),
         };
         queue
-            .push(tick_of(spawn), SpawnSpec::Pedestrian(spec))
+            .push(spawn_tick, SpawnSpec::Pedestrian(spec))
             .map_err(sim_err)?;
     }
-    for v in &scenario.vehicle {
-        let mut spec = VehicleSpec::on_route(map, pt(v.start), pt(v.goal), kmh_to_mps(v.speed_kmh))
-            .map_err(sim_err)?;
+    for (i, v) in scenario.vehicle.iter().enumerate() {
+        let start = r.point(&v.start, &format!("vehicle.{i}.start"))?;
+        let goal = r.point(&v.goal, &format!("vehicle.{i}.goal"))?;
+        let mut spec = VehicleSpec::on_route(map, start, goal, kmh_to_mps(v.speed_kmh))
+            .map_err(|m| scenario.invalid(&format!("vehicle.{i}"), m.to_string()))?;
         spec.attentive = v.attentive;
         spec.reaction_time_s = v.reaction_time_s;
         queue
@@ -166,6 +415,33 @@ pub fn queue_agents(
             .map_err(sim_err)?;
     }
     Ok(())
+}
+
+/// The planner a scenario asks for (`default` when it names none), with its settings.
+pub fn planner_for(scenario: &Scenario, default: PlannerName) -> PlannerKind {
+    let ego = scenario.ego.as_ref();
+    let p = ego.map(|e| e.planner_params).unwrap_or_default();
+    match ego.and_then(|e| e.planner).unwrap_or(default) {
+        PlannerName::Baseline => {
+            let d = BaselinePlanner::default();
+            PlannerKind::Baseline(BaselinePlanner {
+                comfort_decel_mps2: p.comfort_decel_mps2.unwrap_or(d.comfort_decel_mps2),
+                time_headway_s: p.time_headway_s.unwrap_or(d.time_headway_s),
+                ..d
+            })
+        }
+        PlannerName::Predictive => {
+            let d = PredictivePlanner::default();
+            PlannerKind::Predictive(PredictivePlanner {
+                margin_m: p.margin_m.unwrap_or(d.margin_m),
+                max_decel_mps2: p.max_decel_mps2.unwrap_or(d.max_decel_mps2),
+                comfort_decel_mps2: p.comfort_decel_mps2.unwrap_or(d.comfort_decel_mps2),
+                reaction_latency_s: p.reaction_latency_s.unwrap_or(d.reaction_latency_s),
+                ..d
+            })
+        }
+        PlannerName::Cruise => PlannerKind::Cruise,
+    }
 }
 
 /// Builds the simulation for `scenario`; `extend` adds further plugins (predictors, …).

@@ -6,7 +6,7 @@ use glam::DVec2;
 use rand::Rng;
 use rand::seq::IndexedRandom;
 
-use crate::format::{Scenario, ScenarioError};
+use crate::format::ScenarioError;
 
 /// A map variants are drawn on: its source and the places worth driving and crossing.
 #[derive(Clone, Debug)]
@@ -22,19 +22,11 @@ pub struct SoakMap {
 impl SoakMap {
     /// Loads `source` (`builtin:NAME` or an AV2 map path) and collects its lanes and crossings.
     pub fn load(source: &str) -> Result<Self, ScenarioError> {
-        let probe = Scenario {
-            name: "soak".into(),
-            map: source.into(),
-            duration_s: 1.0,
-            seed: 0,
-            dt_s: 0.1,
-            ego: None,
-            pedestrian: Vec::new(),
-            vehicle: Vec::new(),
-            base_dir: Default::default(),
-            source: source.into(),
-        };
-        let map = crate::runner::load_map(&probe)?;
+        let map = crate::runner::load_map_at(
+            source,
+            std::path::Path::new(""),
+            std::path::Path::new(source),
+        )?;
         let index: std::collections::BTreeMap<i64, usize> = map
             .lanes
             .iter()
@@ -203,7 +195,7 @@ mod tests {
         for i in 0..200 {
             let v = draw(&maps, 4, &mut a, i).expect("maps to draw on");
             assert_eq!(v.toml, draw(&maps, 4, &mut b, i).expect("maps").toml);
-            Scenario::parse(&v.toml, std::path::Path::new("soak.toml"))
+            crate::format::Scenario::parse(&v.toml, std::path::Path::new("soak.toml"))
                 .unwrap_or_else(|e| panic!("{e}\n{}", v.toml));
         }
     }

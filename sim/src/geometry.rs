@@ -136,6 +136,53 @@ impl Path {
         self.project_range(p, lo, hi.max(lo + 1).min(n))
     }
 
+    /// The part of the path from arc length `s` on.
+    pub fn after(&self, s: f64) -> Path {
+        let (start, _) = self.sample(s);
+        let mut points = vec![start];
+        points.extend(
+            self.points
+                .iter()
+                .zip(&self.s)
+                .filter(|(_, si)| **si > s)
+                .map(|(p, _)| *p),
+        );
+        Path::new(points)
+    }
+
+    /// Where the polyline `other` first crosses this path shifted sideways by `offset_m` (left
+    /// positive): arc lengths `(along this path, along other)`.
+    pub fn crossing(&self, other: &[DVec2], offset_m: f64) -> Option<(f64, f64)> {
+        let mut along_other = 0.0;
+        for w in other.windows(2) {
+            let (c, d) = (w[0], w[1]);
+            let cd = d - c;
+            let mut best: Option<(f64, f64)> = None;
+            for (i, seg) in self.points.windows(2).enumerate() {
+                let ab = seg[1] - seg[0];
+                let n = ab.normalize_or_zero().perp() * offset_m;
+                let a = seg[0] + n;
+                let den = ab.perp_dot(cd);
+                if den.abs() < 1e-12 {
+                    continue;
+                }
+                let t = (c - a).perp_dot(cd) / den;
+                let u = (c - a).perp_dot(ab) / den;
+                if (-1e-9..=1.0 + 1e-9).contains(&t)
+                    && (-1e-9..=1.0 + 1e-9).contains(&u)
+                    && best.is_none_or(|(_, bu)| u < bu)
+                {
+                    best = Some((self.s[i] + t * ab.length(), u));
+                }
+            }
+            if let Some((s, u)) = best {
+                return Some((s, along_other + u * cd.length()));
+            }
+            along_other += cd.length();
+        }
+        None
+    }
+
     fn project_range(&self, p: DVec2, lo: usize, hi: usize) -> (f64, f64) {
         let mut best = (f64::INFINITY, 0.0, 0.0);
         for i in lo..hi {
@@ -179,6 +226,30 @@ pub fn boxes_overlap(a: (DVec2, f64, DVec2), b: (DVec2, f64, DVec2)) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn crossings_with_an_offset_path_and_tails() {
+        let road = Path::new(vec![
+            DVec2::new(0.0, 0.0),
+            DVec2::new(50.0, 0.0),
+            DVec2::new(100.0, 0.0),
+        ]);
+        let walk = [DVec2::new(70.0, -5.0), DVec2::new(70.0, 5.0)];
+        let (s, u) = road.crossing(&walk, 0.0).expect("crosses");
+        assert!((s - 70.0).abs() < 1e-9 && (u - 5.0).abs() < 1e-9, "{s} {u}");
+        let (s, u) = road.crossing(&walk, -0.95).expect("crosses");
+        assert!(
+            (s - 70.0).abs() < 1e-9 && (u - 4.05).abs() < 1e-9,
+            "{s} {u}"
+        );
+        assert!(
+            road.crossing(&[DVec2::new(0.0, 5.0), DVec2::new(9.0, 5.0)], 0.0)
+                .is_none()
+        );
+        let tail = road.after(30.0);
+        assert!((tail.length() - 70.0).abs() < 1e-9);
+        assert!((tail.points[0] - DVec2::new(30.0, 0.0)).length() < 1e-12);
+    }
 
     #[test]
     fn segment_distance_clamps_to_endpoints() {

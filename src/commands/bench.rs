@@ -148,6 +148,7 @@ pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
                 speed_mps: 1.4,
                 kerb_wait: None,
                 hesitation: None,
+                ..PedestrianSpec::walking(Vec::new(), 0.0)
             }),
         )?;
     }

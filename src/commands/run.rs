@@ -7,8 +7,9 @@ use std::path::PathBuf;
 use anyhow::Context;
 use clap::Args;
 use crossloop_scenarios::compare::run_predicting;
+use crossloop_scenarios::format::PlannerName;
 use crossloop_scenarios::library;
-use crossloop_scenarios::runner::{RunOptions, RunReport, run_with};
+use crossloop_scenarios::runner::{RunOptions, RunReport, planner_for, run_with};
 use crossloop_sim::record::RunLog;
 
 use crate::output::{Outputs, print, write_output};
@@ -59,9 +60,13 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let opts = RunOptions {
         seed: args.seed,
         duration_s: args.duration,
-        ..RunOptions::default()
+        planner: planner_for(&scenario, PlannerName::Baseline),
     };
-    let out = match &args.predictor {
+    let predictor = args.predictor.clone().or_else(|| {
+        let e = scenario.ego.as_ref()?;
+        e.predictor.map(|p| p.as_str().to_string())
+    });
+    let out = match &predictor {
         None => run_with(&scenario, &opts, |_| {})?,
         Some(name) => {
             let choice = super::compare::choices(std::slice::from_ref(name), args.weights.clone())?

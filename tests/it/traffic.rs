@@ -453,6 +453,7 @@ fn a_waiting_pedestrian_crosses_only_in_a_gap_of_at_least_its_critical_gap() {
                     startup_s: Some(startup),
                 }),
                 hesitation: None,
+                ..PedestrianSpec::walking(Vec::new(), 0.0)
             }),
         )
         .expect("queue");
@@ -531,6 +532,7 @@ fn a_pedestrian_never_walks_into_a_standing_car_and_a_blocked_spawn_waits() {
                 speed_mps: 1.4,
                 kerb_wait: None,
                 hesitation: None,
+                ..PedestrianSpec::walking(Vec::new(), 0.0)
             }),
         )
         .expect("queue");

@@ -7,6 +7,7 @@ pub mod kinematics;
 pub mod lane_change;
 pub mod pedestrian;
 pub mod route;
+pub mod trigger;
 pub mod vehicle;
 
 use bevy_ecs::prelude::*;

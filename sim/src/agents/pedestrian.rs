@@ -6,8 +6,9 @@
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
+use super::trigger::{EgoView, ScriptedWalk, StartTrigger};
 use super::{AgentGrid, GridEntry};
-use crate::components::{AgentId, AgentKind, Pose, Velocity};
+use crate::components::{AgentId, AgentKind, Ego, Footprint, Pose, RoutePath, Velocity};
 use crate::world::Clock;
 
 /// Distance at which a waypoint counts as reached (m).
@@ -134,6 +135,10 @@ pub struct PedestrianBehaviour {
     pub hesitation: Option<Hesitation>,
     /// Time until which it stands for its hesitation (s).
     pub standing_until_s: Option<f64>,
+    /// A start trigger that has not fired yet (it stands until then).
+    pub trigger: Option<StartTrigger>,
+    /// A scripted walk, which replaces every reaction.
+    pub script: Option<ScriptedWalk>,
 }
 
 impl PedestrianBehaviour {
@@ -150,6 +155,8 @@ impl PedestrianBehaviour {
             leaves_at_end: false,
             hesitation: None,
             standing_until_s: None,
+            trigger: None,
+            script: None,
         }
     }
 
@@ -293,15 +300,57 @@ fn hesitating(b: &mut PedestrianBehaviour, now: f64) -> bool {
     false
 }
 
+/// Whether the pedestrian may move this tick: its trigger has fired (now or before); a scripted
+/// walk starts with the trigger's head start.
+fn started(
+    b: &mut PedestrianBehaviour,
+    now_s: f64,
+    dt_s: f64,
+    p: DVec2,
+    ego: Option<&EgoView>,
+) -> bool {
+    let Some(trigger) = b.trigger else {
+        return true;
+    };
+    let Some(head_s) = trigger.fires(now_s, dt_s, p, ego) else {
+        return false;
+    };
+    b.trigger = None;
+    if let Some(script) = &mut b.script {
+        script.elapsed_s = head_s;
+    }
+    true
+}
+
 /// Sets each pedestrian's velocity for this tick.
 pub fn walk(
     clock: Res<Clock>,
     grid: Res<AgentGrid>,
-    mut peds: Query<(&AgentId, &Pose, &mut Velocity, &mut PedestrianBehaviour)>,
+    ego: Query<(&Pose, &Velocity, &RoutePath, &Footprint), With<Ego>>,
+    mut peds: Query<(&AgentId, &Pose, &mut Velocity, &mut PedestrianBehaviour), Without<Ego>>,
 ) {
     let dt = clock.dt_s;
+    let ego = ego.iter().next().map(|(pose, vel, route, fp)| EgoView {
+        position: pose.position,
+        front_s_m: route.progress_m + 0.5 * fp.length_m,
+        speed_mps: vel.linear_mps.length(),
+    });
     for (id, pose, mut vel, mut b) in &mut peds {
         let p = pose.position;
+        if !started(&mut b, clock.time_s(), dt, p, ego.as_ref()) {
+            vel.accel_mps2 = 0.0;
+            vel.linear_mps = DVec2::ZERO;
+            continue;
+        }
+        if let Some(script) = &mut b.script {
+            let (v, done) = script.step(p, dt);
+            vel.accel_mps2 = (v - vel.linear_mps).length() / dt;
+            vel.linear_mps = v;
+            if done {
+                b.next = b.waypoints.len();
+            }
+            continue;
+        }
         while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
             b.next += 1;
         }

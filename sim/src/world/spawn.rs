@@ -7,6 +7,7 @@ use glam::DVec2;
 use crate::agents::junction::JunctionState;
 use crate::agents::lane_change::LaneChange;
 use crate::agents::pedestrian::{Hesitation, KerbWait, PedestrianBehaviour, draw_startup_s};
+use crate::agents::trigger::{ScriptedWalk, SpeedProfile, StartTrigger};
 use crate::agents::vehicle::{Controls, DriverMemory, IdmDriver};
 use crate::agents::{AgentGrid, GridEntry};
 use crate::components::*;
@@ -103,6 +104,38 @@ pub struct PedestrianSpec {
     pub kerb_wait: Option<KerbWait>,
     /// Optional stop on the way (then on, or back).
     pub hesitation: Option<Hesitation>,
+    /// Footprint (Euro NCAP adult or child target, or explicit).
+    pub footprint: Footprint,
+    /// Optional start trigger: it stands where it spawned until the trigger fires.
+    pub trigger: Option<StartTrigger>,
+    /// Optional scripted walk along the waypoints (no reactions to anything).
+    pub script: Option<SpeedProfile>,
+}
+
+impl PedestrianSpec {
+    /// A reactive adult walking `waypoints` at `speed_mps`.
+    pub fn walking(waypoints: Vec<DVec2>, speed_mps: f64) -> Self {
+        Self {
+            waypoints,
+            speed_mps,
+            kerb_wait: None,
+            hesitation: None,
+            footprint: Footprint::PEDESTRIAN,
+            trigger: None,
+            script: None,
+        }
+    }
+}
+
+/// A parked vehicle or other static obstacle: a box that blocks (and is seen) but never moves.
+#[derive(Clone, Debug)]
+pub struct ParkedSpec {
+    /// Centre (world frame, m).
+    pub position: DVec2,
+    /// Heading (rad).
+    pub heading_rad: f64,
+    /// Footprint.
+    pub footprint: Footprint,
 }
 
 /// What to spawn.
@@ -114,6 +147,8 @@ pub enum SpawnSpec {
     Vehicle(VehicleSpec),
     /// A pedestrian.
     Pedestrian(PedestrianSpec),
+    /// A parked vehicle or static obstacle.
+    Parked(ParkedSpec),
 }
 
 /// Agents waiting for their spawn tick, in queue order (which is also id order).
@@ -204,8 +239,14 @@ fn spawn_pose(spec: &SpawnSpec) -> (DVec2, DVec2, Footprint, AgentKind) {
                 .waypoints
                 .get(1)
                 .map_or(DVec2::X, |w| (*w - start).normalize_or(DVec2::X));
-            (start, dir, Footprint::PEDESTRIAN, AgentKind::Pedestrian)
+            (start, dir, s.footprint, AgentKind::Pedestrian)
         }
+        SpawnSpec::Parked(o) => (
+            o.position,
+            DVec2::from_angle(o.heading_rad),
+            o.footprint,
+            AgentKind::Vehicle,
+        ),
     }
 }
 
@@ -344,20 +385,44 @@ pub fn spawn_due(
                     Prediction::default(),
                 ));
             }
-            SpawnSpec::Pedestrian(s) => {
+            SpawnSpec::Parked(o) => {
                 commands.spawn((
-                    (id, AgentKind::Pedestrian, Footprint::PEDESTRIAN),
+                    (id, AgentKind::Vehicle, o.footprint),
+                    Pose {
+                        position: p,
+                        heading_rad: h,
+                    },
+                    Velocity::default(),
+                    ObservedHistory::default(),
+                    Prediction::default(),
+                ));
+            }
+            SpawnSpec::Pedestrian(s) => {
+                let standing = s.trigger.is_some() || s.script.is_some();
+                let script = s.script.map(|profile| ScriptedWalk {
+                    path: crate::geometry::Path::new(s.waypoints.clone()),
+                    profile,
+                    elapsed_s: 0.0,
+                });
+                commands.spawn((
+                    (id, AgentKind::Pedestrian, s.footprint),
                     Pose {
                         position: p,
                         heading_rad: h,
                     },
                     Velocity {
-                        linear_mps: dir * s.speed_mps,
+                        linear_mps: if standing {
+                            DVec2::ZERO
+                        } else {
+                            dir * s.speed_mps
+                        },
                         accel_mps2: 0.0,
                     },
                     PedestrianBehaviour {
                         leaves_at_end: s.waypoints.last().is_some_and(|w| !map.on_road(*w)),
                         hesitation: s.hesitation,
+                        trigger: s.trigger,
+                        script,
                         ..PedestrianBehaviour::new(
                             s.waypoints,
                             s.speed_mps,

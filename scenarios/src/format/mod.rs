@@ -1,0 +1,991 @@
+//! The scenario file (TOML). Speeds are km/h in the file and m/s everywhere else: converted once,
+//! here. Unknown keys are errors (with a "did you mean"); every error names file:line:col.
+//! The reference of every key: `docs/scenarios.md`.
+//!
+//! ```toml
+//! name = "crossing_demo"
+//! map = "builtin:straight_crosswalk"   # or a path to an AV2 map JSON, relative to this file
+//! duration_s = 15.0
+//! seed = 1
+//!
+//! [ego]
+//! start = [20.0, -1.75]                # or { lane = 1000, s = 20.0 }
+//! goal = [190.0, -1.75]                # or route = [1000, 1001, 1002]
+//! speed_kmh = 40.0
+//!
+//! [[pedestrian]]
+//! waypoints = [[100.0, -8.0], [100.0, 8.0]]   # or { crosswalk = 1, side = "near", offset = -1 }
+//! speed_kmh = 5.0
+//! spawn_s = 2.0
+//! kerb_wait = { at_waypoint = 0, min_gap_s = 3.0 }   # optional; startup_s drawn if absent
+//! # or: walker = "adult" (child, elderly, runner) instead of speed_kmh, speed drawn per seed
+//! # hesitate = { at_waypoint = 1, wait_s = 2.0, then = "return" }   # optional
+//! # start = { when = "sync", impact_pct = 50 }   # with motion = "scripted"
+//!
+//! [[vehicle]]
+//! start = [190.0, 1.75]
+//! goal = [10.0, 1.75]
+//! speed_kmh = 30.0
+//! attentive = true
+//! reaction_time_s = 1.0   # optional
+//!
+//! [sweep]
+//! "ego.speed_kmh" = "10..60 step 10"
+//!
+//! [expect]
+//! no_collision = true
+//! ```
+
+pub mod locate;
+pub mod position;
+pub mod sweep;
+
+use std::path::{Path, PathBuf};
+
+pub use crossloop_sim::agents::pedestrian::Walker;
+use crossloop_sim::limits::{self, MAX_COORD_M};
+pub use position::{Position, Side};
+use serde::{Deserialize, Serialize};
+
+use crate::ncap::Band;
+
+/// Most variants one scenario file may sweep to.
+pub const MAX_VARIANTS: usize = 10_000;
+
+/// Converts km/h (file edge) to m/s.
+pub fn kmh_to_mps(kmh: f64) -> f64 {
+    kmh / 3.6
+}
+
+/// `":line:col"`, or nothing.
+fn at(line_col: &Option<(usize, usize)>) -> String {
+    line_col.map_or_else(String::new, |(l, c)| format!(":{l}:{c}"))
+}
+
+/// Errors of reading or validating a scenario.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    /// The file could not be read, or is not a regular file of at most 16 MiB (names the file).
+    #[error(transparent)]
+    File(crossloop_sim::SimError),
+    /// TOML syntax, an unknown key or a wrong type.
+    #[error("{}{}: {message}", path.display(), at(line_col))]
+    Parse {
+        /// The file.
+        path: PathBuf,
+        /// Line and column (1-based).
+        line_col: Option<(usize, usize)>,
+        /// What the parser said.
+        message: String,
+    },
+    /// A value out of range, an unknown map id, or an impossible trigger.
+    #[error("{}{}: {field}: {message}", path.display(), at(line_col))]
+    Invalid {
+        /// The file.
+        path: PathBuf,
+        /// Line and column of the field (1-based), when it is in the file.
+        line_col: Option<(usize, usize)>,
+        /// Dotted field path, e.g. `pedestrian.0.speed_kmh`.
+        field: String,
+        /// What is wrong.
+        message: String,
+    },
+    /// The map or a spawn could not be set up.
+    #[error("{}: {source}", path.display())]
+    Sim {
+        /// The scenario file.
+        path: PathBuf,
+        /// The underlying error.
+        source: crossloop_sim::SimError,
+    },
+}
+
+/// The ego planner.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PlannerName {
+    /// Pure pursuit + IDM on current observations.
+    Baseline,
+    /// Speed profiles checked against the predictor's futures.
+    Predictive,
+    /// Holds its speed along the route and reacts to nothing (the no-AEB reference).
+    Cruise,
+}
+
+/// A predictor for the loop.
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, PartialOrd, Ord)]
+#[serde(rename_all = "snake_case")]
+pub enum PredictorName {
+    /// No prediction.
+    None,
+    /// Constant velocity.
+    Cvm,
+    /// Snapshot.
+    Snapshot,
+    /// The realised future (a first pass without prediction).
+    Oracle,
+}
+
+impl PredictorName {
+    /// Every name, in report order.
+    pub const ALL: [PredictorName; 4] = [
+        PredictorName::None,
+        PredictorName::Cvm,
+        PredictorName::Snapshot,
+        PredictorName::Oracle,
+    ];
+
+    /// The name as written.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PredictorName::None => "none",
+            PredictorName::Cvm => "cvm",
+            PredictorName::Snapshot => "snapshot",
+            PredictorName::Oracle => "oracle",
+        }
+    }
+}
+
+/// Planner settings a scenario may change (the rest keep their defaults).
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PlannerParams {
+    /// Prediction-aware planner: clearance to a predicted pedestrian (m).
+    pub margin_m: Option<f64>,
+    /// Prediction-aware planner: largest deceleration (m/s²).
+    pub max_decel_mps2: Option<f64>,
+    /// Comfortable deceleration (m/s²), both planners.
+    pub comfort_decel_mps2: Option<f64>,
+    /// Prediction-aware planner: delay before a command takes effect (s).
+    pub reaction_latency_s: Option<f64>,
+    /// Baseline planner: IDM time headway (s).
+    pub time_headway_s: Option<f64>,
+}
+
+/// The ego's start, route and speed, and what drives it.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct EgoEntry {
+    /// Start position; snapped to the route.
+    pub start: Position,
+    /// Goal position (the lane route is searched); or give `route`.
+    pub goal: Option<Position>,
+    /// Lane ids to follow, in order (each a successor of the one before).
+    pub route: Option<Vec<i64>>,
+    /// Initial and cruise speed (km/h).
+    pub speed_kmh: f64,
+    /// The planner (default: baseline without a predictor, predictive with one).
+    pub planner: Option<PlannerName>,
+    /// The predictor in the loop (default: none; `--predictor(s)` overrides).
+    pub predictor: Option<PredictorName>,
+    /// Planner settings.
+    #[serde(default)]
+    pub planner_params: PlannerParams,
+}
+
+/// Gap acceptance at a kerb.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct KerbWaitEntry {
+    /// Index of the kerb waypoint.
+    pub at_waypoint: usize,
+    /// Smallest accepted gap (s).
+    pub min_gap_s: f64,
+    /// Start-up and safety time added to the time to clear a vehicle's path (s); drawn per
+    /// pedestrian (normal, 2.0 ± 0.5 s) when absent.
+    pub startup_s: Option<f64>,
+}
+
+/// A pedestrian's size.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(untagged)]
+pub enum SizeEntry {
+    /// A Euro NCAP target class.
+    Class(SizeClass),
+    /// Explicit extents (m): along and across the walking direction.
+    Explicit {
+        /// Along the walking direction (m).
+        length_m: f64,
+        /// Across it (m).
+        width_m: f64,
+    },
+}
+
+/// Euro NCAP pedestrian target classes (Crash Avoidance protocol: adult 0.6 × 0.5 m, child
+/// 0.711 × 0.298 m, length along the walking direction × width).
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum SizeClass {
+    /// Adult target (EPTa).
+    Adult,
+    /// Child target (EPTc).
+    Child,
+}
+
+/// How a pedestrian moves once it has started.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Motion {
+    /// Walks toward its waypoints, avoids others, waits at kerbs (the traffic model).
+    #[default]
+    Reactive,
+    /// Follows its waypoints on a fixed speed profile and reacts to nothing (a test target).
+    Scripted,
+}
+
+/// When a pedestrian starts walking; it stands where it spawned until then.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(tag = "when", rename_all = "snake_case", deny_unknown_fields)]
+pub enum TriggerEntry {
+    /// At a simulation time.
+    Time {
+        /// Time (s).
+        at_s: f64,
+    },
+    /// When the ego's centre is within a distance of the pedestrian.
+    EgoDistance {
+        /// Distance (m).
+        distance_m: f64,
+    },
+    /// When the ego's front would reach the pedestrian's path (where it crosses the ego's
+    /// route) within a time at its current speed.
+    EgoTimeToArrival {
+        /// Time to arrival (s).
+        tta_s: f64,
+    },
+    /// Synchronised: the pedestrian reaches the point of its path on the ego's front when the
+    /// ego's front would get there at current speeds (a scripted pedestrian only).
+    Sync {
+        /// Impact position along the ego's front: 0 = right edge, 100 = left edge (%).
+        #[serde(default = "half")]
+        impact_pct: f64,
+    },
+}
+
+fn half() -> f64 {
+    50.0
+}
+
+/// A pedestrian.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PedestrianEntry {
+    /// Waypoints; the first is the start.
+    pub waypoints: Vec<Position>,
+    /// Walking speed (km/h); or give `walker` to draw one.
+    pub speed_kmh: Option<f64>,
+    /// Kind of walker whose speed is drawn per seed (`adult`, `child`, `elderly`, `runner`).
+    pub walker: Option<Walker>,
+    /// Size class or explicit size (default 0.5 × 0.6 m).
+    pub size: Option<SizeEntry>,
+    /// Reactive (default) or scripted.
+    #[serde(default)]
+    pub motion: Motion,
+    /// Scripted: distance over which it accelerates from standing to its speed (m).
+    pub accel_distance_m: Option<f64>,
+    /// Start trigger (default: walks from its spawn).
+    pub start: Option<TriggerEntry>,
+    /// Spawn time (s).
+    #[serde(default)]
+    pub spawn_s: f64,
+    /// Per-seed uniform jitter of the speed, ± this much (km/h).
+    #[serde(default)]
+    pub speed_jitter_kmh: f64,
+    /// Per-seed uniform jitter of the spawn time, ± this much (s).
+    #[serde(default)]
+    pub spawn_jitter_s: f64,
+    /// Optional gap acceptance.
+    pub kerb_wait: Option<KerbWaitEntry>,
+    /// Optional stop on the way.
+    pub hesitate: Option<HesitateEntry>,
+}
+
+/// A stop on the way: stand at a waypoint, then go on or turn back.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HesitateEntry {
+    /// Index of the waypoint where the pedestrian stops (before the last).
+    pub at_waypoint: usize,
+    /// How long it stands (s); drawn per seed (uniform 1…3 s) when absent.
+    pub wait_s: Option<f64>,
+    /// What it does then.
+    #[serde(default)]
+    pub then: AfterHesitation,
+}
+
+/// What a hesitating pedestrian does after standing.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
+#[serde(rename_all = "snake_case")]
+pub enum AfterHesitation {
+    /// Walk on.
+    #[default]
+    Continue,
+    /// Turn back to where it started.
+    Return,
+}
+
+/// Another vehicle.
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct VehicleEntry {
+    /// Start.
+    pub start: Position,
+    /// Goal.
+    pub goal: Position,
+    /// Speed (km/h).
+    pub speed_kmh: f64,
+    /// Spawn time (s).
+    #[serde(default)]
+    pub spawn_s: f64,
+    /// Whether the driver brakes for pedestrians and waits for right of way.
+    #[serde(default = "yes")]
+    pub attentive: bool,
+    /// Driver reaction time (s).
+    #[serde(default = "default_reaction_s")]
+    pub reaction_time_s: f64,
+}
+
+/// Kinds of parked vehicle and obstacle, with their default sizes.
+#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum ObstacleKind {
+    /// A small family car, 4.25 × 1.8 m (Euro NCAP CPNCO: 4.1–4.4 × 1.7–1.9 m).
+    #[default]
+    FamilyCar,
+    /// A small SUV, 4.5 × 1.83 m (Euro NCAP CPNCO: 4.3–4.7 × 1.75–1.9 m).
+    SmallSuv,
+    /// A box of the given `length_m` × `width_m`.
+    Box,
+}
+
+/// A parked vehicle or static obstacle: it blocks, is seen, and never moves.
+#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ObstacleEntry {
+    /// Centre.
+    pub position: Position,
+    /// Kind (default `family_car`).
+    #[serde(default)]
+    pub kind: ObstacleKind,
+    /// Length (m; default from the kind).
+    pub length_m: Option<f64>,
+    /// Width (m; default from the kind).
+    pub width_m: Option<f64>,
+    /// Heading (degrees from +x; default along the nearest lane).
+    pub heading_deg: Option<f64>,
+}
+
+impl ObstacleEntry {
+    /// Length and width (m).
+    pub fn size_m(&self) -> (f64, f64) {
+        let (l, w) = match self.kind {
+            ObstacleKind::FamilyCar => (4.25, 1.8),
+            ObstacleKind::SmallSuv => (4.5, 1.83),
+            ObstacleKind::Box => (1.0, 1.0),
+        };
+        (self.length_m.unwrap_or(l), self.width_m.unwrap_or(w))
+    }
+}
+
+/// Assertions that decide pass or fail; absent ones are not checked.
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ExpectEntry {
+    /// No collision involving a vehicle at all.
+    pub no_collision: Option<bool>,
+    /// No ego collision in which the ego was at fault.
+    pub no_ego_at_fault_collision: Option<bool>,
+    /// Largest ego impact speed (km/h, relative).
+    pub max_impact_speed_kmh: Option<f64>,
+    /// Smallest ego–pedestrian distance (m).
+    pub min_distance_m: Option<f64>,
+    /// Smallest ego TTC (s).
+    pub min_ttc_s: Option<f64>,
+    /// Smallest PET on a crossing (s).
+    pub min_pet_s: Option<f64>,
+    /// The ego reaches the end of its route within this time (s).
+    pub reach_goal_within_s: Option<f64>,
+    /// The ego never enters a crossing occupied by a pedestrian.
+    pub no_yield_violation: Option<bool>,
+    /// Closed-loop ADE at most this (m).
+    pub max_ade_m: Option<f64>,
+    /// Euro NCAP colour band at least this (needs `[ncap]`).
+    pub min_ncap_band: Option<Band>,
+}
+
+/// How a scenario is scored as a Euro NCAP test.
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct NcapEntry {
+    /// Test family in the grid (e.g. `CPNA`).
+    pub protocol: String,
+    /// Turning test (CPTA): green only without contact.
+    #[serde(default)]
+    pub turning: bool,
+    /// Points available to the family (the score is cell points × this ÷ cells).
+    #[serde(default = "one")]
+    pub points: f64,
+}
+
+fn one() -> f64 {
+    1.0
+}
+
+fn default_reaction_s() -> f64 {
+    crossloop_sim::agents::vehicle::IdmDriver::default().reaction_time_s
+}
+
+fn yes() -> bool {
+    true
+}
+
+fn default_dt() -> f64 {
+    0.1
+}
+
+/// A scenario as written in its file (one variant of it, after a sweep).
+#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct Scenario {
+    /// Name, used in reports.
+    pub name: String,
+    /// `builtin:NAME` or a path to an AV2 map JSON.
+    pub map: String,
+    /// Simulated duration (s).
+    pub duration_s: f64,
+    /// Seed of every random draw.
+    #[serde(default)]
+    pub seed: u64,
+    /// Seeds each variant runs with (instead of `seed`).
+    pub seeds: Option<Vec<u64>>,
+    /// Tick length (s).
+    #[serde(default = "default_dt")]
+    pub dt_s: f64,
+    /// The ego.
+    pub ego: Option<EgoEntry>,
+    /// Pedestrians.
+    #[serde(default)]
+    pub pedestrian: Vec<PedestrianEntry>,
+    /// Other vehicles.
+    #[serde(default)]
+    pub vehicle: Vec<VehicleEntry>,
+    /// Parked vehicles and static obstacles.
+    #[serde(default)]
+    pub obstacle: Vec<ObstacleEntry>,
+    /// Swept fields (dotted path → values).
+    pub sweep: Option<toml::Table>,
+    /// Pass/fail assertions.
+    pub expect: Option<ExpectEntry>,
+    /// Euro NCAP scoring.
+    pub ncap: Option<NcapEntry>,
+    /// Directory that relative map paths are resolved against.
+    #[serde(skip)]
+    pub base_dir: PathBuf,
+    /// Where the scenario came from (a path or `builtin:NAME`).
+    #[serde(skip)]
+    pub source: PathBuf,
+    /// The file's text (for locating errors).
+    #[serde(skip)]
+    pub text: String,
+    /// The swept values of this variant (`speed_kmh=40,impact_pct=25`; empty without a sweep).
+    #[serde(skip)]
+    pub variant: String,
+}
+
+impl Scenario {
+    /// Reads and validates a scenario file.
+    pub fn load(path: &Path) -> Result<Self, ScenarioError> {
+        let text = limits::read_text(path, limits::MAX_SCENARIO_FILE_BYTES)
+            .map_err(ScenarioError::File)?;
+        let mut s = Self::parse(&text, path)?;
+        s.base_dir = path.parent().map(Path::to_path_buf).unwrap_or_default();
+        Ok(s)
+    }
+
+    /// Parses and validates scenario TOML; `path` names the source in errors.
+    pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
+        let mut s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
+            path: path.to_path_buf(),
+            line_col: e.span().map(|r| locate::line_col(text, r.start)),
+            message: locate::with_suggestion(e.message().trim()),
+        })?;
+        s.source = path.to_path_buf();
+        s.text = text.to_string();
+        s.validate()?;
+        if let Some(sweep) = &s.sweep {
+            sweep::axes(sweep).map_err(|(key, m)| s.sweep_error(&key, m))?;
+        }
+        Ok(s)
+    }
+
+    /// A validation error at `field`, located in the file's text.
+    pub fn invalid(&self, field: &str, message: impl Into<String>) -> ScenarioError {
+        ScenarioError::Invalid {
+            path: self.source.clone(),
+            line_col: locate::locate(&self.text, field),
+            field: field.to_string(),
+            message: message.into(),
+        }
+    }
+
+    /// An error about sweep key `key`, located at that key.
+    fn sweep_error(&self, key: &str, message: String) -> ScenarioError {
+        ScenarioError::Invalid {
+            path: self.source.clone(),
+            line_col: locate::locate_parts(&self.text, &["sweep", key])
+                .or_else(|| locate::locate(&self.text, "sweep")),
+            field: format!("sweep.\"{key}\""),
+            message,
+        }
+    }
+
+    /// The report name of this variant: the scenario name, then the swept values in brackets.
+    pub fn variant_name(&self) -> String {
+        if self.variant.is_empty() {
+            self.name.clone()
+        } else {
+            format!("{}[{}]", self.name, self.variant)
+        }
+    }
+
+    /// Every variant of the sweep (Cartesian product, first key slowest), each validated; the
+    /// scenario itself when it has no sweep.
+    pub fn variants(&self) -> Result<Vec<Scenario>, ScenarioError> {
+        let Some(table) = &self.sweep else {
+            return Ok(vec![self.clone()]);
+        };
+        let axes = sweep::axes(table).map_err(|(key, m)| self.sweep_error(&key, m))?;
+        let combos = sweep::combinations(&axes).map_err(|m| self.invalid("sweep", m))?;
+        let mut base: toml::Table =
+            toml::from_str(&self.text).map_err(|e| ScenarioError::Parse {
+                path: self.source.clone(),
+                line_col: None,
+                message: e.to_string(),
+            })?;
+        base.remove("sweep");
+        let mut out = Vec::with_capacity(combos.len());
+        for combo in combos {
+            let mut t = base.clone();
+            for (key, value) in &combo {
+                sweep::set(&mut t, key, value.clone()).map_err(|m| self.sweep_error(key, m))?;
+            }
+            let label = sweep::label(&combo);
+            let mut v: Scenario =
+                toml::Value::Table(t)
+                    .try_into()
+                    .map_err(|e: toml::de::Error| {
+                        self.invalid("sweep", format!("variant {label}: {}", e.message().trim()))
+                    })?;
+            v.source = self.source.clone();
+            v.base_dir = self.base_dir.clone();
+            v.text = self.text.clone();
+            v.variant = label;
+            v.validate()?;
+            out.push(v);
+        }
+        Ok(out)
+    }
+
+    /// The seeds each variant runs with.
+    pub fn seed_list(&self) -> Vec<u64> {
+        self.seeds.clone().unwrap_or_else(|| vec![self.seed])
+    }
+
+    /// Number of agents (the ego, pedestrians, vehicles and obstacles).
+    pub fn agent_count(&self) -> usize {
+        usize::from(self.ego.is_some())
+            + self.pedestrian.len()
+            + self.vehicle.len()
+            + self.obstacle.len()
+    }
+
+    /// Checks a simulated duration against the tick length and the limits (docs/limits.md).
+    pub fn check_duration(&self, duration_s: f64) -> Result<(), ScenarioError> {
+        let bad = |message: String| self.invalid("duration_s", message);
+        if !(duration_s.is_finite() && duration_s > 0.0) {
+            return Err(bad("must be a positive number of seconds".into()));
+        }
+        if duration_s > limits::MAX_DURATION_S {
+            return Err(bad(format!(
+                "{duration_s} s is over the limit of {} s",
+                limits::MAX_DURATION_S
+            )));
+        }
+        let ticks = (duration_s / self.dt_s).round();
+        if ticks > limits::MAX_TICKS as f64 {
+            return Err(bad(format!(
+                "{ticks} ticks at dt_s = {} is over the limit of {} ticks",
+                self.dt_s,
+                limits::MAX_TICKS
+            )));
+        }
+        let agents = self.agent_count() as f64;
+        if ticks * agents > limits::MAX_RECORDED_STATES as f64 {
+            return Err(bad(format!(
+                "{ticks} ticks × {agents} agents is over the limit of {} recorded states",
+                limits::MAX_RECORDED_STATES
+            )));
+        }
+        Ok(())
+    }
+
+    fn validate(&self) -> Result<(), ScenarioError> {
+        let bad = |field: String, message: &str| self.invalid(&field, message);
+        let pos_ok = |p: &Position| p.is_finite_within(MAX_COORD_M);
+        let far = format!("must be finite and within ±{MAX_COORD_M} m");
+        let speed_ok =
+            |kmh: f64, max_mps: f64| kmh.is_finite() && kmh >= 0.0 && kmh_to_mps(kmh) <= max_mps;
+        let vmax = limits::MAX_VEHICLE_SPEED_MPS;
+        let pmax = limits::MAX_PEDESTRIAN_SPEED_MPS;
+        let time_ok = |t: f64| t.is_finite() && (0.0..=limits::MAX_DURATION_S).contains(&t);
+        let in_range = |v: f64, lo: f64, hi: f64| v.is_finite() && (lo..=hi).contains(&v);
+        if !(self.dt_s.is_finite() && self.dt_s >= limits::MIN_DT_S && self.dt_s <= 1.0) {
+            return Err(bad(
+                "dt_s".into(),
+                &format!("must be in [{}, 1] s", limits::MIN_DT_S),
+            ));
+        }
+        let agents = self.agent_count();
+        if agents > limits::MAX_AGENTS {
+            return Err(bad(
+                "pedestrian".into(),
+                &format!(
+                    "{agents} agents is over the limit of {}",
+                    limits::MAX_AGENTS
+                ),
+            ));
+        }
+        if let Some(seeds) = &self.seeds
+            && (seeds.is_empty() || seeds.len() as u64 > limits::MAX_SEEDS)
+        {
+            return Err(bad(
+                "seeds".into(),
+                &format!("give 1 to {} seeds", limits::MAX_SEEDS),
+            ));
+        }
+        self.check_duration(self.duration_s)?;
+        if let Some(e) = &self.ego {
+            if !pos_ok(&e.start) || !e.goal.as_ref().is_none_or(pos_ok) {
+                return Err(bad("ego.start".into(), &format!("start and goal {far}")));
+            }
+            match (&e.goal, &e.route) {
+                (Some(_), None) => {}
+                (None, Some(r)) if !r.is_empty() => {}
+                _ => {
+                    return Err(bad(
+                        "ego".into(),
+                        "give goal (a position) or route (a non-empty list of lane ids), one of them",
+                    ));
+                }
+            }
+            if !speed_ok(e.speed_kmh, vmax) {
+                return Err(bad(
+                    "ego.speed_kmh".into(),
+                    &format!("must be a speed in [0, {:.0}] km/h", vmax * 3.6),
+                ));
+            }
+            let p = &e.planner_params;
+            let checks = [
+                ("margin_m", p.margin_m, 0.0, 10.0),
+                ("max_decel_mps2", p.max_decel_mps2, 0.1, 15.0),
+                ("comfort_decel_mps2", p.comfort_decel_mps2, 0.1, 15.0),
+                ("reaction_latency_s", p.reaction_latency_s, 0.0, 3.0),
+                ("time_headway_s", p.time_headway_s, 0.0, 10.0),
+            ];
+            for (name, v, lo, hi) in checks {
+                if v.is_some_and(|v| !in_range(v, lo, hi)) {
+                    return Err(bad(
+                        format!("ego.planner_params.{name}"),
+                        &format!("must be in [{lo}, {hi}]"),
+                    ));
+                }
+            }
+        }
+        for (i, p) in self.pedestrian.iter().enumerate() {
+            if p.waypoints.is_empty() || p.waypoints.len() > limits::MAX_POLYLINE_POINTS {
+                return Err(bad(
+                    format!("pedestrian.{i}.waypoints"),
+                    &format!("needs 1 to {} waypoints", limits::MAX_POLYLINE_POINTS),
+                ));
+            }
+            if let Some(k) = p.waypoints.iter().position(|w| !pos_ok(w)) {
+                return Err(bad(
+                    format!("pedestrian.{i}.waypoints.{k}"),
+                    &format!("every waypoint {far}"),
+                ));
+            }
+            match (p.speed_kmh, p.walker) {
+                (Some(v), None) if speed_ok(v, pmax) => {}
+                (None, Some(_)) => {}
+                (Some(_), Some(_)) | (None, None) => {
+                    return Err(bad(
+                        format!("pedestrian.{i}"),
+                        "give speed_kmh or walker (adult, child, elderly, runner), one of them",
+                    ));
+                }
+                (Some(_), None) => {
+                    return Err(bad(
+                        format!("pedestrian.{i}.speed_kmh"),
+                        &format!("must be a speed in [0, {:.0}] km/h", pmax * 3.6),
+                    ));
+                }
+            }
+            if let Some(SizeEntry::Explicit { length_m, width_m }) = p.size
+                && !(in_range(length_m, 0.05, 3.0) && in_range(width_m, 0.05, 3.0))
+            {
+                return Err(bad(
+                    format!("pedestrian.{i}.size"),
+                    "length_m and width_m must be in [0.05, 3] m",
+                ));
+            }
+            let scripted = p.motion == Motion::Scripted;
+            if let Some(d) = p.accel_distance_m
+                && (!scripted || !in_range(d, 0.0, 50.0))
+            {
+                return Err(bad(
+                    format!("pedestrian.{i}.accel_distance_m"),
+                    "needs motion = \"scripted\" and must be in [0, 50] m",
+                ));
+            }
+            if scripted && (p.kerb_wait.is_some() || p.hesitate.is_some()) {
+                return Err(bad(
+                    format!("pedestrian.{i}.motion"),
+                    "a scripted pedestrian reacts to nothing: kerb_wait and hesitate need motion = \"reactive\"",
+                ));
+            }
+            if scripted && p.speed_kmh.is_some_and(|v| v <= 0.0) {
+                return Err(bad(
+                    format!("pedestrian.{i}.speed_kmh"),
+                    "a scripted pedestrian needs a speed > 0",
+                ));
+            }
+            if let Some(t) = p.start {
+                let field = format!("pedestrian.{i}.start");
+                let ok = match t {
+                    TriggerEntry::Time { at_s } => time_ok(at_s),
+                    TriggerEntry::EgoDistance { distance_m } => in_range(distance_m, 0.0, 1.0e4),
+                    TriggerEntry::EgoTimeToArrival { tta_s } => in_range(tta_s, 0.0, 600.0),
+                    TriggerEntry::Sync { impact_pct } => in_range(impact_pct, 0.0, 100.0),
+                };
+                if !ok {
+                    return Err(bad(
+                        field,
+                        "at_s within the duration limit, distance_m in [0, 10000] m, tta_s in [0, 600] s, impact_pct in [0, 100] %",
+                    ));
+                }
+                if matches!(t, TriggerEntry::Sync { .. }) && !scripted {
+                    return Err(bad(
+                        field,
+                        "a synchronised start needs motion = \"scripted\" (its arrival must be exact)",
+                    ));
+                }
+                if !matches!(t, TriggerEntry::Time { .. }) && self.ego.is_none() {
+                    return Err(bad(
+                        field,
+                        "this trigger watches the ego, and there is none",
+                    ));
+                }
+                if p.waypoints.len() < 2 {
+                    return Err(bad(
+                        field,
+                        "a triggered pedestrian needs a path of 2+ waypoints",
+                    ));
+                }
+            }
+            let bad_stop = p.hesitate.is_some_and(|h| {
+                h.at_waypoint + 1 >= p.waypoints.len()
+                    || h.wait_s
+                        .is_some_and(|t| !(t.is_finite() && (0.0..=60.0).contains(&t)))
+            });
+            if bad_stop {
+                return Err(bad(
+                    format!("pedestrian.{i}.hesitate"),
+                    "at_waypoint must name a waypoint before the last; wait_s in [0, 60] s",
+                ));
+            }
+            if !time_ok(p.spawn_s) {
+                return Err(bad(
+                    format!("pedestrian.{i}.spawn_s"),
+                    &format!("must be in [0, {}] s", limits::MAX_DURATION_S),
+                ));
+            }
+            if !(speed_ok(p.speed_jitter_kmh, pmax) && time_ok(p.spawn_jitter_s)) {
+                return Err(bad(
+                    format!("pedestrian.{i}"),
+                    "speed_jitter_kmh and spawn_jitter_s must be finite, ≥ 0 and within the speed and duration limits",
+                ));
+            }
+            let bad_wait = p.kerb_wait.is_some_and(|k| {
+                k.at_waypoint + 1 >= p.waypoints.len()
+                    || !(k.min_gap_s.is_finite() && (0.0..=60.0).contains(&k.min_gap_s))
+                    || k.startup_s
+                        .is_some_and(|t| !(t.is_finite() && (0.0..=30.0).contains(&t)))
+            });
+            if bad_wait {
+                return Err(bad(
+                    format!("pedestrian.{i}.kerb_wait"),
+                    "at_waypoint must name a waypoint before the last; min_gap_s in [0, 60] s; startup_s in [0, 30] s",
+                ));
+            }
+        }
+        for (i, v) in self.vehicle.iter().enumerate() {
+            if !pos_ok(&v.start) || !pos_ok(&v.goal) {
+                return Err(bad(
+                    format!("vehicle.{i}"),
+                    &format!("start and goal {far}"),
+                ));
+            }
+            if !speed_ok(v.speed_kmh, vmax) {
+                return Err(bad(
+                    format!("vehicle.{i}.speed_kmh"),
+                    &format!("must be a speed in [0, {:.0}] km/h", vmax * 3.6),
+                ));
+            }
+            if !time_ok(v.spawn_s) {
+                return Err(bad(
+                    format!("vehicle.{i}.spawn_s"),
+                    &format!("must be in [0, {}] s", limits::MAX_DURATION_S),
+                ));
+            }
+            if !(v.reaction_time_s.is_finite() && (0.0..=3.0).contains(&v.reaction_time_s)) {
+                return Err(bad(
+                    format!("vehicle.{i}.reaction_time_s"),
+                    "must be in [0, 3] s",
+                ));
+            }
+        }
+        for (i, o) in self.obstacle.iter().enumerate() {
+            let (l, w) = o.size_m();
+            if !pos_ok(&o.position)
+                || !(in_range(l, 0.1, 30.0) && in_range(w, 0.1, 10.0))
+                || o.heading_deg.is_some_and(|h| !in_range(h, -360.0, 360.0))
+            {
+                return Err(bad(
+                    format!("obstacle.{i}"),
+                    &format!(
+                        "position {far}; length_m in [0.1, 30] m, width_m in [0.1, 10] m, heading_deg in [-360, 360]"
+                    ),
+                ));
+            }
+        }
+        if let Some(x) = &self.expect {
+            let limits = [
+                ("max_impact_speed_kmh", x.max_impact_speed_kmh),
+                ("min_distance_m", x.min_distance_m),
+                ("min_ttc_s", x.min_ttc_s),
+                ("min_pet_s", x.min_pet_s),
+                ("reach_goal_within_s", x.reach_goal_within_s),
+                ("max_ade_m", x.max_ade_m),
+            ];
+            for (name, v) in limits {
+                if v.is_some_and(|v| !(v.is_finite() && v >= 0.0)) {
+                    return Err(bad(format!("expect.{name}"), "must be a finite number ≥ 0"));
+                }
+            }
+            if x.min_ncap_band.is_some() && self.ncap.is_none() {
+                return Err(bad(
+                    "expect.min_ncap_band".into(),
+                    "needs an [ncap] table (protocol, turning, points)",
+                ));
+            }
+        }
+        if let Some(n) = &self.ncap {
+            if !(n.points.is_finite() && n.points >= 0.0) {
+                return Err(bad("ncap.points".into(), "must be a finite number ≥ 0"));
+            }
+            if self.ego.is_none() {
+                return Err(bad("ncap".into(), "an NCAP test needs an ego"));
+            }
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn check_err(text: &str, expect: &str) {
+        let msg = match Scenario::parse(text, Path::new("s.toml")) {
+            Ok(_) => panic!("expected an error with `{expect}`"),
+            Err(e) => e.to_string(),
+        };
+        assert!(msg.contains("s.toml") && msg.contains(expect), "{msg}");
+    }
+
+    const HEAD: &str = "name = \"t\"\nmap = \"builtin:straight_crosswalk\"\nduration_s = 5.0\n";
+
+    #[test]
+    fn bad_scenarios_are_clear_errors() {
+        check_err("name = ", "s.toml:1:8");
+        check_err(
+            &format!("{HEAD}colour = 3\n"),
+            "s.toml:4:1: unknown field `colour`",
+        );
+        check_err(
+            &format!("{HEAD}[ego]\nstart=[0.0,0.0]\ngoal=[1.0,0.0]\nspeed_kmh=-4.0\n"),
+            "s.toml:7:11: ego.speed_kmh",
+        );
+        check_err(
+            &format!("{HEAD}[ego]\nstart=[0.0,0.0]\ngoal=[1.0,0.0]\nsped_kmh=4.0\n"),
+            "(did you mean `speed_kmh`?)",
+        );
+        check_err(
+            &format!(
+                "{HEAD}[[pedestrian]]\nwaypoints=[[0,0],[0,1]]\nspeed_kmh=5.0\nstart={{when=\"sync\"}}\n"
+            ),
+            "s.toml:7:7: pedestrian.0.start: a synchronised start needs motion",
+        );
+        check_err(
+            &format!(
+                "{HEAD}[[pedestrian]]\nwaypoints=[[0,0],[0,1]]\nspeed_kmh=5.0\nstart={{when=\"sink\"}}\n"
+            ),
+            "(did you mean `sync`?)",
+        );
+        check_err(
+            &format!("{HEAD}[sweep]\n\"ego.speed_kmh\" = \"60..10\"\n"),
+            "s.toml:5:19: sweep.\"ego.speed_kmh\"",
+        );
+        check_err(
+            &format!("{HEAD}[[pedestrian]]\nwaypoints=[]\nspeed_kmh=5.0\n"),
+            "pedestrian.0.waypoints",
+        );
+        check_err(
+            &format!("{HEAD}[[pedestrian]]\nwaypoints=[[0.0,nan]]\nspeed_kmh=5.0\n"),
+            "pedestrian.0.waypoints",
+        );
+        check_err(&HEAD.replace("5.0", "0.0"), "duration_s");
+    }
+
+    #[test]
+    fn sweeps_expand_to_named_validated_variants() {
+        let text = format!(
+            "{HEAD}[ego]\nstart=[20,-1.75]\ngoal=[190,-1.75]\nspeed_kmh=10\n[sweep]\n\"ego.speed_kmh\" = [20, 30]\nseed = [1, 2]\n"
+        );
+        let s = Scenario::parse(&text, Path::new("s.toml")).expect("valid");
+        let v = s.variants().expect("variants");
+        let names: Vec<String> = v.iter().map(Scenario::variant_name).collect();
+        assert_eq!(
+            names,
+            [
+                "t[speed_kmh=20,seed=1]",
+                "t[speed_kmh=20,seed=2]",
+                "t[speed_kmh=30,seed=1]",
+                "t[speed_kmh=30,seed=2]"
+            ]
+        );
+        assert_eq!(v[3].ego.as_ref().map(|e| e.speed_kmh), Some(30.0));
+        assert_eq!(v[3].seed, 2);
+        let too_fast = text.replace("[20, 30]", "[20, 3000]");
+        let err = Scenario::parse(&too_fast, Path::new("s.toml"))
+            .expect("parses")
+            .variants()
+            .expect_err("3000 km/h");
+        assert!(err.to_string().contains("ego.speed_kmh"), "{err}");
+    }
+
+    #[test]
+    fn speeds_are_converted_once() {
+        assert!((kmh_to_mps(36.0) - 10.0).abs() < 1e-12);
+    }
+}
