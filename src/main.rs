@@ -38,6 +38,11 @@ enum Command {
     Bench(commands::bench::BenchCommand),
     /// Run thousands of randomly drawn variants; fail on any panic, fault or memory growth.
     Soak(commands::soak::SoakArgs),
+    /// Run every variant of scenario files with pass/fail (JSON lines, JUnit, shards).
+    /// Exit 0: all passed; 1: a run failed; 2: bad input, nothing run.
+    Batch(commands::batch::BatchArgs),
+    /// Join shard outputs of `batch --shard` into the report one run gives.
+    Merge(commands::batch::MergeArgs),
 }
 
 fn main() -> ExitCode {
@@ -52,15 +57,20 @@ fn main() -> ExitCode {
         Some(Command::Model(c)) => commands::model::run(c),
         Some(Command::Bench(c)) => commands::bench::run(c),
         Some(Command::Soak(a)) => commands::soak::run(a),
+        Some(Command::Batch(a)) => return commands::batch::run(a),
+        Some(Command::Merge(a)) => return commands::batch::merge(a),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
-        Err(e) => {
-            use std::io::Write;
-            let _ = writeln!(std::io::stderr().lock(), "error: {}", message(&e));
-            ExitCode::FAILURE
-        }
+        Err(e) => fail(&e, 1),
     }
+}
+
+/// Prints `error: …` and gives exit status `code`.
+fn fail(e: &anyhow::Error, code: u8) -> ExitCode {
+    use std::io::Write;
+    let _ = writeln!(std::io::stderr().lock(), "error: {}", message(e));
+    ExitCode::from(code)
 }
 
 /// The error and its causes joined by `: `, leaving out a cause that the text before it already

@@ -1,12 +1,14 @@
 //! crossloop scenarios: the scenario file format, the built-in scenario library and the runner.
 //! The format has no ECS dependency; the runner turns a scenario into spawn requests.
 
+pub mod batch;
 pub mod compare;
 pub mod format;
 pub mod library;
 pub mod ncap;
 pub mod runner;
 pub mod soak;
+pub mod verdict;
 
 pub use format::{Scenario, ScenarioError};
 pub use runner::{RunOptions, RunOutput, RunReport, run};

@@ -1,0 +1,439 @@
+//! Batches: every variant × predictor × seed of a set of scenario files as numbered jobs, one
+//! JSON record per job, shards, merging shard outputs, JUnit and the summary with the Euro NCAP
+//! grids. A job's record depends only on the job, so a batch split into shards and merged gives
+//! exactly the records of one run.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+
+use crossloop_sim::metrics::SafetyMetrics;
+use serde::{Deserialize, Serialize};
+
+use crate::compare::{PredictorChoice, run_predicting};
+use crate::format::{PredictorName, Scenario, ScenarioError};
+use crate::ncap::{self, Band};
+use crate::verdict::{self, Check, NcapCell};
+
+/// One run of a batch.
+#[derive(Clone, Debug)]
+pub struct Job {
+    /// Position in the whole batch (0-based).
+    pub index: usize,
+    /// The scenario file, as found.
+    pub file: String,
+    /// The variant.
+    pub scenario: std::sync::Arc<Scenario>,
+    /// Predictor in the loop.
+    pub predictor: PredictorName,
+    /// Seed.
+    pub seed: u64,
+}
+
+impl Job {
+    /// Stable identifier: file, variant, predictor and seed.
+    pub fn id(&self) -> String {
+        format!(
+            "{}::{}::{}::{}",
+            self.file,
+            self.scenario.variant_name(),
+            self.predictor.as_str(),
+            self.seed
+        )
+    }
+}
+
+/// Closed-loop accuracy in a record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct AccuracySummary {
+    /// Predictions scored.
+    pub predictions: usize,
+    /// ADE (m).
+    pub ade_m: Option<f64>,
+    /// FDE (m).
+    pub fde_m: Option<f64>,
+}
+
+/// The result of one job: one line of the JSONL output.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct BatchRecord {
+    /// Job index in the whole batch.
+    pub index: usize,
+    /// Number of jobs in the whole batch.
+    pub total: usize,
+    /// Job id (file::variant::predictor::seed).
+    pub id: String,
+    /// Scenario file.
+    pub file: String,
+    /// Scenario name (the family).
+    pub family: String,
+    /// Swept values of the variant.
+    pub variant: String,
+    /// Predictor.
+    pub predictor: String,
+    /// Seed.
+    pub seed: u64,
+    /// Whether it ran and every assertion held.
+    pub passed: bool,
+    /// Why it could not run, if it could not.
+    pub error: Option<String>,
+    /// Assertions.
+    pub checks: Vec<Check>,
+    /// Euro NCAP cell, when scored.
+    pub ncap: Option<NcapCell>,
+    /// Safety metrics.
+    pub safety: Option<SafetyMetrics>,
+    /// Closed-loop accuracy.
+    pub accuracy: Option<AccuracySummary>,
+}
+
+impl BatchRecord {
+    /// Report name of the variant.
+    pub fn name(&self) -> String {
+        if self.variant.is_empty() {
+            self.family.clone()
+        } else {
+            format!("{}[{}]", self.family, self.variant)
+        }
+    }
+}
+
+/// Scenario files under `paths` (a folder: its `*.toml` files, recursively), sorted; a
+/// `builtin:NAME` stays as it is.
+pub fn collect_files(paths: &[PathBuf]) -> Result<Vec<String>, ScenarioError> {
+    fn walk(dir: &Path, out: &mut Vec<String>) -> Result<(), ScenarioError> {
+        let io = |source| {
+            ScenarioError::File(crossloop_sim::SimError::Io {
+                path: dir.to_path_buf(),
+                source,
+            })
+        };
+        let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+            .map_err(io)?
+            .map(|e| e.map(|e| e.path()))
+            .collect::<Result<_, _>>()
+            .map_err(io)?;
+        entries.sort();
+        for p in entries {
+            if p.is_dir() {
+                walk(&p, out)?;
+            } else if p.extension().is_some_and(|e| e == "toml") {
+                out.push(p.to_string_lossy().into_owned());
+            }
+        }
+        Ok(())
+    }
+    let mut out = Vec::new();
+    for p in paths {
+        let s = p.to_string_lossy();
+        if s.starts_with("builtin:") || !p.is_dir() {
+            out.push(s.into_owned());
+        } else {
+            walk(p, &mut out)?;
+        }
+    }
+    Ok(out)
+}
+
+/// Every job of `files` (loaded scenarios): variants × predictors × seeds, numbered in that
+/// order; `predictors` and `seeds` override the files' own.
+pub fn plan(
+    files: &[(String, Scenario)],
+    predictors: Option<&[PredictorName]>,
+    seeds: Option<&[u64]>,
+) -> Result<Vec<Job>, ScenarioError> {
+    let mut jobs = Vec::new();
+    for (file, scenario) in files {
+        for variant in scenario.variants()? {
+            let variant = std::sync::Arc::new(variant);
+            let own = [variant
+                .ego
+                .as_ref()
+                .and_then(|e| e.predictor)
+                .unwrap_or(PredictorName::None)];
+            let own_seeds = variant.seed_list();
+            for p in predictors.unwrap_or(&own) {
+                for seed in seeds.unwrap_or(&own_seeds) {
+                    jobs.push(Job {
+                        index: jobs.len(),
+                        file: file.clone(),
+                        scenario: variant.clone(),
+                        predictor: *p,
+                        seed: *seed,
+                    });
+                }
+            }
+        }
+    }
+    if jobs.len() > crossloop_sim::limits::MAX_SEEDS as usize {
+        return Err(ScenarioError::Invalid {
+            path: "batch".into(),
+            line_col: None,
+            field: "jobs".into(),
+            message: format!(
+                "{} runs is over the limit of {}",
+                jobs.len(),
+                crossloop_sim::limits::MAX_SEEDS
+            ),
+        });
+    }
+    Ok(jobs)
+}
+
+/// Runs one job; a run that fails is a record with its error, not an abort.
+pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord {
+    let s = &job.scenario;
+    let mut record = BatchRecord {
+        index: job.index,
+        total,
+        id: job.id(),
+        file: job.file.clone(),
+        family: s.name.clone(),
+        variant: s.variant.clone(),
+        predictor: job.predictor.as_str().into(),
+        seed: job.seed,
+        passed: false,
+        error: None,
+        checks: Vec::new(),
+        ncap: None,
+        safety: None,
+        accuracy: None,
+    };
+    match run_predicting(s, job.seed, None, choice) {
+        Ok(out) => {
+            let cell = verdict::ncap_cell(s, &out.log);
+            let checks = s
+                .expect
+                .as_ref()
+                .map(|e| verdict::check(e, &out.report, cell.as_ref()))
+                .unwrap_or_default();
+            record.passed = checks.iter().all(|c| c.passed);
+            record.checks = checks;
+            record.ncap = cell;
+            record.accuracy = Some(AccuracySummary {
+                predictions: out.report.accuracy.predictions,
+                ade_m: out.report.accuracy.ade,
+                fde_m: out.report.accuracy.fde,
+            });
+            record.safety = Some(out.report.safety);
+        }
+        Err(e) => record.error = Some(e.to_string()),
+    }
+    record
+}
+
+/// The records in index order, each index once; an error names a conflict or what is missing.
+pub fn merge(records: Vec<BatchRecord>) -> Result<Vec<BatchRecord>, String> {
+    let mut by_index: BTreeMap<usize, BatchRecord> = BTreeMap::new();
+    let total = records.first().map_or(0, |r| r.total);
+    for r in records {
+        if r.total != total {
+            return Err(format!(
+                "job {} belongs to a batch of {} jobs, others to one of {total}",
+                r.index, r.total
+            ));
+        }
+        if let Some(old) = by_index.get(&r.index) {
+            if *old != r {
+                return Err(format!(
+                    "job {} ({}) appears twice with different results",
+                    r.index, r.id
+                ));
+            }
+            continue;
+        }
+        by_index.insert(r.index, r);
+    }
+    let missing: Vec<usize> = (0..total).filter(|i| !by_index.contains_key(i)).collect();
+    if !missing.is_empty() {
+        let shown: Vec<String> = missing.iter().take(10).map(usize::to_string).collect();
+        return Err(format!(
+            "{} of {total} jobs are missing (first: {})",
+            missing.len(),
+            shown.join(", ")
+        ));
+    }
+    Ok(by_index.into_values().collect())
+}
+
+/// The records as JSON lines.
+pub fn to_jsonl(records: &[BatchRecord]) -> Result<String, serde_json::Error> {
+    let mut out = String::new();
+    for r in records {
+        out.push_str(&serde_json::to_string(r)?);
+        out.push('\n');
+    }
+    Ok(out)
+}
+
+/// Records read back from JSON lines; a last line cut short (an interrupted batch) is dropped.
+pub fn from_jsonl(text: &str, path: &Path) -> Result<Vec<BatchRecord>, String> {
+    let lines: Vec<&str> = text.lines().filter(|l| !l.trim().is_empty()).collect();
+    let mut out = Vec::with_capacity(lines.len());
+    for (i, line) in lines.iter().enumerate() {
+        match serde_json::from_str::<BatchRecord>(line) {
+            Ok(r) => out.push(r),
+            Err(_) if i + 1 == lines.len() && !text.ends_with('\n') => {}
+            Err(e) => return Err(format!("{}:{}: {e}", path.display(), i + 1)),
+        }
+    }
+    Ok(out)
+}
+
+fn xml_escape(s: &str) -> String {
+    let mut out = String::with_capacity(s.len());
+    for c in s.chars() {
+        match c {
+            '&' => out.push_str("&amp;"),
+            '<' => out.push_str("&lt;"),
+            '>' => out.push_str("&gt;"),
+            '"' => out.push_str("&quot;"),
+            '\'' => out.push_str("&apos;"),
+            c if (c as u32) < 0x20 && !matches!(c, '\n' | '\t' | '\r') => {}
+            c => out.push(c),
+        }
+    }
+    out
+}
+
+/// JUnit XML: one test suite per scenario family, one test case per job.
+pub fn junit(records: &[BatchRecord]) -> String {
+    let mut families: BTreeMap<&str, Vec<&BatchRecord>> = BTreeMap::new();
+    for r in records {
+        families.entry(&r.family).or_default().push(r);
+    }
+    let count = |rs: &[&BatchRecord]| {
+        let errors = rs.iter().filter(|r| r.error.is_some()).count();
+        let failures = rs.iter().filter(|r| !r.passed && r.error.is_none()).count();
+        (rs.len(), failures, errors)
+    };
+    let all: Vec<&BatchRecord> = records.iter().collect();
+    let (n, f, e) = count(&all);
+    let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
+    let _ = writeln!(
+        x,
+        "<testsuites name=\"crossloop batch\" tests=\"{n}\" failures=\"{f}\" errors=\"{e}\">"
+    );
+    for (family, rs) in &families {
+        let (n, f, e) = count(rs);
+        let _ = writeln!(
+            x,
+            "  <testsuite name=\"{}\" tests=\"{n}\" failures=\"{f}\" errors=\"{e}\">",
+            xml_escape(family)
+        );
+        for r in rs {
+            let _ = write!(
+                x,
+                "    <testcase name=\"{}\" classname=\"{}\"",
+                xml_escape(&format!("{} [{}, seed {}]", r.name(), r.predictor, r.seed)),
+                xml_escape(&r.file)
+            );
+            if let Some(err) = &r.error {
+                let _ = writeln!(
+                    x,
+                    ">\n      <error message=\"{}\"/>\n    </testcase>",
+                    xml_escape(err)
+                );
+            } else if !r.passed {
+                let failed: Vec<String> = r
+                    .checks
+                    .iter()
+                    .filter(|c| !c.passed)
+                    .map(|c| format!("{}: expected {}, got {}", c.name, c.limit, c.actual))
+                    .collect();
+                let _ = writeln!(
+                    x,
+                    ">\n      <failure message=\"{}\">{}</failure>\n    </testcase>",
+                    xml_escape(failed.first().map_or("", String::as_str)),
+                    xml_escape(&failed.join("\n"))
+                );
+            } else {
+                x.push_str("/>\n");
+            }
+        }
+        x.push_str("  </testsuite>\n");
+    }
+    x.push_str("</testsuites>\n");
+    x
+}
+
+/// The readable summary: pass/fail per family and predictor, then each NCAP family's grid
+/// (ego speed × impact position, a band letter per cell) and score.
+pub fn summary(records: &[BatchRecord]) -> String {
+    let mut t = String::new();
+    let mut rows: BTreeMap<(&str, &str), (usize, usize, usize)> = BTreeMap::new();
+    for r in records {
+        let e = rows.entry((&r.family, &r.predictor)).or_default();
+        e.0 += 1;
+        if r.passed {
+            e.1 += 1;
+        } else if r.error.is_some() {
+            e.2 += 1;
+        }
+    }
+    let _ = writeln!(
+        t,
+        "{:<28} {:<10} {:>6} {:>6} {:>6} {:>6}",
+        "family", "predictor", "runs", "pass", "fail", "error"
+    );
+    for ((family, predictor), (n, pass, err)) in &rows {
+        let _ = writeln!(
+            t,
+            "{family:<28} {predictor:<10} {n:>6} {pass:>6} {:>6} {err:>6}",
+            n - pass - err
+        );
+    }
+    let mut grids: BTreeMap<(String, &str), Vec<&BatchRecord>> = BTreeMap::new();
+    for r in records {
+        if let Some(c) = &r.ncap {
+            grids
+                .entry((c.protocol.clone(), &r.predictor))
+                .or_default()
+                .push(r);
+        }
+    }
+    for ((protocol, predictor), rs) in &grids {
+        let cells: Vec<&NcapCell> = rs.iter().filter_map(|r| r.ncap.as_ref()).collect();
+        let key = |v: f64| (v * 1000.0).round() as i64;
+        let mut speeds: Vec<i64> = cells.iter().map(|c| key(c.test_speed_kmh)).collect();
+        speeds.sort_unstable();
+        speeds.dedup();
+        let mut impacts: Vec<Option<i64>> = cells.iter().map(|c| c.impact_pct.map(key)).collect();
+        impacts.sort_unstable();
+        impacts.dedup();
+        let bands: Vec<Band> = cells.iter().map(|c| c.band).collect();
+        let points = cells.first().map_or(1.0, |c| c.available_points);
+        let _ = writeln!(
+            t,
+            "\nEuro NCAP {protocol} ({predictor}): score {:.3} of {points} (G green, Y yellow, O orange, B brown, R red)",
+            ncap::score(&bands, points)
+        );
+        let _ = write!(t, "  {:>10}", "km/h \\ %");
+        for i in &impacts {
+            let _ = write!(
+                t,
+                " {:>6}",
+                i.map_or("—".into(), |v| format!("{}", v as f64 / 1000.0))
+            );
+        }
+        t.push('\n');
+        for s in &speeds {
+            let _ = write!(t, "  {:>10}", *s as f64 / 1000.0);
+            for i in &impacts {
+                let here: Vec<char> = cells
+                    .iter()
+                    .filter(|c| key(c.test_speed_kmh) == *s && c.impact_pct.map(key) == *i)
+                    .map(|c| c.band.letter())
+                    .collect();
+                let text: String = if here.is_empty() {
+                    "·".into()
+                } else {
+                    here.into_iter().collect()
+                };
+                let _ = write!(t, " {text:>6}");
+            }
+            t.push('\n');
+        }
+    }
+    t
+}
