@@ -5,13 +5,15 @@
 //!
 //! - [`JunctionRule::Priority`]: straight before right before left turns; equal movements first
 //!   come (first within the approach distance), first served, then by id. A turning driver also
-//!   needs a gap: every higher-ranked vehicle approaching a conflicting pass must be at least
-//!   [`RightOfWay::critical_gap_s`] from it.
+//!   needs a gap: every higher-ranked vehicle approaching a conflicting pass must reach it at
+//!   least [`RightOfWay::critical_gap_s`] after the turning driver itself does.
 //! - [`JunctionRule::AllWayStop`]: every driver stops at the line; grants go in order of
 //!   stopping, ties by id.
 //!
 //! The ego (driven by the planner under test) and distracted drivers do not wait for a grant:
-//! they take one when they can no longer stop comfortably, and the others treat them as holders.
+//! they take one when they can no longer stop comfortably, and the others treat them as holders;
+//! one standing within [`TAKER_NEAR_M`] of its pass (held up by a pedestrian, say) may move off
+//! at any moment, so a turning driver does not take the gap in front of it either.
 //!
 //! No deadlock: a holder never waits for a grant, and a waiting driver waits only for holders
 //! and for drivers ahead of it in the priority order, which is a strict order (ties by id), so
@@ -24,6 +26,12 @@ use super::vehicle::IdmDriver;
 use crate::components::{AgentId, AgentKind, Bicycle, Footprint, RoutePath, RoutePlan};
 use crate::map::{JunctionPass, Movement, RoadMap};
 use crate::world::Clock;
+
+/// A driver that does not wait for grants blocks turning drivers while this near its pass (m).
+pub const TAKER_NEAR_M: f64 = 15.0;
+
+/// Speed assumed for a standing driver's time to reach its pass, when it starts (m/s).
+const START_SPEED_MPS: f64 = 2.0;
 
 /// How drivers take turns at intersections.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
@@ -212,12 +220,15 @@ pub fn assign_right_of_way(
         let mut blocked = holders.iter().any(conflicts) || denied.iter().any(conflicts);
         if !blocked && rules.rule == JunctionRule::Priority {
             let own = key(r).0;
+            // The gap counts from when this driver itself reaches the pass.
+            let own_arrival_s = r.distance_m.max(0.0) / r.speed_mps.max(START_SPEED_MPS);
             blocked = rows.iter().enumerate().any(|(j, o)| {
                 j != i
                     && !o.state.granted
                     && (o.takes || rank(o.pass.movement) < own)
-                    && o.speed_mps > 0.5
-                    && o.distance_m / o.speed_mps < rules.critical_gap_s
+                    && ((o.takes && o.distance_m < TAKER_NEAR_M)
+                        || (o.speed_mps > 0.5
+                            && o.distance_m / o.speed_mps < own_arrival_s + rules.critical_gap_s))
                     && conflicts(&j)
             });
         }
