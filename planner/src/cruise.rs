@@ -6,21 +6,10 @@ use crossloop_sim::agents::route::envelope_over;
 use crossloop_sim::agents::vehicle::{IdmDriver, idm_accel, pure_pursuit};
 use crossloop_sim::components::*;
 
+use crate::baseline::EgoQuery;
+
 /// Writes the ego command: IDM toward the cruise speed with the route end as the only obstacle.
-pub fn plan(
-    mut ego: Query<
-        (
-            &Pose,
-            &Bicycle,
-            &RoutePath,
-            &RoutePlan,
-            &Footprint,
-            &EgoGoal,
-            &mut EgoCommand,
-        ),
-        With<Ego>,
-    >,
-) {
+pub fn plan(mut ego: Query<EgoQuery, With<Ego>>) {
     for (pose, bike, route, plan, fp, goal, mut cmd) in &mut ego {
         let front = route.progress_m + 0.5 * fp.length_m;
         let idm = IdmDriver {

@@ -417,6 +417,12 @@ pub fn queue_agents(
     Ok(())
 }
 
+/// Checks before any run that every agent of the scenario can be placed on `map` with `seed`
+/// (map ids exist, routes exist, triggers are possible).
+pub fn preflight(scenario: &Scenario, map: &RoadMap, seed: u64) -> Result<(), ScenarioError> {
+    queue_agents(scenario, map, seed, &mut SpawnQueue::default())
+}
+
 /// The planner a scenario asks for (`default` when it names none), with its settings.
 pub fn planner_for(scenario: &Scenario, default: PlannerName) -> PlannerKind {
     let ego = scenario.ego.as_ref();

@@ -136,6 +136,17 @@ fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
     }
     let all = batch::plan(&loaded, predictors.as_deref(), seeds.as_deref())?;
     let total = all.len();
+    let mut maps: BTreeMap<PathBuf, crossloop_sim::map::RoadMap> = BTreeMap::new();
+    for job in &all {
+        let s = &job.scenario;
+        let key = crossloop_scenarios::runner::map_path(s);
+        if !maps.contains_key(&key) {
+            maps.insert(key.clone(), crossloop_scenarios::runner::load_map(s)?);
+        }
+        if let Some(map) = maps.get(&key) {
+            crossloop_scenarios::runner::preflight(s, map, job.seed)?;
+        }
+    }
     let names: BTreeSet<PredictorName> = all.iter().map(|j| j.predictor).collect();
     let name_list: Vec<String> = names.iter().map(|p| p.as_str().to_string()).collect();
     let choices: BTreeMap<PredictorName, PredictorChoice> = names

@@ -1,5 +1,6 @@
 //! Integration-test modules.
 
+mod authoring;
 mod av2_data;
 mod cli;
 mod cli_safety;

@@ -47,6 +47,20 @@ pub fn locate_parts(text: &str, parts: &[&str]) -> Option<(usize, usize)> {
     found.map(|o| line_col(text, o))
 }
 
+/// `message` followed by the text of the line it is about (shortened), when that is known.
+pub fn with_line(message: &str, text: &str, line_col: Option<(usize, usize)>) -> String {
+    let Some(line) = line_col.and_then(|(l, _)| text.lines().nth(l - 1)) else {
+        return message.to_string();
+    };
+    let line = line.trim();
+    if line.is_empty() {
+        return message.to_string();
+    }
+    let short: String = line.chars().take(80).collect();
+    let more = if short.len() < line.len() { "…" } else { "" };
+    format!("{message} (in `{short}{more}`)")
+}
+
 /// `message` with a "did you mean" added when it names an unknown field or variant close to an
 /// expected one (serde's `unknown field `x`, expected one of `a`, `b``).
 pub fn with_suggestion(message: &str) -> String {

@@ -504,10 +504,17 @@ impl Scenario {
 
     /// Parses and validates scenario TOML; `path` names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
-        let mut s: Scenario = toml::from_str(text).map_err(|e| ScenarioError::Parse {
-            path: path.to_path_buf(),
-            line_col: e.span().map(|r| locate::line_col(text, r.start)),
-            message: locate::with_suggestion(e.message().trim()),
+        let mut s: Scenario = toml::from_str(text).map_err(|e| {
+            let line_col = e.span().map(|r| locate::line_col(text, r.start));
+            ScenarioError::Parse {
+                path: path.to_path_buf(),
+                line_col,
+                message: locate::with_line(
+                    &locate::with_suggestion(e.message().trim()),
+                    text,
+                    line_col,
+                ),
+            }
         })?;
         s.source = path.to_path_buf();
         s.text = text.to_string();
@@ -574,7 +581,15 @@ impl Scenario {
                 toml::Value::Table(t)
                     .try_into()
                     .map_err(|e: toml::de::Error| {
-                        self.invalid("sweep", format!("variant {label}: {}", e.message().trim()))
+                        let message = locate::with_suggestion(e.message().trim());
+                        let key = combo.iter().map(|(k, _)| k.as_str()).find(|k| {
+                            message.contains(&format!("`{}`", k.rsplit('.').next().unwrap_or(k)))
+                        });
+                        let message = format!("variant {label}: {message}");
+                        match key {
+                            Some(k) => self.sweep_error(k, message),
+                            None => self.invalid("sweep", message),
+                        }
                     })?;
             v.source = self.source.clone();
             v.base_dir = self.base_dir.clone();
@@ -856,8 +871,7 @@ impl Scenario {
         }
         for (i, o) in self.obstacle.iter().enumerate() {
             let (l, w) = o.size_m();
-            if !pos_ok(&o.position)
-                || !(in_range(l, 0.1, 30.0) && in_range(w, 0.1, 10.0))
+            if !(pos_ok(&o.position) && in_range(l, 0.1, 30.0) && in_range(w, 0.1, 10.0))
                 || o.heading_deg.is_some_and(|h| !in_range(h, -360.0, 360.0))
             {
                 return Err(bad(

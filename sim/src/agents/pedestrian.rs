@@ -343,7 +343,8 @@ pub fn walk(
             continue;
         }
         if let Some(script) = &mut b.script {
-            let (v, done) = script.step(p, dt);
+            let rate = script.rate(ego.as_ref());
+            let (v, done) = script.step(p, dt, rate);
             vel.accel_mps2 = (v - vel.linear_mps).length() / dt;
             vel.linear_mps = v;
             if done {

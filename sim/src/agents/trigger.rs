@@ -120,22 +120,45 @@ impl SpeedProfile {
     }
 }
 
-/// A scripted walk: the profile and how long it has been under way.
+/// A scripted walk: the profile and how far along it the walk is (in profile time).
 #[derive(Clone, Debug)]
 pub struct ScriptedWalk {
     /// The path (the pedestrian's waypoints).
     pub path: Path,
     /// Its speed profile.
     pub profile: SpeedProfile,
-    /// Time since the walk started (s).
+    /// Profile time reached (s).
     pub elapsed_s: f64,
+    /// Synchronised walk: the conflict point's arc length along the ego's route (m) and the
+    /// profile time at which the pedestrian is there (s).
+    pub sync: Option<(f64, f64)>,
 }
 
+/// Slowest and fastest a synchronised walk runs against its profile.
+const SYNC_RATE: (f64, f64) = (0.5, 1.5);
+
 impl ScriptedWalk {
-    /// The velocity that takes a pedestrian at `p` to its scripted position one tick on, and
-    /// whether the walk is over then; advances the clock of the walk.
-    pub fn step(&mut self, p: DVec2, dt_s: f64) -> (DVec2, bool) {
-        self.elapsed_s += dt_s;
+    /// How fast the profile runs this tick: 1, or for a synchronised walk before its conflict
+    /// point the rate that brings it there when the ego's front would get there at its current
+    /// speed (OpenSCENARIO's SynchronizeAction keeps adjusting the same way).
+    pub fn rate(&self, ego: Option<&EgoView>) -> f64 {
+        match (self.sync, ego) {
+            (Some((ego_s_m, walk_s)), Some(e)) if self.elapsed_s < walk_s => {
+                let t = e.time_to(ego_s_m);
+                if t.is_finite() && t > 1e-3 {
+                    ((walk_s - self.elapsed_s) / t).clamp(SYNC_RATE.0, SYNC_RATE.1)
+                } else {
+                    1.0
+                }
+            }
+            _ => 1.0,
+        }
+    }
+
+    /// The velocity that takes a pedestrian at `p` to its scripted position one tick on, with
+    /// the profile running at `rate`, and whether the walk is over then.
+    pub fn step(&mut self, p: DVec2, dt_s: f64, rate: f64) -> (DVec2, bool) {
+        self.elapsed_s += dt_s * rate;
         let s = self.profile.distance_at(self.elapsed_s);
         let (target, _) = self.path.sample(s);
         ((target - p) / dt_s, s >= self.path.length())

@@ -403,6 +403,10 @@ pub fn spawn_due(
                     path: crate::geometry::Path::new(s.waypoints.clone()),
                     profile,
                     elapsed_s: 0.0,
+                    sync: match s.trigger {
+                        Some(StartTrigger::Sync { ego_s_m, walk_s }) => Some((ego_s_m, walk_s)),
+                        _ => None,
+                    },
                 });
                 commands.spawn((
                     (id, AgentKind::Pedestrian, s.footprint),
