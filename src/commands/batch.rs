@@ -46,6 +46,10 @@ pub struct BatchArgs {
     /// JUnit XML.
     #[arg(long)]
     pub junit: Option<PathBuf>,
+    /// Sweep `KEY=VALUES` in every file, replacing that axis of the file's own sweep
+    /// (e.g. `"ego.speed_kmh=10..60 step 5"` or `"pedestrian.0.start.impact_pct=[25, 75]"`).
+    #[arg(long = "sweep")]
+    pub sweeps: Vec<String>,
     /// Keep the runs already in `--out` and run only the rest.
     #[arg(long)]
     pub resume: bool,
@@ -78,6 +82,19 @@ fn parse_shard(s: &str) -> anyhow::Result<(usize, usize)> {
     );
     anyhow::ensure!(n > 0 && i < n, bad());
     Ok((i, n))
+}
+
+/// `KEY=VALUES`: a TOML list, or a range text such as `10..60 step 5`.
+fn sweep_override(s: &str) -> anyhow::Result<(String, toml::Value)> {
+    let (key, values) = s
+        .split_once('=')
+        .with_context(|| format!("--sweep {s}: give KEY=VALUES, e.g. \"ego.speed_kmh=10..60 step 5\""))?;
+    let value = toml::from_str::<toml::Table>(&format!("v = {values}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+        .filter(toml::Value::is_array)
+        .unwrap_or_else(|| toml::Value::String(values.trim().to_string()));
+    Ok((key.trim().to_string(), value))
 }
 
 fn predictor_name(s: &str) -> anyhow::Result<PredictorName> {
@@ -117,9 +134,19 @@ fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
         !files.is_empty(),
         "no scenario files (*.toml) under the given paths"
     );
+    let overrides = a
+        .sweeps
+        .iter()
+        .map(|s| sweep_override(s))
+        .collect::<anyhow::Result<Vec<_>>>()?;
     let mut loaded: Vec<(String, Scenario)> = Vec::with_capacity(files.len());
     for f in files {
-        let s = library::resolve(&f)?;
+        let mut s = library::resolve(&f)?;
+        for (key, value) in &overrides {
+            s.sweep
+                .get_or_insert_with(toml::Table::new)
+                .insert(key.clone(), value.clone());
+        }
         loaded.push((f, s));
     }
     let mut outputs = Outputs::reading(
