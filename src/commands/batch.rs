@@ -86,9 +86,9 @@ fn parse_shard(s: &str) -> anyhow::Result<(usize, usize)> {
 
 /// `KEY=VALUES`: a TOML list, or a range text such as `10..60 step 5`.
 fn sweep_override(s: &str) -> anyhow::Result<(String, toml::Value)> {
-    let (key, values) = s
-        .split_once('=')
-        .with_context(|| format!("--sweep {s}: give KEY=VALUES, e.g. \"ego.speed_kmh=10..60 step 5\""))?;
+    let (key, values) = s.split_once('=').with_context(|| {
+        format!("--sweep {s}: give KEY=VALUES, e.g. \"ego.speed_kmh=10..60 step 5\"")
+    })?;
     let value = toml::from_str::<toml::Table>(&format!("v = {values}"))
         .ok()
         .and_then(|mut t| t.remove("v"))
