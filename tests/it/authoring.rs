@@ -569,3 +569,91 @@ fn the_library_runs_with_cvm_every_family_passes_and_the_junit_is_valid() {
             >= 13
     );
 }
+
+/// A CPNA-like and a CPFA-like family and a crosswalk queue on the Pittsburgh map, placed by lane
+/// and crosswalk id: every NCAP cell is hit without braking (the synchronisation holds on a real
+/// map) and avoided with CVM in the loop, and the urban family passes.
+#[test]
+fn ncap_and_urban_families_run_on_the_pittsburgh_map_by_lane_and_crosswalk_id() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let map = pit_map();
+    let ego = |planner: &str| {
+        format!(
+            "[ego]\nstart = {{ lane = 38111376, s = 0.0 }}\nroute = [38111376, 38119951, 38111310, 38111342]\nspeed_kmh = 20.0\npredictor = \"cvm\"\nplanner = \"{planner}\"\n"
+        )
+    };
+    let head = |name: &str| {
+        format!(
+            "name = \"{name}\"\nmap = \"{}\"\nduration_s = 25.0\n",
+            map.display()
+        )
+    };
+    let near = |planner: &str| {
+        format!(
+            "{}{}[[pedestrian]]\nwaypoints = [{{ crosswalk = 2356004, side = \"near\", offset = -1.0 }}, {{ crosswalk = 2356004, side = \"far\", offset = -1.0 }}]\nsize = \"adult\"\nmotion = \"scripted\"\nspeed_kmh = 5.0\naccel_distance_m = 1.0\nstart = {{ when = \"sync\", impact_pct = 50 }}\n[ncap]\nprotocol = \"PIT-CPNA\"\n[sweep]\n\"ego.speed_kmh\" = [15, 20, 30]\n\"pedestrian.0.start.impact_pct\" = [25, 50, 75]\n",
+            head("pit-cpna"),
+            ego(planner)
+        )
+    };
+    let far = |planner: &str| {
+        format!(
+            "{}{}[[pedestrian]]\nwaypoints = [{{ crosswalk = 2356004, side = \"far\", offset = -1.0 }}, {{ crosswalk = 2356004, side = \"near\", offset = -1.0 }}]\nsize = \"adult\"\nmotion = \"scripted\"\nspeed_kmh = 8.0\naccel_distance_m = 1.5\nstart = {{ when = \"sync\", impact_pct = 50 }}\n[ncap]\nprotocol = \"PIT-CPFA\"\n[sweep]\n\"ego.speed_kmh\" = [15, 20, 30]\n",
+            head("pit-cpfa"),
+            ego(planner)
+        )
+    };
+    let queue = format!(
+        "{}seeds = [1, 2]\n{}[[pedestrian]]\nwaypoints = [{{ crosswalk = 2356004, side = \"near\", offset = -1.5 }}, {{ crosswalk = 2356004, side = \"near\", offset = 0.0 }}, {{ crosswalk = 2356004, side = \"far\", offset = -1.5 }}]\nwalker = \"adult\"\nspawn_s = 1.0\nkerb_wait = {{ at_waypoint = 1, min_gap_s = 3.0 }}\n[[pedestrian]]\nwaypoints = [{{ crosswalk = 2356004, side = \"far\", offset = -1.5 }}, {{ crosswalk = 2356004, side = \"far\", offset = 0.0 }}, {{ crosswalk = 2356004, side = \"near\", offset = -1.5 }}]\nwalker = \"elderly\"\nspawn_s = 2.0\nkerb_wait = {{ at_waypoint = 1, min_gap_s = 3.0 }}\n[expect]\nno_collision = true\nno_yield_violation = true\n",
+        head("pit-queue"),
+        ego("predictive").replace("speed_kmh = 20.0", "speed_kmh = 30.0")
+    );
+    let batch = |files: &[(&str, String)]| {
+        let sub = dir.path().join(files[0].0);
+        std::fs::create_dir_all(&sub).expect("dir");
+        for (name, text) in files {
+            write(&sub, &format!("{name}.toml"), text);
+        }
+        let out = sub.join("r.jsonl");
+        let o = crossloop(&[
+            "batch",
+            sub.to_str().expect("utf-8"),
+            "--out",
+            out.to_str().expect("utf-8"),
+        ]);
+        let text = std::fs::read_to_string(&out).unwrap_or_default();
+        let records: Vec<serde_json::Value> = text
+            .lines()
+            .map(|l| serde_json::from_str(l).expect("json"))
+            .collect();
+        (o, records)
+    };
+    let (o, records) = batch(&[
+        ("cruise_near", near("cruise")),
+        ("cruise_far", far("cruise")),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    assert_eq!(records.len(), 12);
+    for r in &records {
+        assert_eq!(r["ncap"]["band"], "red", "no braking: every cell hit: {r}");
+    }
+    let (o, records) = batch(&[
+        ("cvm_near", near("predictive")),
+        ("cvm_far", far("predictive")),
+        ("queue", queue),
+    ]);
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stdout)
+    );
+    assert_eq!(records.len(), 12 + 2);
+    for r in records.iter().filter(|r| !r["ncap"].is_null()) {
+        assert_eq!(r["ncap"]["band"], "green", "cvm in the loop avoids: {r}");
+    }
+}
