@@ -2,6 +2,7 @@
 //! The format has no ECS dependency; the runner turns a scenario into spawn requests.
 
 pub mod batch;
+pub mod builder;
 pub mod compare;
 pub mod format;
 pub mod library;

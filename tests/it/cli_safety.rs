@@ -2,7 +2,6 @@
 //! are refused at once, closed pipes and full disks are errors and never panics.
 
 use std::fs;
-use std::io::Read;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
@@ -258,22 +257,18 @@ fn render_refuses_a_report_with_absurd_positions() {
 
 #[test]
 fn closed_and_full_standard_output_are_errors_not_panics() {
-    let mut child = Command::new(env!("CARGO_BIN_EXE_crossloop"))
+    // The read end is closed before the child starts, so its first write fails (no race with a
+    // pipe buffer that could take the whole output).
+    let (reader, writer) = std::io::pipe().expect("pipe");
+    drop(reader);
+    let o = Command::new(env!("CARGO_BIN_EXE_crossloop"))
         .args(["map", "export", "four_way"])
-        .stdout(Stdio::piped())
+        .stdout(writer)
         .stderr(Stdio::piped())
-        .spawn()
-        .expect("spawn");
-    drop(child.stdout.take());
-    let mut err = String::new();
-    child
-        .stderr
-        .take()
-        .expect("stderr")
-        .read_to_string(&mut err)
-        .expect("read");
-    let status = child.wait().expect("wait");
-    assert!(!status.success());
+        .output()
+        .expect("runs");
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(!o.status.success());
     assert!(
         !err.contains("panicked") && err.contains("standard output"),
         "{err}"

@@ -147,7 +147,7 @@ impl PredictorName {
 }
 
 /// Planner settings a scenario may change (the rest keep their defaults).
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerParams {
     /// Prediction-aware planner: clearance to a predicted pedestrian (m).
@@ -163,7 +163,7 @@ pub struct PlannerParams {
 }
 
 /// The ego's start, route and speed, and what drives it.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct EgoEntry {
     /// Start position; snapped to the route.
@@ -184,7 +184,7 @@ pub struct EgoEntry {
 }
 
 /// Gap acceptance at a kerb.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct KerbWaitEntry {
     /// Index of the kerb waypoint.
@@ -197,7 +197,7 @@ pub struct KerbWaitEntry {
 }
 
 /// A pedestrian's size.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(untagged)]
 pub enum SizeEntry {
     /// A Euro NCAP target class.
@@ -213,7 +213,7 @@ pub enum SizeEntry {
 
 /// Euro NCAP pedestrian target classes (Crash Avoidance protocol: adult 0.6 × 0.5 m, child
 /// 0.711 × 0.298 m, length along the walking direction × width).
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum SizeClass {
     /// Adult target (EPTa).
@@ -223,7 +223,7 @@ pub enum SizeClass {
 }
 
 /// How a pedestrian moves once it has started.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum Motion {
     /// Walks toward its waypoints, avoids others, waits at kerbs (the traffic model).
@@ -234,7 +234,7 @@ pub enum Motion {
 }
 
 /// When a pedestrian starts walking; it stands where it spawned until then.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(tag = "when", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TriggerEntry {
     /// At a simulation time.
@@ -267,7 +267,7 @@ fn half() -> f64 {
 }
 
 /// A pedestrian.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PedestrianEntry {
     /// Waypoints; the first is the start.
@@ -301,7 +301,7 @@ pub struct PedestrianEntry {
 }
 
 /// A stop on the way: stand at a waypoint, then go on or turn back.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct HesitateEntry {
     /// Index of the waypoint where the pedestrian stops (before the last).
@@ -314,7 +314,7 @@ pub struct HesitateEntry {
 }
 
 /// What a hesitating pedestrian does after standing.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq)]
 #[serde(rename_all = "snake_case")]
 pub enum AfterHesitation {
     /// Walk on.
@@ -325,7 +325,7 @@ pub enum AfterHesitation {
 }
 
 /// Another vehicle.
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleEntry {
     /// Start.
@@ -346,7 +346,7 @@ pub struct VehicleEntry {
 }
 
 /// Kinds of parked vehicle and obstacle, with their default sizes.
-#[derive(Clone, Copy, Debug, Default, Deserialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum ObstacleKind {
     /// A small family car, 4.25 × 1.8 m (Euro NCAP CPNCO: 4.1–4.4 × 1.7–1.9 m).
@@ -359,7 +359,7 @@ pub enum ObstacleKind {
 }
 
 /// A parked vehicle or static obstacle: it blocks, is seen, and never moves.
-#[derive(Clone, Copy, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleEntry {
     /// Centre.
@@ -444,7 +444,7 @@ fn default_dt() -> f64 {
 }
 
 /// A scenario as written in its file (one variant of it, after a sweep).
-#[derive(Clone, Debug, Deserialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
     /// Name, used in reports.

@@ -5,6 +5,7 @@
 use std::fmt;
 
 use serde::de::{self, Deserializer, MapAccess, SeqAccess, Visitor};
+use serde::ser::{SerializeMap, Serializer};
 use serde::{Deserialize, Serialize};
 
 /// A crossing's kerb side, seen from the ego: `near` is the end on the ego's right (the
@@ -85,6 +86,36 @@ impl MapRef {
                 "a map position is { lane = ID, s = M, offset = M } or { crosswalk = ID, side = \"near\" | \"far\", offset = M }"
                     .into(),
             ),
+        }
+    }
+}
+
+impl Serialize for Position {
+    fn serialize<S: Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match *self {
+            Position::Point(p) => p.serialize(s),
+            Position::Lane {
+                lane,
+                s_m,
+                offset_m,
+            } => {
+                let mut m = s.serialize_map(Some(3))?;
+                m.serialize_entry("lane", &lane)?;
+                m.serialize_entry("s", &s_m)?;
+                m.serialize_entry("offset", &offset_m)?;
+                m.end()
+            }
+            Position::Crosswalk {
+                crosswalk,
+                side,
+                offset_m,
+            } => {
+                let mut m = s.serialize_map(Some(3))?;
+                m.serialize_entry("crosswalk", &crosswalk)?;
+                m.serialize_entry("side", &side)?;
+                m.serialize_entry("offset", &offset_m)?;
+                m.end()
+            }
         }
     }
 }
