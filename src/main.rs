@@ -43,6 +43,8 @@ enum Command {
     Batch(commands::batch::BatchArgs),
     /// Join shard outputs of `batch --shard` into the report one run gives.
     Merge(commands::batch::MergeArgs),
+    /// Print the JSON Schema of the scenario file format.
+    Schema(commands::schema::SchemaArgs),
 }
 
 fn main() -> ExitCode {
@@ -57,6 +59,7 @@ fn main() -> ExitCode {
         Some(Command::Model(c)) => commands::model::run(c),
         Some(Command::Bench(c)) => commands::bench::run(c),
         Some(Command::Soak(a)) => commands::soak::run(a),
+        Some(Command::Schema(a)) => commands::schema::run(a),
         Some(Command::Batch(a)) => return commands::batch::run(a),
         Some(Command::Merge(a)) => return commands::batch::merge(a),
     };

@@ -3,10 +3,13 @@
 //! band from the relative impact speed, each band a number of points, and a family's score is the
 //! sum of its cell points × its available points ÷ its number of cells.
 
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 /// A grid cell's colour, worst first.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, PartialOrd, Ord, Hash)]
+#[derive(
+    Clone, Copy, Debug, Deserialize, Serialize, JsonSchema, PartialEq, Eq, PartialOrd, Ord, Hash,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum Band {
     /// Impact well above the band limits: 0 points.

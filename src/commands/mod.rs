@@ -8,6 +8,7 @@ pub mod map;
 pub mod model;
 pub mod render;
 pub mod run;
+pub mod schema;
 pub mod soak;
 
 use std::path::{Path, PathBuf};

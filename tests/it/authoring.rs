@@ -657,3 +657,21 @@ fn ncap_and_urban_families_run_on_the_pittsburgh_map_by_lane_and_crosswalk_id() 
         assert_eq!(r["ncap"]["band"], "green", "cvm in the loop avoids: {r}");
     }
 }
+
+#[test]
+fn the_json_schema_in_docs_is_the_one_the_types_generate() {
+    let o = crossloop(&["schema"]);
+    assert!(o.status.success());
+    let generated = String::from_utf8_lossy(&o.stdout).into_owned();
+    let file = PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("docs/scenario.schema.json");
+    let shipped = std::fs::read_to_string(&file).unwrap_or_default();
+    assert!(
+        generated == shipped,
+        "docs/scenario.schema.json is stale: run `crossloop schema --out docs/scenario.schema.json`"
+    );
+    let v: serde_json::Value = serde_json::from_str(&generated).expect("json");
+    for key in ["ego", "pedestrian", "obstacle", "sweep", "expect", "ncap"] {
+        assert!(v["properties"][key].is_object(), "{key}");
+    }
+    assert_eq!(v["additionalProperties"], false);
+}

@@ -45,6 +45,7 @@ use std::path::{Path, PathBuf};
 pub use crossloop_sim::agents::pedestrian::Walker;
 use crossloop_sim::limits::{self, MAX_COORD_M};
 pub use position::{Position, Side};
+use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
 
 use crate::ncap::Band;
@@ -101,7 +102,7 @@ pub enum ScenarioError {
 }
 
 /// The ego planner.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum PlannerName {
     /// Pure pursuit + IDM on current observations.
@@ -113,7 +114,9 @@ pub enum PlannerName {
 }
 
 /// A predictor for the loop.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq, PartialOrd, Ord)]
+#[derive(
+    Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq, Eq, PartialOrd, Ord,
+)]
 #[serde(rename_all = "snake_case")]
 pub enum PredictorName {
     /// No prediction.
@@ -147,7 +150,7 @@ impl PredictorName {
 }
 
 /// Planner settings a scenario may change (the rest keep their defaults).
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PlannerParams {
     /// Prediction-aware planner: clearance to a predicted pedestrian (m).
@@ -163,7 +166,7 @@ pub struct PlannerParams {
 }
 
 /// The ego's start, route and speed, and what drives it.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct EgoEntry {
     /// Start position; snapped to the route.
@@ -184,7 +187,7 @@ pub struct EgoEntry {
 }
 
 /// Gap acceptance at a kerb.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct KerbWaitEntry {
     /// Index of the kerb waypoint.
@@ -197,7 +200,7 @@ pub struct KerbWaitEntry {
 }
 
 /// A pedestrian's size.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(untagged)]
 pub enum SizeEntry {
     /// A Euro NCAP target class.
@@ -213,7 +216,7 @@ pub enum SizeEntry {
 
 /// Euro NCAP pedestrian target classes (Crash Avoidance protocol: adult 0.6 × 0.5 m, child
 /// 0.711 × 0.298 m, length along the walking direction × width).
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum SizeClass {
     /// Adult target (EPTa).
@@ -223,7 +226,7 @@ pub enum SizeClass {
 }
 
 /// How a pedestrian moves once it has started.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum Motion {
     /// Walks toward its waypoints, avoids others, waits at kerbs (the traffic model).
@@ -234,7 +237,7 @@ pub enum Motion {
 }
 
 /// When a pedestrian starts walking; it stands where it spawned until then.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(tag = "when", rename_all = "snake_case", deny_unknown_fields)]
 pub enum TriggerEntry {
     /// At a simulation time.
@@ -262,12 +265,24 @@ pub enum TriggerEntry {
     },
 }
 
+fn walker_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+    schemars::json_schema!({
+        "description": "Kind of walker whose speed is drawn per seed",
+        "enum": ["adult", "child", "elderly", "runner"]
+    })
+}
+
+/// The JSON Schema of the scenario file (TOML read as its JSON data model).
+pub fn json_schema() -> schemars::Schema {
+    schemars::schema_for!(Scenario)
+}
+
 fn half() -> f64 {
     50.0
 }
 
 /// A pedestrian.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct PedestrianEntry {
     /// Waypoints; the first is the start.
@@ -275,6 +290,8 @@ pub struct PedestrianEntry {
     /// Walking speed (km/h); or give `walker` to draw one.
     pub speed_kmh: Option<f64>,
     /// Kind of walker whose speed is drawn per seed (`adult`, `child`, `elderly`, `runner`).
+    #[serde(default)]
+    #[schemars(schema_with = "walker_schema")]
     pub walker: Option<Walker>,
     /// Size class or explicit size (default 0.5 × 0.6 m).
     pub size: Option<SizeEntry>,
@@ -301,7 +318,7 @@ pub struct PedestrianEntry {
 }
 
 /// A stop on the way: stand at a waypoint, then go on or turn back.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct HesitateEntry {
     /// Index of the waypoint where the pedestrian stops (before the last).
@@ -314,7 +331,7 @@ pub struct HesitateEntry {
 }
 
 /// What a hesitating pedestrian does after standing.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(rename_all = "snake_case")]
 pub enum AfterHesitation {
     /// Walk on.
@@ -325,7 +342,7 @@ pub enum AfterHesitation {
 }
 
 /// Another vehicle.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct VehicleEntry {
     /// Start.
@@ -346,7 +363,7 @@ pub struct VehicleEntry {
 }
 
 /// Kinds of parked vehicle and obstacle, with their default sizes.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq, Eq)]
 #[serde(rename_all = "snake_case")]
 pub enum ObstacleKind {
     /// A small family car, 4.25 × 1.8 m (Euro NCAP CPNCO: 4.1–4.4 × 1.7–1.9 m).
@@ -359,7 +376,7 @@ pub enum ObstacleKind {
 }
 
 /// A parked vehicle or static obstacle: it blocks, is seen, and never moves.
-#[derive(Clone, Copy, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ObstacleEntry {
     /// Centre.
@@ -388,7 +405,7 @@ impl ObstacleEntry {
 }
 
 /// Assertions that decide pass or fail; absent ones are not checked.
-#[derive(Clone, Copy, Debug, Default, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct ExpectEntry {
     /// No collision involving a vehicle at all.
@@ -414,7 +431,7 @@ pub struct ExpectEntry {
 }
 
 /// How a scenario is scored as a Euro NCAP test.
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct NcapEntry {
     /// Test family in the grid (e.g. `CPNA`).
@@ -444,7 +461,7 @@ fn default_dt() -> f64 {
 }
 
 /// A scenario as written in its file (one variant of it, after a sweep).
-#[derive(Clone, Debug, Deserialize, Serialize, PartialEq)]
+#[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct Scenario {
     /// Name, used in reports.
@@ -473,6 +490,7 @@ pub struct Scenario {
     #[serde(default)]
     pub obstacle: Vec<ObstacleEntry>,
     /// Swept fields (dotted path → values).
+    #[schemars(with = "Option<std::collections::BTreeMap<String, serde_json::Value>>")]
     pub sweep: Option<toml::Table>,
     /// Pass/fail assertions.
     pub expect: Option<ExpectEntry>,

@@ -4,13 +4,14 @@
 
 use std::fmt;
 
+use schemars::JsonSchema;
 use serde::de::{self, Deserializer, MapAccess, SeqAccess, Visitor};
 use serde::ser::{SerializeMap, Serializer};
 use serde::{Deserialize, Serialize};
 
 /// A crossing's kerb side, seen from the ego: `near` is the end on the ego's right (the
 /// nearside of right-hand traffic), `far` the end on its left.
-#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Deserialize, Serialize, JsonSchema)]
 #[serde(rename_all = "snake_case")]
 pub enum Side {
     /// The end on the ego's right.
@@ -87,6 +88,41 @@ impl MapRef {
                     .into(),
             ),
         }
+    }
+}
+
+impl JsonSchema for Position {
+    fn schema_name() -> std::borrow::Cow<'static, str> {
+        "Position".into()
+    }
+
+    fn json_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
+        schemars::json_schema!({
+            "description": "A world point [x, y] (m), a lane position { lane, s, offset } or a crossing position { crosswalk, side, offset }",
+            "oneOf": [
+                { "type": "array", "items": { "type": "number" }, "minItems": 2, "maxItems": 2 },
+                {
+                    "type": "object",
+                    "properties": {
+                        "lane": { "type": "integer" },
+                        "s": { "type": "number", "description": "arc length along the lane (m)" },
+                        "offset": { "type": "number", "description": "to the lane's left (m)" }
+                    },
+                    "required": ["lane", "s"],
+                    "additionalProperties": false
+                },
+                {
+                    "type": "object",
+                    "properties": {
+                        "crosswalk": { "type": "integer" },
+                        "side": { "enum": ["near", "far"] },
+                        "offset": { "type": "number", "description": "along the crossing from that kerb end (m)" }
+                    },
+                    "required": ["crosswalk", "side"],
+                    "additionalProperties": false
+                }
+            ]
+        })
     }
 }
 
