@@ -410,6 +410,7 @@ pub fn queue_agents(
             .map_err(|m| scenario.invalid(&format!("vehicle.{i}"), m.to_string()))?;
         spec.attentive = v.attentive;
         spec.reaction_time_s = v.reaction_time_s;
+        spec.scripted = v.motion == Motion::Scripted;
         queue
             .push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec))
             .map_err(sim_err)?;

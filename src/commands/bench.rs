@@ -132,6 +132,7 @@ pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
                 speed_mps: 10.0,
                 attentive: true,
                 reaction_time_s: 1.0,
+                scripted: false,
                 footprint: crossloop_sim::components::Footprint::CAR,
             }),
         )?;

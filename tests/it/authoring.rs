@@ -675,3 +675,47 @@ fn the_json_schema_in_docs_is_the_one_the_types_generate() {
     }
     assert_eq!(v["additionalProperties"], false);
 }
+
+#[test]
+fn a_scripted_vehicle_holds_its_speed_through_an_occupied_crossing_a_reactive_one_stops() {
+    let text = |motion: &str| {
+        format!(
+            r#"
+name = "v"
+map = "builtin:straight_crosswalk"
+duration_s = 14.0
+[[vehicle]]
+start = [40.0, -1.75]
+goal = [190.0, -1.75]
+speed_kmh = 36.0
+motion = "{motion}"
+[[pedestrian]]
+waypoints = [[100.0, -3.0], [100.0, -1.0]]
+speed_kmh = 0.5
+"#
+        )
+    };
+    let min_speed = |log: &RunLog| {
+        let car = log
+            .agents
+            .iter()
+            .find(|a| a.kind == AgentKind::Vehicle)
+            .expect("car")
+            .id;
+        log.ticks
+            .iter()
+            .filter_map(|t| t.state(car))
+            .filter(|s| s.position.x < 150.0)
+            .map(|s| s.velocity_mps.length())
+            .fold(f64::INFINITY, f64::min)
+    };
+    let (_, scripted) = run_log(&text("scripted"), Path::new("v.toml"));
+    assert!(min_speed(&scripted) > 9.9, "{}", min_speed(&scripted));
+    assert!(
+        !scripted.collisions.is_empty(),
+        "it drives into the pedestrian"
+    );
+    let (_, reactive) = run_log(&text("reactive"), Path::new("v.toml"));
+    assert!(min_speed(&reactive) < 0.5, "{}", min_speed(&reactive));
+    assert!(reactive.collisions.is_empty());
+}

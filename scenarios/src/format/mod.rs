@@ -360,6 +360,9 @@ pub struct VehicleEntry {
     /// Driver reaction time (s).
     #[serde(default = "default_reaction_s")]
     pub reaction_time_s: f64,
+    /// Reactive (default: the IDM driver) or scripted (holds its speed, reacts to nothing).
+    #[serde(default)]
+    pub motion: Motion,
 }
 
 /// Kinds of parked vehicle and obstacle, with their default sizes.

@@ -165,7 +165,7 @@ pub fn assign_right_of_way(
             state.wait_at_m = None;
             continue;
         };
-        let takes = *kind == AgentKind::Ego || idm.is_some_and(|d| !d.attentive);
+        let takes = *kind == AgentKind::Ego || idm.is_some_and(|d| !d.attentive || d.scripted);
         let v = bike.speed_mps;
         let distance_m = pass.enter_m - front;
         if distance_m <= 0.0 || (takes && distance_m <= v * v / (2.0 * COMFORT_DECEL_MPS2) + 1.0) {

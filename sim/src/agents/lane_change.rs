@@ -210,8 +210,8 @@ pub fn change_lanes(
             continue;
         }
         lc.next_tick = clock.tick + DECIDE_EVERY_TICKS;
-        // Only drivers whose route runs on the lane graph; the lane it is on now.
-        if plan.lanes.is_empty() {
+        // Only drivers whose route runs on the lane graph (scripted ones keep their lane).
+        if plan.lanes.is_empty() || idm.scripted {
             continue;
         }
         let Some(lane) = map

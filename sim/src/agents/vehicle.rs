@@ -32,6 +32,8 @@ pub struct IdmDriver {
     pub reaction_time_s: f64,
     /// Lateral acceleration the driver accepts in curves (m/s²).
     pub lateral_accel_mps2: f64,
+    /// Scripted: holds its speed along its route (curves aside) and reacts to nothing.
+    pub scripted: bool,
 }
 
 impl Default for IdmDriver {
@@ -45,6 +47,7 @@ impl Default for IdmDriver {
             attentive: true,
             reaction_time_s: 1.0,
             lateral_accel_mps2: 2.0,
+            scripted: false,
         }
     }
 }
@@ -292,13 +295,14 @@ pub fn drive(
         let front = route.progress_m + 0.5 * fp.length_m;
         let delay = (idm.reaction_time_s / clock.dt_s).round() as u64;
         let mut a_idm = idm_accel(idm, v, None);
-        let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, LOOK_AHEAD_M, seen);
+        let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, LOOK_AHEAD_M, seen)
+            .filter(|_| !idm.scripted);
         if memory.leader.acts(lead.is_some(), clock.tick, delay)
             && let Some((gap, speed)) = lead
         {
             a_idm = a_idm.min(idm_accel(idm, v, Some((gap, v - speed))));
         }
-        let crossing_stop = if idm.attentive {
+        let crossing_stop = if idm.attentive && !idm.scripted {
             crossing::yield_line(&plan.crossings, front, v, bike.max_decel_mps2, |ci| {
                 claims.claimed(ci)
             })
@@ -307,7 +311,7 @@ pub fn drive(
         };
         let line = crossing_stop
             .into_iter()
-            .chain(junction.wait_at_m)
+            .chain(junction.wait_at_m.filter(|_| !idm.scripted))
             .filter(|l| l - front < LOOK_AHEAD_M)
             .reduce(f64::min);
         if memory.line.acts(line.is_some(), clock.tick, delay)

@@ -70,6 +70,8 @@ pub struct VehicleSpec {
     pub attentive: bool,
     /// Driver reaction time (s).
     pub reaction_time_s: f64,
+    /// Scripted: holds its speed along its route and reacts to nothing.
+    pub scripted: bool,
     /// Footprint.
     pub footprint: Footprint,
 }
@@ -88,6 +90,7 @@ impl VehicleSpec {
             speed_mps,
             attentive: true,
             reaction_time_s: IdmDriver::default().reaction_time_s,
+            scripted: false,
             footprint: Footprint::CAR,
         })
     }
@@ -352,6 +355,7 @@ pub fn spawn_due(
                     desired_speed_mps: v.speed_mps,
                     attentive: v.attentive,
                     reaction_time_s: v.reaction_time_s,
+                    scripted: v.scripted,
                     ..IdmDriver::default()
                 };
                 let plan = RoutePlan::new(
