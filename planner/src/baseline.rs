@@ -49,6 +49,16 @@ pub type EgoQuery<'a> = (
     &'a mut EgoCommand,
 );
 
+/// The cruise speed, held to the curve envelope over the ego's whole length (m/s).
+pub fn cruise_speed(route: &RoutePath, plan: &RoutePlan, fp: &Footprint, goal: &EgoGoal) -> f64 {
+    let front = route.progress_m + 0.5 * fp.length_m;
+    goal.target_speed_mps.min(envelope_over(
+        &plan.speed_envelope,
+        2.0 * route.progress_m - front,
+        front,
+    ))
+}
+
 /// Writes the ego command from the ego's state and the latest observations of other agents.
 pub fn plan(
     cfg: Res<BaselinePlanner>,
@@ -70,13 +80,8 @@ pub fn plan(
             cfg.range_m,
             seen,
         );
-        let front = route.progress_m + 0.5 * fp.length_m;
         let idm = IdmDriver {
-            desired_speed_mps: goal.target_speed_mps.min(envelope_over(
-                &plan.speed_envelope,
-                2.0 * route.progress_m - front,
-                front,
-            )),
+            desired_speed_mps: cruise_speed(route, plan, fp, goal),
             time_headway_s: cfg.time_headway_s,
             min_gap_m: cfg.min_gap_m,
             accel_mps2: cfg.accel_mps2,

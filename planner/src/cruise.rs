@@ -2,22 +2,16 @@
 //! to nothing on the road — the reference run without braking (a car with no AEB).
 
 use bevy_ecs::prelude::*;
-use crossloop_sim::agents::route::envelope_over;
 use crossloop_sim::agents::vehicle::{IdmDriver, idm_accel, pure_pursuit};
 use crossloop_sim::components::*;
 
-use crate::baseline::EgoQuery;
+use crate::baseline::{EgoQuery, cruise_speed};
 
 /// Writes the ego command: IDM toward the cruise speed with the route end as the only obstacle.
 pub fn plan(mut ego: Query<EgoQuery, With<Ego>>) {
     for (pose, bike, route, plan, fp, goal, mut cmd) in &mut ego {
-        let front = route.progress_m + 0.5 * fp.length_m;
         let idm = IdmDriver {
-            desired_speed_mps: goal.target_speed_mps.min(envelope_over(
-                &plan.speed_envelope,
-                2.0 * route.progress_m - front,
-                front,
-            )),
+            desired_speed_mps: cruise_speed(route, plan, fp, goal),
             ..IdmDriver::default()
         };
         let v = bike.speed_mps;
