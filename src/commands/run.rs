@@ -46,6 +46,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         .scenario
         .unwrap_or_else(|| "builtin:crossing_demo".into());
     let scenario = library::resolve(&name)?;
+    if scenario.sweep.is_some() {
+        let n = scenario.variants()?.len();
+        crate::output::note(&format!(
+            "{name} sweeps {n} variants; `run` runs the values written in the file (`crossloop batch` runs every variant)"
+        ));
+    }
     if let Some(d) = args.duration {
         scenario.check_duration(d).context("--duration")?;
     }
