@@ -200,18 +200,24 @@ pub fn record_tick(
     if !config.record {
         return;
     }
-    let mut states: Vec<AgentState> = agents
+    // Ids are dense (one per queued agent): place each state at its id instead of sorting.
+    let slots = agents
         .iter()
-        .map(|(id, pose, vel, route)| AgentState {
+        .map(|(id, ..)| id.0 as usize + 1)
+        .max()
+        .unwrap_or(0);
+    let mut by_id: Vec<Option<AgentState>> = vec![None; slots];
+    for (id, pose, vel, route) in &agents {
+        by_id[id.0 as usize] = Some(AgentState {
             id: *id,
             position: pose.position,
             heading_rad: pose.heading_rad,
             velocity_mps: vel.linear_mps,
             accel_mps2: vel.accel_mps2,
             progress_m: route.map(|r| r.progress_m),
-        })
-        .collect();
-    states.sort_by_key(|s| s.id);
+        });
+    }
+    let states: Vec<AgentState> = by_id.into_iter().flatten().collect();
     log.ticks.push(TickRecord {
         tick: clock.tick,
         states,
@@ -247,7 +253,7 @@ pub fn record_predictions(
     {
         log.predictor = name.to_string();
     }
-    new.sort_by_key(|r| r.id);
+    new.sort_unstable_by_key(|r| r.id);
     log.predictions.extend(new);
 }
 
