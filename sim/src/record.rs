@@ -201,14 +201,14 @@ pub fn record_tick(
         return;
     }
     // Ids are dense (one per queued agent): place each state at its id instead of sorting.
-    let slots = agents
-        .iter()
-        .map(|(id, ..)| id.0 as usize + 1)
-        .max()
-        .unwrap_or(0);
+    // Every agent alive is in `log.agents` (sorted by id), so its last id bounds the slots.
+    let slots = log.agents.last().map_or(0, |a| a.id.0 as usize + 1);
     let mut by_id: Vec<Option<AgentState>> = vec![None; slots];
     for (id, pose, vel, route) in &agents {
-        by_id[id.0 as usize] = Some(AgentState {
+        let Some(slot) = by_id.get_mut(id.0 as usize) else {
+            continue;
+        };
+        *slot = Some(AgentState {
             id: *id,
             position: pose.position,
             heading_rad: pose.heading_rad,
