@@ -11,6 +11,8 @@ use crossloop_sim::geometry::{Path, heading_of};
 use crossloop_sim::map::{RoadMap, av2, builtin};
 use crossloop_sim::metrics::SafetyMetrics;
 use crossloop_sim::metrics::accuracy::{self, AccuracyMetrics};
+use crossloop_sim::metrics::detection::{self, AgentSightings, DetectionEvents};
+use crossloop_sim::perception::SensorModel;
 use crossloop_sim::record::{CollisionRecord, RunLog};
 use crossloop_sim::world::spawn::{
     EgoSpec, ParkedSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec,
@@ -74,6 +76,22 @@ pub struct RunReport {
     pub collisions: Vec<CollisionRecord>,
     /// Every agent's trajectory.
     pub agents: Vec<AgentTrack>,
+    /// What the ego's perception saw.
+    #[serde(default)]
+    pub perception: PerceptionReport,
+}
+
+/// What the ego's perception saw: the sensor model, each pedestrian's milestones, and every
+/// agent's visible and tracked intervals.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PerceptionReport {
+    /// The sensor model.
+    pub sensor: SensorModel,
+    /// Per pedestrian: first visible, first tracked, first predicted, with the ego's distance
+    /// and time to its conflict point.
+    pub pedestrians: Vec<DetectionEvents>,
+    /// Per non-ego agent: visible and tracked tick intervals.
+    pub sightings: Vec<AgentSightings>,
 }
 
 /// A finished run: the report and the full log.
@@ -451,6 +469,19 @@ pub fn planner_for(scenario: &Scenario, default: PlannerName) -> PlannerKind {
     }
 }
 
+/// The ego's sensor model of `scenario` (perfect without a `[perception]` section).
+pub fn sensor_model(scenario: &Scenario) -> SensorModel {
+    let occluders = scenario
+        .occluder
+        .iter()
+        .map(|o| o.polygon.iter().map(|p| DVec2::new(p[0], p[1])).collect())
+        .collect();
+    scenario
+        .perception
+        .unwrap_or_default()
+        .sensor_model(occluders)
+}
+
 /// Builds the simulation for `scenario`; `extend` adds further plugins (predictors, …).
 pub fn build(
     scenario: &Scenario,
@@ -468,6 +499,7 @@ pub fn build(
     };
     let mut sim = Simulation::new(map, config);
     sim.app.insert_resource(queue);
+    sim.app.insert_resource(sensor_model(scenario));
     sim.app.add_plugins(PlannerPlugin {
         planner: opts.planner.clone(),
     });
@@ -507,7 +539,13 @@ pub fn run_with(
     if log.predictor.is_empty() {
         log.predictor = "none".into();
     }
-    let report = report(scenario, &source, &crossings, seed, ticks, &log);
+    let sensor = sim.world().resource::<SensorModel>().clone();
+    let mut report = report(scenario, &source, &crossings, seed, ticks, &log);
+    report.perception = PerceptionReport {
+        sensor,
+        pedestrians: detection::pedestrian_detections(&log),
+        sightings: detection::sightings(&log),
+    };
     Ok(RunOutput { report, log })
 }
 
@@ -547,5 +585,6 @@ fn report(
         accuracy: accuracy::compute(log),
         collisions: log.collisions.clone(),
         agents,
+        perception: PerceptionReport::default(),
     }
 }

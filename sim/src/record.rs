@@ -98,6 +98,28 @@ pub struct PredictionRecord {
     pub positions: Vec<DVec2>,
 }
 
+/// What the ego's perception made of one agent at one tick.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Sighting {
+    /// Agent.
+    pub id: AgentId,
+    /// In range, in the field of view and in sight.
+    pub visible: bool,
+    /// Visible and not dropped.
+    pub detected: bool,
+    /// A track exists (published to predictor and planner).
+    pub tracked: bool,
+}
+
+/// Every non-ego agent's sighting at one tick, in id order.
+#[derive(Clone, Debug, Default, PartialEq, Serialize, Deserialize)]
+pub struct PerceptionTick {
+    /// Tick of the observation (it sees the state recorded at `tick − 1`).
+    pub tick: u64,
+    /// Sightings in id order.
+    pub sightings: Vec<Sighting>,
+}
+
 /// The recorded run.
 #[derive(Resource, Clone, Debug, Default, Serialize, Deserialize)]
 pub struct RunLog {
@@ -113,6 +135,10 @@ pub struct RunLog {
     pub predictions: Vec<PredictionRecord>,
     /// Name of the predictor in the loop (`none` when there was none).
     pub predictor: String,
+    /// What perception saw, one record per tick.
+    pub perception: Vec<PerceptionTick>,
+    /// The ego's route (world, m), when there is an ego.
+    pub ego_route: Vec<DVec2>,
 }
 
 impl RunLog {
@@ -185,6 +211,9 @@ pub fn record_tick(
     log.dt_s = clock.dt_s;
     let known = log.agents.len();
     for (id, kind, fp, route) in &fresh {
+        if let (AgentKind::Ego, Some(r)) = (kind, route) {
+            log.ego_route.clone_from(&r.path.points);
+        }
         log.agents.push(AgentInfo {
             id: *id,
             kind: *kind,

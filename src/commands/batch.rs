@@ -50,6 +50,10 @@ pub struct BatchArgs {
     /// (e.g. `"ego.speed_kmh=10..60 step 5"` or `"pedestrian.0.start.impact_pct=[25, 75]"`).
     #[arg(long = "sweep")]
     pub sweeps: Vec<String>,
+    /// Ego perception in every file: perfect, realistic, or KEY=VALUE,… over the file's
+    /// [perception] (e.g. noise_m=0.2); sweep its keys with `--sweep perception.noise_m=…`.
+    #[arg(long)]
+    pub perception: Option<String>,
     /// Keep the runs already in `--out` and run only the rest.
     #[arg(long)]
     pub resume: bool,
@@ -141,7 +145,7 @@ fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut loaded: Vec<(String, Scenario)> = Vec::with_capacity(files.len());
     for f in files {
-        let mut s = library::resolve(&f)?;
+        let mut s = super::with_perception(library::resolve(&f)?, a.perception.as_deref())?;
         for (key, value) in &overrides {
             s.sweep
                 .get_or_insert_with(toml::Table::new)

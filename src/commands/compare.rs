@@ -35,6 +35,10 @@ pub struct CompareArgs {
     /// Output JSON.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Ego perception: perfect, realistic, or KEY=VALUE,… over the scenario's [perception]
+    /// (e.g. noise_m=0.2,start_latency_s=0.3).
+    #[arg(long)]
+    pub perception: Option<String>,
 }
 
 /// Parses `A..B` (inclusive) or `a,b,c`; at most [`MAX_SEEDS`] seeds.
@@ -123,12 +127,17 @@ pub fn default_suite() -> anyhow::Result<()> {
         jobs: std::thread::available_parallelism().map_or(1, |n| n.get().min(MAX_JOBS)),
         weights: None,
         out: None,
+        perception: None,
     })
 }
 
 /// Runs the command.
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
-    let scenario = library::resolve(a.scenario.as_deref().unwrap_or("builtin:crossing_demo"))?;
+    let scenario = super::with_perception(
+        library::resolve(a.scenario.as_deref().unwrap_or("builtin:crossing_demo"))?,
+        a.perception.as_deref(),
+    )?
+    .overridden()?;
     let seeds = parse_seeds(&a.seeds)?;
     check_jobs(a.jobs)?;
     let mut outputs = Outputs::reading(

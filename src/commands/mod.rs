@@ -27,3 +27,15 @@ pub fn inputs_of(scenario: &Scenario, weights: Option<&Path>) -> Vec<PathBuf> {
     }
     files
 }
+
+/// Sets the `--perception` overrides of `scenario` (applied to every variant); checks them on the
+/// scenario as written.
+pub fn with_perception(mut scenario: Scenario, spec: Option<&str>) -> anyhow::Result<Scenario> {
+    let Some(spec) = spec else {
+        return Ok(scenario);
+    };
+    scenario.overrides = crossloop_scenarios::format::perception_overrides(spec)
+        .map_err(|m| anyhow::anyhow!("--perception {spec}: {m}"))?;
+    scenario.overridden()?;
+    Ok(scenario)
+}

@@ -24,6 +24,11 @@ pub struct RenderArgs {
     /// Map file, if the report's map path is not reachable from here.
     #[arg(long)]
     pub map: Option<String>,
+    /// Draw the agents as the ego's perception saw them at this tick (the states recorded at
+    /// tick − 1): in sight filled with a sight line from the sensor, hidden hollow with a dashed
+    /// one, still tracked (coasting) with an orange outline.
+    #[arg(long)]
+    pub tick: Option<u64>,
 }
 
 /// Runs the command.
@@ -54,14 +59,26 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     );
     outputs.claim(&args.svg)?;
     let map = super::map::load(map_arg)?;
-    write_output(&args.svg, svg(&report, &map).as_bytes())
+    if let Some(t) = args.tick {
+        anyhow::ensure!(
+            t >= 1 && t < report.ticks,
+            "--tick {t}: the run has ticks 1…{}",
+            report.ticks.saturating_sub(1)
+        );
+    }
+    write_output(&args.svg, svg(&report, &map, args.tick).as_bytes())
 }
 
 /// Largest run report read (bytes).
 const MAX_REPORT_FILE_BYTES: u64 = 1 << 30;
 
-/// The SVG document.
-pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
+/// Whether `tick` lies in one of the inclusive `intervals`.
+fn during(intervals: &[[u64; 2]], tick: u64) -> bool {
+    intervals.iter().any(|i| (i[0]..=i[1]).contains(&tick))
+}
+
+/// The SVG document; with `tick`, the agents as perception saw them then.
+pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap, tick: Option<u64>) -> String {
     // View: the trajectories' bounding box plus 15 m.
     let mut lo = DVec2::splat(f64::INFINITY);
     let mut hi = DVec2::splat(f64::NEG_INFINITY);
@@ -76,6 +93,15 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
     }
     lo -= DVec2::splat(15.0);
     hi += DVec2::splat(15.0);
+    // At a tick: 70 m around the ego, so the sight lines can be read.
+    let ego_then = tick.and_then(|t| {
+        let e = report.agents.iter().find(|a| a.kind == AgentKind::Ego)?;
+        let p = e.positions.get(t.checked_sub(1 + e.spawn_tick)? as usize)?;
+        Some(DVec2::new(p[0], p[1]))
+    });
+    if let Some(c) = ego_then {
+        (lo, hi) = (c - DVec2::new(35.0, 20.0), c + DVec2::new(35.0, 20.0));
+    }
     let scale = 1200.0 / (hi.x - lo.x).max(hi.y - lo.y).max(1.0);
     let tx = |p: DVec2| ((p.x - lo.x) * scale, (hi.y - p.y) * scale);
     let poly = |pts: &[DVec2]| {
@@ -90,8 +116,8 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
     let (w, h) = ((hi.x - lo.x) * scale, (hi.y - lo.y) * scale);
     let mut s = format!(
         "<svg xmlns=\"http://www.w3.org/2000/svg\" width=\"{w:.0}\" height=\"{:.0}\" viewBox=\"0 0 {w:.0} {:.0}\">\n<rect width=\"100%\" height=\"100%\" fill=\"#f4f1ea\"/>\n",
-        h + 40.0,
-        h + 40.0
+        h + 60.0,
+        h + 60.0
     );
     for d in &map.drivable_areas {
         let _ = writeln!(
@@ -128,7 +154,9 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
             "<polyline points=\"{}\" fill=\"none\" stroke=\"{colour}\" stroke-width=\"2\"/>",
             poly(&pts)
         );
-        if let (Some(p), Some(hd)) = (pts.last(), a.headings_rad.last()) {
+        if tick.is_none()
+            && let (Some(p), Some(hd)) = (pts.last(), a.headings_rad.last())
+        {
             let f = DVec2::from_angle(*hd) * a.footprint.length_m * 0.5;
             let r = DVec2::from_angle(*hd).perp() * a.footprint.width_m * 0.5;
             let corners = [*p + f + r, *p + f - r, *p - f - r, *p - f + r];
@@ -138,6 +166,9 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
                 poly(&corners)
             );
         }
+    }
+    if let Some(t) = tick {
+        s.push_str(&sight_layer(report, t, &tx, &poly));
     }
     for c in &report.collisions {
         let at = report.agents.iter().find(|a| a.id == c.a).and_then(|a| {
@@ -153,9 +184,16 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
             );
         }
     }
+    let at = tick.map_or(String::new(), |t| {
+        format!(
+            "</text>\n<text x=\"10\" y=\"{:.0}\" font-family=\"sans-serif\" font-size=\"16\">tick {t} ({:.1} s): filled in sight (green line), hollow hidden (red dashed), orange outline still tracked",
+            h + 50.0,
+            t as f64 * report.dt_s
+        )
+    });
     let _ = writeln!(
         s,
-        "<text x=\"10\" y=\"{:.0}\" font-family=\"sans-serif\" font-size=\"16\">{} · seed {} · collisions {} · min distance {} · red ego, blue vehicles, green pedestrians</text>\n</svg>",
+        "<text x=\"10\" y=\"{:.0}\" font-family=\"sans-serif\" font-size=\"16\">{} · seed {} · collisions {} · min distance {} · red ego, blue vehicles, green pedestrians{at}</text>\n</svg>",
         h + 28.0,
         report.scenario,
         report.seed,
@@ -165,5 +203,82 @@ pub fn svg(report: &RunReport, map: &crossloop_sim::map::RoadMap) -> String {
             .min_distance_m
             .map_or("—".into(), |d| format!("{d:.2} m")),
     );
+    s
+}
+
+/// The perception layer at `tick`: static occluders, the sensor, each agent's footprint and the
+/// sight line to it.
+fn sight_layer(
+    report: &RunReport,
+    tick: u64,
+    tx: &impl Fn(DVec2) -> (f64, f64),
+    poly: &impl Fn(&[DVec2]) -> String,
+) -> String {
+    let mut s = String::new();
+    let sensor = &report.perception.sensor;
+    for o in &sensor.occluders {
+        let _ = writeln!(
+            s,
+            "<polygon points=\"{}\" fill=\"#6b5b4b\" fill-opacity=\"0.8\"/>",
+            poly(o)
+        );
+    }
+    let state = |a: &crossloop_scenarios::runner::AgentTrack| {
+        let i = (tick - 1).checked_sub(a.spawn_tick)? as usize;
+        let p = a.positions.get(i)?;
+        Some((DVec2::new(p[0], p[1]), *a.headings_rad.get(i)?))
+    };
+    let origin = report
+        .agents
+        .iter()
+        .find(|a| a.kind == AgentKind::Ego)
+        .and_then(|e| state(e).map(|(p, h)| p + DVec2::from_angle(h) * sensor.mount_forward_m));
+    for a in &report.agents {
+        let Some((p, hd)) = state(a) else { continue };
+        let colour = match a.kind {
+            AgentKind::Ego => "#d62728",
+            AgentKind::Vehicle => "#1f77b4",
+            AgentKind::Pedestrian => "#2ca02c",
+        };
+        let seen = report.perception.sightings.iter().find(|x| x.id == a.id);
+        let visible = a.kind == AgentKind::Ego || seen.is_some_and(|x| during(&x.visible, tick));
+        let tracked = seen.is_some_and(|x| during(&x.tracked, tick));
+        let f = DVec2::from_angle(hd) * a.footprint.length_m * 0.5;
+        let r = DVec2::from_angle(hd).perp() * a.footprint.width_m * 0.5;
+        let corners = [p + f + r, p + f - r, p - f - r, p - f + r];
+        let (fill, stroke) = match (visible, tracked) {
+            (true, _) => (colour, colour),
+            (false, true) => ("none", "#ff7f0e"),
+            (false, false) => ("none", colour),
+        };
+        let _ = writeln!(
+            s,
+            "<polygon points=\"{}\" fill=\"{fill}\" fill-opacity=\"0.7\" stroke=\"{stroke}\" stroke-width=\"2\"/>",
+            poly(&corners)
+        );
+        if let (Some(o), false) = (origin, a.kind == AgentKind::Ego) {
+            let in_range = sensor.range_m.is_none_or(|r| o.distance(p) <= r);
+            if !in_range {
+                continue;
+            }
+            let ((x1, y1), (x2, y2)) = (tx(o), tx(p));
+            let style = if visible {
+                "stroke=\"#2ca02c\" stroke-width=\"1\""
+            } else {
+                "stroke=\"#d62728\" stroke-width=\"1\" stroke-dasharray=\"4 3\""
+            };
+            let _ = writeln!(
+                s,
+                "<line x1=\"{x1:.1}\" y1=\"{y1:.1}\" x2=\"{x2:.1}\" y2=\"{y2:.1}\" {style} stroke-opacity=\"0.8\"/>"
+            );
+        }
+    }
+    if let Some(o) = origin {
+        let (x, y) = tx(o);
+        let _ = writeln!(
+            s,
+            "<circle cx=\"{x:.1}\" cy=\"{y:.1}\" r=\"4\" fill=\"#000\"/>"
+        );
+    }
     s
 }

@@ -38,6 +38,10 @@ pub struct RunArgs {
     /// Snapshot weights (default: the official main weights next to the checkout).
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// Ego perception: perfect, realistic, or KEY=VALUE,… over the scenario's [perception]
+    /// (e.g. noise_m=0.2,start_latency_s=0.3).
+    #[arg(long)]
+    pub perception: Option<String>,
 }
 
 /// Runs the command.
@@ -45,9 +49,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let name = args
         .scenario
         .unwrap_or_else(|| "builtin:crossing_demo".into());
-    let scenario = library::resolve(&name)?;
-    if scenario.sweep.is_some() {
-        let n = scenario.variants()?.len();
+    let scenario = super::with_perception(library::resolve(&name)?, args.perception.as_deref())?;
+    let written = scenario.clone();
+    let scenario = scenario.overridden()?;
+    if written.sweep.is_some() {
+        let n = written.variants()?.len();
         crate::output::note(&format!(
             "{name} sweeps {n} variants; `run` runs the values written in the file (`crossloop batch` runs every variant)"
         ));

@@ -44,6 +44,7 @@ use std::path::{Path, PathBuf};
 
 pub use crossloop_sim::agents::pedestrian::Walker;
 use crossloop_sim::limits::{self, MAX_COORD_M};
+pub use crossloop_sim::perception::SensorModel;
 pub use position::{Position, Side};
 use schemars::JsonSchema;
 use serde::{Deserialize, Serialize};
@@ -61,6 +62,41 @@ pub fn kmh_to_mps(kmh: f64) -> f64 {
 /// `":line:col"`, or nothing.
 fn at(line_col: &Option<(usize, usize)>) -> String {
     line_col.map_or_else(String::new, |(l, c)| format!(":{l}:{c}"))
+}
+
+/// The variant-name part of command-line overrides (`perception=realistic,noise_m=0.2`).
+fn override_label(overrides: &[(String, toml::Value)]) -> String {
+    let parts: Vec<(String, toml::Value)> = overrides
+        .iter()
+        .map(|(k, v)| match v.as_table().and_then(|t| t.get("preset")) {
+            Some(p) if v.as_table().is_some_and(|t| t.len() == 1) => (k.clone(), p.clone()),
+            _ => (k.clone(), v.clone()),
+        })
+        .collect();
+    sweep::label(&parts)
+}
+
+/// Command-line overrides of the `[perception]` section: `perfect` or `realistic` (the whole
+/// section becomes that preset), or `KEY=VALUE,…` (keys of the section, values in TOML).
+pub fn perception_overrides(spec: &str) -> Result<Vec<(String, toml::Value)>, String> {
+    let spec = spec.trim();
+    if matches!(spec, "perfect" | "realistic") {
+        let mut t = toml::Table::new();
+        t.insert("preset".into(), toml::Value::String(spec.into()));
+        return Ok(vec![("perception".into(), toml::Value::Table(t))]);
+    }
+    spec.split(',')
+        .map(|kv| {
+            let (k, v) = kv.split_once('=').ok_or_else(|| {
+                format!("`{kv}`: give perfect, realistic or KEY=VALUE,… (e.g. noise_m=0.2)")
+            })?;
+            let value = toml::from_str::<toml::Table>(&format!("v = {v}"))
+                .ok()
+                .and_then(|mut t| t.remove("v"))
+                .unwrap_or_else(|| toml::Value::String(v.trim().to_string()));
+            Ok((format!("perception.{}", k.trim()), value))
+        })
+        .collect()
 }
 
 /// Errors of reading or validating a scenario.
@@ -407,6 +443,96 @@ impl ObstacleEntry {
     }
 }
 
+/// A starting point for the `[perception]` section.
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum PerceptionPreset {
+    /// Sees every agent exactly, from its first tick, through anything.
+    #[default]
+    Perfect,
+    /// A car's sensor suite: 80 m all around, occlusion, σ = 0.1 m, heading σ ≈ 2.9°, 2 %
+    /// drop-outs, 0.2 s to start a track, tracks kept 0.5 s.
+    Realistic,
+}
+
+/// What the ego's sensors and tracker see (`docs/perception.md`); unset keys come from `preset`.
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct PerceptionEntry {
+    /// Base settings (default `perfect`).
+    #[serde(default)]
+    pub preset: PerceptionPreset,
+    /// Detection range, sensor to an agent's centre (m; absent with `perfect`: unlimited).
+    pub range_m: Option<f64>,
+    /// Field of view centred on the ego's heading (degrees, ≤ 360).
+    pub fov_deg: Option<f64>,
+    /// Sensor position ahead of the ego's centre (m; default 1).
+    pub mount_forward_m: Option<f64>,
+    /// Whether vehicles, obstacles and `[[occluder]]` polygons block the line of sight.
+    pub occlusion: Option<bool>,
+    /// Outline points (of 8: corners and edge midpoints) in sight to see an agent (default 2).
+    pub min_visible_points: Option<usize>,
+    /// Gaussian position noise per axis, one standard deviation (m).
+    pub noise_m: Option<f64>,
+    /// Gaussian heading noise, one standard deviation (degrees).
+    pub heading_noise_deg: Option<f64>,
+    /// Position bias along the agent's heading (m).
+    pub bias_m: Option<f64>,
+    /// Probability of missing a visible agent in a tick.
+    pub dropout: Option<f64>,
+    /// Probability per tick that a burst of misses starts.
+    pub burst: Option<f64>,
+    /// Mean burst length (s; default 0.5).
+    pub burst_mean_s: Option<f64>,
+    /// Consecutive detections before a track exists (s, rounded to ticks).
+    pub start_latency_s: Option<f64>,
+    /// How long a track coasts after its last detection (s).
+    pub keep_s: Option<f64>,
+    /// α–β tracker position gain (1: publish detections as they are; default 0.5).
+    pub tracker_alpha: Option<f64>,
+    /// α–β tracker velocity gain (default 0.1).
+    pub tracker_beta: Option<f64>,
+}
+
+impl PerceptionEntry {
+    /// The sensor model (SI units) with `occluders` (world polygons).
+    pub fn sensor_model(&self, occluders: Vec<Vec<glam::DVec2>>) -> SensorModel {
+        let base = match self.preset {
+            PerceptionPreset::Perfect => SensorModel::perfect(),
+            PerceptionPreset::Realistic => SensorModel::realistic(),
+        };
+        let deg = std::f64::consts::PI / 180.0;
+        SensorModel {
+            range_m: self.range_m.or(base.range_m),
+            fov_rad: self.fov_deg.map_or(base.fov_rad, |d| d * deg),
+            mount_forward_m: self.mount_forward_m.unwrap_or(base.mount_forward_m),
+            occlusion: self.occlusion.unwrap_or(base.occlusion),
+            min_visible_points: self.min_visible_points.unwrap_or(base.min_visible_points),
+            noise_sigma_m: self.noise_m.unwrap_or(base.noise_sigma_m),
+            heading_sigma_rad: self
+                .heading_noise_deg
+                .map_or(base.heading_sigma_rad, |d| d * deg),
+            bias_along_heading_m: self.bias_m.unwrap_or(base.bias_along_heading_m),
+            dropout_p: self.dropout.unwrap_or(base.dropout_p),
+            burst_p: self.burst.unwrap_or(base.burst_p),
+            burst_mean_s: self.burst_mean_s.unwrap_or(base.burst_mean_s),
+            start_latency_s: self.start_latency_s.unwrap_or(base.start_latency_s),
+            keep_s: self.keep_s.unwrap_or(base.keep_s),
+            tracker_alpha: self.tracker_alpha.unwrap_or(base.tracker_alpha),
+            tracker_beta: self.tracker_beta.unwrap_or(base.tracker_beta),
+            occluders,
+        }
+    }
+}
+
+/// A static occluder (a building, wall or hedge): blocks the ego's line of sight only.
+#[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct OccluderEntry {
+    /// Outline, world `[x, y]` (m), at least 3 points, closed implicitly.
+    pub polygon: Vec<[f64; 2]>,
+}
+
 /// Assertions that decide pass or fail; absent ones are not checked.
 #[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -492,6 +618,11 @@ pub struct Scenario {
     /// Parked vehicles and static obstacles.
     #[serde(default)]
     pub obstacle: Vec<ObstacleEntry>,
+    /// What the ego's sensors see (default: perfect).
+    pub perception: Option<PerceptionEntry>,
+    /// Static occluders (seen only by perception).
+    #[serde(default)]
+    pub occluder: Vec<OccluderEntry>,
     /// Swept fields (dotted path → values).
     #[schemars(with = "Option<std::collections::BTreeMap<String, serde_json::Value>>")]
     pub sweep: Option<toml::Table>,
@@ -511,6 +642,9 @@ pub struct Scenario {
     /// The swept values of this variant (`speed_kmh=40,impact_pct=25`; empty without a sweep).
     #[serde(skip)]
     pub variant: String,
+    /// Command-line overrides (dotted path → value), applied before the sweep.
+    #[serde(skip)]
+    pub overrides: Vec<(String, toml::Value)>,
 }
 
 impl Scenario {
@@ -576,14 +710,32 @@ impl Scenario {
         }
     }
 
-    /// Every variant of the sweep (Cartesian product, first key slowest), each validated; the
-    /// scenario itself when it has no sweep.
+    /// Every variant of the sweep (Cartesian product, first key slowest) with the overrides
+    /// applied, each validated; the scenario itself when it has neither.
     pub fn variants(&self) -> Result<Vec<Scenario>, ScenarioError> {
         let Some(table) = &self.sweep else {
-            return Ok(vec![self.clone()]);
+            return self.overridden().map(|v| vec![v]);
         };
         let axes = sweep::axes(table).map_err(|(key, m)| self.sweep_error(&key, m))?;
         let combos = sweep::combinations(&axes).map_err(|m| self.invalid("sweep", m))?;
+        let base = self.base_table()?;
+        combos
+            .into_iter()
+            .map(|combo| self.variant_of(&base, &combo))
+            .collect()
+    }
+
+    /// The scenario as written (a sweep's written values) with the overrides applied.
+    pub fn overridden(&self) -> Result<Scenario, ScenarioError> {
+        if self.overrides.is_empty() {
+            return Ok(self.clone());
+        }
+        let base = self.base_table()?;
+        self.variant_of(&base, &[])
+    }
+
+    /// The file's table without its sweep, with the overrides applied.
+    fn base_table(&self) -> Result<toml::Table, ScenarioError> {
         let mut base: toml::Table =
             toml::from_str(&self.text).map_err(|e| ScenarioError::Parse {
                 path: self.source.clone(),
@@ -591,35 +743,52 @@ impl Scenario {
                 message: e.to_string(),
             })?;
         base.remove("sweep");
-        let mut out = Vec::with_capacity(combos.len());
-        for combo in combos {
-            let mut t = base.clone();
-            for (key, value) in &combo {
-                sweep::set(&mut t, key, value.clone()).map_err(|m| self.sweep_error(key, m))?;
-            }
-            let label = sweep::label(&combo);
-            let mut v: Scenario =
-                toml::Value::Table(t)
-                    .try_into()
-                    .map_err(|e: toml::de::Error| {
-                        let message = locate::with_suggestion(e.message().trim());
-                        let key = combo.iter().map(|(k, _)| k.as_str()).find(|k| {
-                            message.contains(&format!("`{}`", k.rsplit('.').next().unwrap_or(k)))
-                        });
-                        let message = format!("variant {label}: {message}");
-                        match key {
-                            Some(k) => self.sweep_error(k, message),
-                            None => self.invalid("sweep", message),
-                        }
-                    })?;
-            v.source = self.source.clone();
-            v.base_dir = self.base_dir.clone();
-            v.text = self.text.clone();
-            v.variant = label;
-            v.validate()?;
-            out.push(v);
+        for (key, value) in &self.overrides {
+            sweep::set(&mut base, key, value.clone())
+                .map_err(|m| self.invalid(key, format!("override: {m}")))?;
         }
-        Ok(out)
+        Ok(base)
+    }
+
+    fn variant_of(
+        &self,
+        base: &toml::Table,
+        combo: &[(String, toml::Value)],
+    ) -> Result<Scenario, ScenarioError> {
+        let mut t = base.clone();
+        for (key, value) in combo {
+            sweep::set(&mut t, key, value.clone()).map_err(|m| self.sweep_error(key, m))?;
+        }
+        let label = [sweep::label(combo), override_label(&self.overrides)]
+            .into_iter()
+            .filter(|l| !l.is_empty())
+            .collect::<Vec<_>>()
+            .join(",");
+        let mut v: Scenario = toml::Value::Table(t)
+            .try_into()
+            .map_err(|e: toml::de::Error| {
+                let message = locate::with_suggestion(e.message().trim());
+                let key = combo
+                    .iter()
+                    .chain(&self.overrides)
+                    .map(|(k, _)| k.as_str())
+                    .find(|k| {
+                        message.contains(&format!("`{}`", k.rsplit('.').next().unwrap_or(k)))
+                    });
+                let message = format!("variant {label}: {message}");
+                match key {
+                    Some(k) if combo.iter().any(|(c, _)| c == k) => self.sweep_error(k, message),
+                    Some(k) => self.invalid(k, message),
+                    None => self.invalid("sweep", message),
+                }
+            })?;
+        v.source = self.source.clone();
+        v.base_dir = self.base_dir.clone();
+        v.text = self.text.clone();
+        v.variant = label;
+        v.overrides = self.overrides.clone();
+        v.validate()?;
+        Ok(v)
     }
 
     /// The seeds each variant runs with.
@@ -900,6 +1069,50 @@ impl Scenario {
                     &format!(
                         "position {far}; length_m in [0.1, 30] m, width_m in [0.1, 10] m, heading_deg in [-360, 360]"
                     ),
+                ));
+            }
+        }
+        if let Some(p) = &self.perception {
+            let checks: [(&str, Option<f64>, f64, f64); 13] = [
+                ("range_m", p.range_m, 0.1, 1000.0),
+                ("fov_deg", p.fov_deg, 0.1, 360.0),
+                ("mount_forward_m", p.mount_forward_m, -10.0, 10.0),
+                ("noise_m", p.noise_m, 0.0, 10.0),
+                ("heading_noise_deg", p.heading_noise_deg, 0.0, 180.0),
+                ("bias_m", p.bias_m, -5.0, 5.0),
+                ("dropout", p.dropout, 0.0, 1.0),
+                ("burst", p.burst, 0.0, 1.0),
+                ("burst_mean_s", p.burst_mean_s, 0.01, 60.0),
+                ("start_latency_s", p.start_latency_s, 0.0, 10.0),
+                ("keep_s", p.keep_s, 0.0, 10.0),
+                ("tracker_alpha", p.tracker_alpha, 0.01, 1.0),
+                ("tracker_beta", p.tracker_beta, 0.0, 1.0),
+            ];
+            for (name, v, lo, hi) in checks {
+                if v.is_some_and(|v| !in_range(v, lo, hi)) {
+                    return Err(bad(
+                        format!("perception.{name}"),
+                        &format!("must be in [{lo}, {hi}]"),
+                    ));
+                }
+            }
+            if p.min_visible_points.is_some_and(|k| !(1..=8).contains(&k)) {
+                return Err(bad(
+                    "perception.min_visible_points".into(),
+                    "must be 1 to 8 (of the 8 outline points)",
+                ));
+            }
+        }
+        for (i, o) in self.occluder.iter().enumerate() {
+            if o.polygon.len() < 3
+                || o.polygon.len() > 1000
+                || o.polygon
+                    .iter()
+                    .any(|p| !(limits::coord_ok(p[0]) && limits::coord_ok(p[1])))
+            {
+                return Err(bad(
+                    format!("occluder.{i}.polygon"),
+                    &format!("give 3 to 1000 points [x, y], each {far}"),
                 ));
             }
         }

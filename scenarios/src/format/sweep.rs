@@ -130,21 +130,32 @@ pub fn combinations(axes: &[Axis]) -> Result<Vec<Vec<(String, Value)>>, String> 
     Ok(out)
 }
 
-/// Sets the dotted `key` of `table` to `value`; every part but the last must exist.
+/// Sets the dotted `key` of `table` to `value`. A missing table on the way is created (so an
+/// optional section such as `perception` can be swept); a missing array entry is an error.
 pub fn set(table: &mut Table, key: &str, value: Value) -> Result<(), String> {
     let parts: Vec<&str> = key.split('.').collect();
     let Some((last, path)) = parts.split_last() else {
         return Err("empty sweep key".into());
     };
     let missing = |at: &str| format!("sweep.\"{key}\": the scenario has no `{at}`");
+    // The part after `i` (or the last) names an array entry: the table there cannot be made up.
+    let indexes_next = |i: usize| parts.get(i + 1).is_some_and(|p| p.parse::<usize>().is_ok());
     let Some((first, inner)) = path.split_first() else {
         table.insert((*last).to_string(), value);
         return Ok(());
     };
+    if !table.contains_key(*first) && !indexes_next(0) {
+        table.insert((*first).to_string(), Value::Table(Table::new()));
+    }
     let mut here: &mut Value = table.get_mut(*first).ok_or_else(|| missing(first))?;
-    for part in inner {
+    for (i, part) in inner.iter().enumerate() {
         here = match here {
-            Value::Table(t) => t.get_mut(*part).ok_or_else(|| missing(part))?,
+            Value::Table(t) => {
+                if !t.contains_key(*part) && !indexes_next(i + 1) {
+                    t.insert((*part).to_string(), Value::Table(Table::new()));
+                }
+                t.get_mut(*part).ok_or_else(|| missing(part))?
+            }
             Value::Array(a) => part
                 .parse::<usize>()
                 .ok()
@@ -236,5 +247,7 @@ mod tests {
         );
         assert!(set(&mut t, "vehicle.0.speed_kmh", Value::Integer(1)).is_err());
         assert!(set(&mut t, "pedestrian.3.speed_kmh", Value::Integer(1)).is_err());
+        set(&mut t, "perception.noise_m", Value::Float(0.2)).expect("a new section");
+        assert_eq!(t["perception"]["noise_m"], Value::Float(0.2));
     }
 }

@@ -5,6 +5,7 @@ pub mod accuracy;
 pub mod collisions;
 pub mod comfort;
 pub mod crossing;
+pub mod detection;
 pub mod distance;
 pub mod progress;
 pub mod ttc;

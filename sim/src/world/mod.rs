@@ -182,7 +182,6 @@ impl Plugin for SimPlugin {
                 .chain()
                 .in_set(TickSystems::Spawn),
         )
-        .add_systems(SimTick, perception::observe.in_set(TickSystems::Perception))
         .add_systems(
             SimTick,
             (
@@ -234,8 +233,17 @@ pub struct Simulation {
 }
 
 impl Simulation {
-    /// A world on `map` with the core plugin.
+    /// A world on `map` with the core plugin and the perfect sensor (insert a
+    /// [`perception::SensorModel`] resource to change it).
     pub fn new(map: RoadMap, config: SimConfig) -> Self {
+        let mut sim = Self::without_perception(map, config);
+        sim.app.add_plugins(perception::PerceptionPlugin::default());
+        sim
+    }
+
+    /// A world on `map` with the core plugin and no perception: add a system to
+    /// `TickSystems::Perception` that writes `ObservedHistory`.
+    pub fn without_perception(map: RoadMap, config: SimConfig) -> Self {
         let mut app = App::new();
         app.insert_resource(map);
         app.add_plugins(SimPlugin { config });

@@ -15,6 +15,7 @@ use crate::error::SimError;
 use crate::fault::{Fault, RunFault};
 use crate::geometry::{Path, boxes_overlap, heading_of};
 use crate::map::RoadMap;
+use crate::perception::tracker::Track;
 use crate::world::{Clock, SimRng};
 
 /// The ego vehicle: a route to follow and a cruise speed.
@@ -346,7 +347,7 @@ pub fn spawn_due(
                         progress_m: 0.0,
                     },
                     EgoCommand::default(),
-                    ObservedHistory::default(),
+                    (ObservedHistory::default(), Track::default()),
                     Prediction::default(),
                 ));
             }
@@ -385,7 +386,7 @@ pub fn spawn_due(
                     DriverMemory::alert_until(clock.tick),
                     LaneChange::default(),
                     Controls::default(),
-                    ObservedHistory::default(),
+                    (ObservedHistory::default(), Track::default()),
                     Prediction::default(),
                 ));
             }
@@ -397,7 +398,7 @@ pub fn spawn_due(
                         heading_rad: h,
                     },
                     Velocity::default(),
-                    ObservedHistory::default(),
+                    (ObservedHistory::default(), Track::default()),
                     Prediction::default(),
                 ));
             }
@@ -442,7 +443,7 @@ pub fn spawn_due(
                             }),
                         )
                     },
-                    ObservedHistory::default(),
+                    (ObservedHistory::default(), Track::default()),
                     Prediction::default(),
                 ));
             }
