@@ -8,6 +8,7 @@ mod closed_loop;
 mod determinism;
 mod fuzz_regressions;
 mod helpers;
+mod perception;
 mod prediction_loop;
 mod properties;
 mod reliability;
