@@ -116,6 +116,9 @@ pub struct Sighting {
 pub struct PerceptionTick {
     /// Tick of the observation (it sees the state recorded at `tick − 1`).
     pub tick: u64,
+    /// The perfect sensor: every agent alive at this tick was visible, detected and tracked
+    /// (`sightings` is empty).
+    pub all_seen: bool,
     /// Sightings in id order.
     pub sightings: Vec<Sighting>,
 }

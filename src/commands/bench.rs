@@ -7,7 +7,10 @@ use crossloop_planner::PlannerPlugin;
 use crossloop_sim::geometry::Path;
 use crossloop_sim::limits::{MAX_AGENTS, MAX_JOBS, MAX_TICKS};
 use crossloop_sim::map::builtin;
-use crossloop_sim::world::spawn::{EgoSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec};
+use crossloop_sim::perception::SensorModel;
+use crossloop_sim::world::spawn::{
+    EgoSpec, ParkedSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec,
+};
 use crossloop_sim::{SimConfig, Simulation};
 use glam::DVec2;
 
@@ -93,6 +96,21 @@ pub struct TickArgs {
     /// Also print where each tick goes, per phase (ms).
     #[arg(long)]
     pub phases: bool,
+    /// Ego perception: perfect (default) or realistic (80 m, occlusion, noise, drop-outs).
+    #[arg(long, value_enum, default_value = "perfect")]
+    pub perception: BenchPerception,
+    /// Parked cars between the ego and the pedestrians (occluders).
+    #[arg(long, default_value_t = 0)]
+    pub occluders: usize,
+}
+
+/// Sensor model of `bench tick`.
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+pub enum BenchPerception {
+    /// Every agent exactly.
+    Perfect,
+    /// `SensorModel::realistic()`.
+    Realistic,
 }
 
 /// Runs the command.
@@ -105,8 +123,10 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
 }
 
 /// A world of `n` agents at constant density: one ego, 10 % vehicles on parallel straight paths
-/// (40 m apart in lanes 4 m apart), the rest pedestrians on a 3 m grid walking to random points.
-pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
+/// (40 m apart in lanes 4 m apart), the rest pedestrians on a 3 m grid walking to random points;
+/// `parked` cars stand in a row 6 m apart at y = 12 m, between the ego's road and the
+/// pedestrians.
+pub fn bench_world(n: usize, parked: usize, seed: u64) -> anyhow::Result<Simulation> {
     let map = builtin::load("straight_crosswalk")?;
     let mut queue = SpawnQueue::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
@@ -133,6 +153,16 @@ pub fn bench_world(n: usize, seed: u64) -> anyhow::Result<Simulation> {
                 attentive: true,
                 reaction_time_s: 1.0,
                 scripted: false,
+                footprint: crossloop_sim::components::Footprint::CAR,
+            }),
+        )?;
+    }
+    for i in 0..parked {
+        queue.push(
+            0,
+            SpawnSpec::Parked(ParkedSpec {
+                position: DVec2::new(6.0 * i as f64, 12.0),
+                heading_rad: 0.0,
                 footprint: crossloop_sim::components::Footprint::CAR,
             }),
         )?;
@@ -174,46 +204,64 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
         args.agents.iter().all(|&n| n <= MAX_AGENTS),
         "--agents: each count must be at most {MAX_AGENTS}"
     );
+    anyhow::ensure!(
+        args.occluders <= MAX_AGENTS,
+        "--occluders must be at most {MAX_AGENTS}"
+    );
     if !args.json {
         print(&format!(
-            "{:>8} {:>12} {:>14}\n",
-            "agents", "ms/tick", "µs/agent/tick"
+            "{:>8} {:>10} {:>12} {:>14} {:>16} {:>11}\n",
+            "agents", "occluders", "ms/tick", "µs/agent/tick", "perception ms", "perception"
         ))?;
     }
     for &n in &args.agents {
-        let mut sim = bench_world(n, 1)?;
+        let mut sim = bench_world(n, args.occluders, 1)?;
+        if let BenchPerception::Realistic = args.perception {
+            sim.app.insert_resource(SensorModel::realistic());
+        }
         for _ in 0..10 {
             sim.step()?;
         }
-        if args.phases {
-            sim.app
-                .insert_resource(crossloop_sim::profile::TickProfile::default());
-        }
+        sim.app
+            .insert_resource(crossloop_sim::profile::TickProfile::default());
         let t0 = Instant::now();
         for _ in 0..args.ticks {
             sim.step()?;
         }
         let ms = t0.elapsed().as_secs_f64() * 1e3 / args.ticks as f64;
-        if let Some(profile) = sim
+        let phases: Vec<f64> = sim
             .world()
             .get_resource::<crossloop_sim::profile::TickProfile>()
-        {
+            .map(|p| {
+                p.phases
+                    .iter()
+                    .map(|d| d.as_secs_f64() * 1e3 / args.ticks as f64)
+                    .collect()
+            })
+            .unwrap_or_default();
+        let perception_ms = phases.get(1).copied().unwrap_or(0.0);
+        if args.phases {
             let split: Vec<String> = crossloop_sim::profile::PHASES
                 .iter()
-                .zip(&profile.phases)
-                .map(|(name, d)| format!("{name} {:.3}", d.as_secs_f64() * 1e3 / args.ticks as f64))
+                .zip(&phases)
+                .map(|(name, ms)| format!("{name} {ms:.3}"))
                 .collect();
             note(&format!("{n} agents, ms per tick: {}", split.join(" / ")));
         }
         if args.json {
             print(&format!(
                 "{}\n",
-                serde_json::json!({"agents": n, "ticks": args.ticks, "ms_per_tick": ms})
+                serde_json::json!({
+                    "agents": n, "occluders": args.occluders, "ticks": args.ticks,
+                    "ms_per_tick": ms, "perception_ms_per_tick": perception_ms,
+                })
             ))?;
         } else {
             print(&format!(
-                "{n:>8} {ms:>12.3} {:>14.3}\n",
-                ms * 1e3 / n.max(1) as f64
+                "{n:>8} {:>10} {ms:>12.3} {:>14.3} {perception_ms:>16.3} {:>10.1}%\n",
+                args.occluders,
+                ms * 1e3 / n.max(1) as f64,
+                100.0 * perception_ms / ms.max(1e-12)
             ))?;
         }
     }

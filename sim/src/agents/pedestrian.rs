@@ -334,6 +334,7 @@ pub fn walk(
         position: pose.position,
         front_s_m: route.progress_m + 0.5 * fp.length_m,
         speed_mps: vel.linear_mps.length(),
+        accel_mps2: vel.accel_mps2,
     });
     for (id, pose, mut vel, mut b) in &mut peds {
         let p = pose.position;

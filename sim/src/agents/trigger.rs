@@ -47,6 +47,8 @@ pub struct EgoView {
     pub front_s_m: f64,
     /// Speed (m/s).
     pub speed_mps: f64,
+    /// Longitudinal acceleration during the last tick (m/s²).
+    pub accel_mps2: f64,
 }
 
 impl EgoView {
@@ -132,16 +134,36 @@ pub struct ScriptedWalk {
     /// Synchronised walk: the conflict point's arc length along the ego's route (m) and the
     /// profile time at which the pedestrian is there (s).
     pub sync: Option<(f64, f64)>,
+    /// The rate of the last tick.
+    pub last_rate: f64,
+    /// Whether the ego has reacted (braked): from then on the rate no longer follows it.
+    pub released: bool,
 }
 
 /// Slowest and fastest a synchronised walk runs against its profile.
 const SYNC_RATE: (f64, f64) = (0.5, 1.5);
 
+/// Ego deceleration that counts as a reaction and ends the synchronisation (m/s²).
+pub const SYNC_RELEASE_DECEL_MPS2: f64 = 1.0;
+
 impl ScriptedWalk {
     /// How fast the profile runs this tick: 1, or for a synchronised walk before its conflict
     /// point the rate that brings it there when the ego's front would get there at its current
-    /// speed (OpenSCENARIO's SynchronizeAction keeps adjusting the same way).
-    pub fn rate(&self, ego: Option<&EgoView>) -> f64 {
+    /// speed (OpenSCENARIO's SynchronizeAction keeps adjusting the same way) — until the ego
+    /// brakes harder than [`SYNC_RELEASE_DECEL_MPS2`]: then the walk keeps its last rate, as a
+    /// test target's motion does not depend on the vehicle's reaction.
+    pub fn rate(&mut self, ego: Option<&EgoView>) -> f64 {
+        if self.sync.is_some() && ego.is_some_and(|e| e.accel_mps2 < -SYNC_RELEASE_DECEL_MPS2) {
+            self.released = true;
+        }
+        if self.released {
+            return self.last_rate;
+        }
+        self.last_rate = self.sync_rate(ego);
+        self.last_rate
+    }
+
+    fn sync_rate(&self, ego: Option<&EgoView>) -> f64 {
         match (self.sync, ego) {
             (Some((ego_s_m, walk_s)), Some(e)) if self.elapsed_s < walk_s => {
                 let t = e.time_to(ego_s_m);
@@ -194,6 +216,7 @@ mod tests {
             position: DVec2::ZERO,
             front_s_m: front,
             speed_mps: 10.0,
+            accel_mps2: 0.0,
         };
         let t = StartTrigger::Sync {
             ego_s_m: 100.0,
@@ -206,5 +229,31 @@ mod tests {
         assert!((head - 0.05).abs() < 1e-9, "{head}");
         assert_eq!(t.fires(0.0, 0.1, DVec2::ZERO, None), None);
         assert_eq!(t.fires(0.0, 0.1, DVec2::ZERO, Some(&ego(120.0))), None);
+    }
+
+    #[test]
+    fn a_synchronised_walk_stops_following_the_ego_once_it_brakes() {
+        let mut walk = ScriptedWalk {
+            path: Path::new(vec![DVec2::ZERO, DVec2::new(0.0, 10.0)]),
+            profile: SpeedProfile {
+                speed_mps: 1.0,
+                accel_distance_m: 0.0,
+            },
+            elapsed_s: 0.0,
+            sync: Some((50.0, 5.0)),
+            last_rate: 1.0,
+            released: false,
+        };
+        let ego = |front_s_m, speed_mps, accel_mps2| EgoView {
+            position: DVec2::ZERO,
+            front_s_m,
+            speed_mps,
+            accel_mps2,
+        };
+        // 40 m at 10 m/s: 4 s for 5 s of walk, so the walk runs at 1.25.
+        assert!((walk.rate(Some(&ego(10.0, 10.0, 0.0))) - 1.25).abs() < 1e-9);
+        // The ego brakes: slower arrival, but the walk keeps its rate.
+        assert!((walk.rate(Some(&ego(11.0, 5.0, -6.0))) - 1.25).abs() < 1e-9);
+        assert!((walk.rate(Some(&ego(11.5, 4.0, 0.0))) - 1.25).abs() < 1e-9);
     }
 }

@@ -6,7 +6,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::components::{AgentId, AgentKind};
 use crate::geometry::Path;
-use crate::record::RunLog;
+use crate::record::{RunLog, Sighting};
 
 /// Where the ego was, against a pedestrian's conflict point, at one observation.
 #[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
@@ -54,8 +54,30 @@ fn push_tick(intervals: &mut Vec<[u64; 2]>, tick: u64) {
 /// Every non-ego agent's visible and tracked intervals, in id order.
 pub fn sightings(log: &RunLog) -> Vec<AgentSightings> {
     let mut by_id: std::collections::BTreeMap<AgentId, AgentSightings> = Default::default();
+    let ego = log.ego();
     for t in &log.perception {
-        for s in &t.sightings {
+        // The perfect sensor saw every agent alive then (recorded at this tick).
+        let all: Vec<Sighting> = match (t.all_seen, log.ticks.first()) {
+            (true, Some(first)) => t
+                .tick
+                .checked_sub(first.tick)
+                .and_then(|i| log.ticks.get(i as usize))
+                .map(|r| {
+                    r.states
+                        .iter()
+                        .filter(|s| Some(s.id) != ego)
+                        .map(|s| Sighting {
+                            id: s.id,
+                            visible: true,
+                            detected: true,
+                            tracked: true,
+                        })
+                        .collect()
+                })
+                .unwrap_or_default(),
+            _ => Vec::new(),
+        };
+        for s in t.sightings.iter().chain(&all) {
             let e = by_id.entry(s.id).or_insert_with(|| AgentSightings {
                 id: s.id,
                 visible: Vec::new(),
@@ -149,7 +171,7 @@ mod tests {
 
     use super::*;
     use crate::metrics::test_logs;
-    use crate::record::{PerceptionTick, PredictionRecord, Sighting};
+    use crate::record::{PerceptionTick, PredictionRecord};
 
     #[test]
     fn milestones_and_the_ego_distance_to_the_crossing_point() {
@@ -162,6 +184,7 @@ mod tests {
         log.perception = (0..40)
             .map(|t| PerceptionTick {
                 tick: t,
+                all_seen: false,
                 sightings: vec![Sighting {
                     id: AgentId(1),
                     visible: (10..20).contains(&t) || t >= 25,

@@ -190,8 +190,9 @@ pub fn observe(
         });
     }
     let mut sightings = Vec::new();
-    if model.is_perfect() {
-        for (_, id, _, pose, vel, _, mut hist, mut track) in &mut agents {
+    let all_seen = model.is_perfect();
+    if all_seen {
+        for (.., pose, vel, _, mut hist, mut track) in &mut agents {
             track.tracked = true;
             hist.push(ObservedState {
                 tick: clock.tick,
@@ -199,14 +200,6 @@ pub fn observe(
                 heading_rad: pose.heading_rad,
                 velocity_mps: vel.linear_mps,
             });
-            if config.record {
-                sightings.push(Sighting {
-                    id: *id,
-                    visible: true,
-                    detected: true,
-                    tracked: true,
-                });
-            }
         }
     } else {
         let occluders = match sensor {
@@ -265,6 +258,7 @@ pub fn observe(
         sightings.sort_unstable_by_key(|s| s.id);
         log.perception.push(PerceptionTick {
             tick: clock.tick,
+            all_seen,
             sightings,
         });
     }

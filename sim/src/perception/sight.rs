@@ -7,7 +7,7 @@
 
 use glam::DVec2;
 use parry2d::math::{Pose, Vector};
-use parry2d::partitioning::{Bvh, BvhBuildStrategy};
+use parry2d::partitioning::{Bvh, BvhBuildStrategy, BvhNode};
 use parry2d::query::{Ray, RayCast};
 use parry2d::shape::{Cuboid, Polyline, Shape};
 
@@ -129,18 +129,20 @@ impl Occluders {
         let ray = Ray::new(Vector::ZERO, local(self.origin, p));
         // Hits at the very end are the point touching an occluder's edge, not a blocked view.
         let max_toi = 1.0 - 1e-4;
-        self.bvh
-            .cast_ray(&ray, max_toi, |leaf, best| {
+        // Any hit blocks: visit the leaves whose box the ray crosses, stop at the first hit.
+        !self
+            .bvh
+            .leaves(|node: &BvhNode| node.cast_ray(&ray, max_toi) < f32::MAX)
+            .any(|leaf| {
                 let (id, shape) = &self.shapes[leaf as usize];
-                if *id == Some(skip) {
-                    return None;
-                }
-                match shape {
-                    Occluder::Box(c, pose) => c.cast_ray(pose, &ray, best, true),
-                    Occluder::Outline(poly) => poly.cast_local_ray(&ray, best, true),
-                }
+                *id != Some(skip)
+                    && match shape {
+                        Occluder::Box(c, pose) => c.intersects_ray(pose, &ray, max_toi),
+                        Occluder::Outline(poly) => {
+                            poly.cast_local_ray(&ray, max_toi, true).is_some()
+                        }
+                    }
             })
-            .is_none()
     }
 
     /// Number of the outline points of `id` (footprint `fp` at `center`, `heading_rad`) in
@@ -154,12 +156,13 @@ impl Occluders {
         enough: usize,
     ) -> usize {
         let mut seen = 0;
-        for p in outline(center, heading_rad, fp) {
+        for (i, p) in outline(center, heading_rad, fp).into_iter().enumerate() {
             if self.clear(p, id) {
                 seen += 1;
-                if seen >= enough {
-                    break;
-                }
+            }
+            // Enough seen, or too few points left to get there.
+            if seen >= enough || seen + (8 - 1 - i) < enough {
+                break;
             }
         }
         seen
@@ -205,8 +208,8 @@ mod tests {
         assert_eq!(occ.points_in_sight(AgentId(2), beside, 0.0, &PED, 8), 8);
         // Partly hidden: the car's edge at y = 0.95 seen from the origin, extended to x = 20.
         let edge = DVec2::new(20.0, 0.95 * 20.0 / 7.7);
-        let seen = occ.points_in_sight(AgentId(2), edge, 0.0, &PED, 8);
-        assert!((1..8).contains(&seen), "{seen}");
+        assert!(occ.points_in_sight(AgentId(2), edge, 0.0, &PED, 2) >= 2);
+        assert!(occ.points_in_sight(AgentId(2), edge, 0.0, &PED, 8) < 8);
     }
 
     #[test]

@@ -412,6 +412,8 @@ pub fn spawn_due(
                         Some(StartTrigger::Sync { ego_s_m, walk_s }) => Some((ego_s_m, walk_s)),
                         _ => None,
                     },
+                    last_rate: 1.0,
+                    released: false,
                 });
                 commands.spawn((
                     (id, AgentKind::Pedestrian, s.footprint),
