@@ -22,9 +22,11 @@ fn library(name: &str) -> PathBuf {
         .join(name)
 }
 
+/// `scenario` with the perception overrides `spec` added to its own.
 fn with(scenario: &Scenario, spec: &str) -> Scenario {
     let mut s = scenario.clone();
-    s.overrides = perception_overrides(spec).expect("spec");
+    s.overrides
+        .extend(perception_overrides(spec).expect("spec"));
     s.overridden().expect("overridden")
 }
 
@@ -190,7 +192,7 @@ fn the_obstructed_child_is_seen_only_past_the_parked_car_front_then_predicted_fr
         );
     }
     // With the perfect sensor the child is seen from its first tick.
-    let perfect = runner::run(&file, &RunOptions::default()).expect("run");
+    let perfect = runner::run(&with(&file, "perfect"), &RunOptions::default()).expect("run");
     let e = &perfect.report.perception.pedestrians[0];
     assert_eq!(e.first_visible.expect("seen").tick, 0);
 }
@@ -204,7 +206,10 @@ fn report_json(out: &runner::RunOutput) -> String {
 #[test]
 fn a_sensor_with_no_noise_drop_outs_or_latency_reproduces_the_perfect_run_byte_for_byte() {
     for name in ["cpnco.toml", "urban_four_way.toml", "urban_oncoming.toml"] {
-        let file = Scenario::load(&library(name)).expect("library file");
+        let file = with(
+            &Scenario::load(&library(name)).expect("library file"),
+            "perfect",
+        );
         let choice = crossloop_scenarios::compare::PredictorChoice::Cvm;
         let run = |s: &Scenario| {
             crossloop_scenarios::compare::run_predicting(s, s.seed, None, &choice).expect("run")
@@ -278,8 +283,7 @@ fn noise_samples_of(name: &str, seed: u64, spec: &str, ticks: u64) -> Vec<(DVec2
     for _ in 0..ticks {
         sim.step().expect("tick");
     }
-    let v = errors.lock().expect("lock").clone();
-    v
+    errors.lock().expect("lock").clone()
 }
 
 fn std_dev(xs: impl Iterator<Item = f64> + Clone) -> (f64, f64) {
@@ -341,6 +345,16 @@ fn perception_settings_are_checked_and_swept() {
     bad.overrides = perception_overrides("nosie_m=0.1").expect("spec");
     let e = bad.overridden().expect_err("typo").to_string();
     assert!(e.contains("noise_m"), "did you mean: {e}");
+    let text = "name = \"o\"\nmap = \"builtin:straight_crosswalk\"\nduration_s = 5.0\n\n[perception]\nocclusion = true\n\n[[occluder]]\npolygon = [[0.0, 0.0], [1.0, 1.0]]\n";
+    let e = Scenario::parse(text, std::path::Path::new("o.toml"))
+        .expect_err("two points")
+        .to_string();
+    assert!(e.starts_with("o.toml:9:"), "{e}");
+    assert!(e.contains("occluder.0.polygon"), "{e}");
+    let ok = text.replace("[1.0, 1.0]]", "[1.0, 1.0], [0.0, 2.0]]");
+    let s = Scenario::parse(&ok, std::path::Path::new("o.toml")).expect("three points");
+    let m = runner::sensor_model(&s);
+    assert!(m.occlusion && m.occluders.len() == 1 && m.occluders[0].len() == 3);
     let mut swept = file.clone();
     swept.overrides = perception_overrides("realistic").expect("spec");
     let sweep: toml::Table = toml::from_str(

@@ -214,7 +214,7 @@ mod tests {
 
     #[test]
     fn static_polygons_block_even_when_not_convex() {
-        let wall = vec![
+        let wall = [
             DVec2::new(5.0, -5.0),
             DVec2::new(6.0, -5.0),
             DVec2::new(6.0, 5.0),
