@@ -85,6 +85,19 @@ pub struct BatchRecord {
     pub safety: Option<SafetyMetrics>,
     /// Closed-loop accuracy.
     pub accuracy: Option<AccuracySummary>,
+    /// What the ego's perception was and saw.
+    #[serde(default)]
+    pub perception: Option<PerceptionSummary>,
+}
+
+/// Perception in a record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PerceptionSummary {
+    /// The sensor model (`perfect`, or what differs from it).
+    pub sensor: String,
+    /// Smallest ego distance to a pedestrian's conflict point when the pedestrian was first
+    /// visible (m; the latest sighting), if any pedestrian was seen ahead of the ego.
+    pub min_first_visible_m: Option<f64>,
 }
 
 impl BatchRecord {
@@ -198,6 +211,7 @@ pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord
         ncap: None,
         safety: None,
         accuracy: None,
+        perception: None,
     };
     match run_predicting(s, job.seed, None, choice) {
         Ok(out) => {
@@ -214,6 +228,17 @@ pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord
                 predictions: out.report.accuracy.predictions,
                 ade_m: out.report.accuracy.ade,
                 fde_m: out.report.accuracy.fde,
+            });
+            record.perception = Some(PerceptionSummary {
+                sensor: out.report.perception.sensor.label(),
+                min_first_visible_m: out
+                    .report
+                    .perception
+                    .pedestrians
+                    .iter()
+                    .filter_map(|p| p.first_visible?.distance_m)
+                    .filter(|d| *d > 0.0)
+                    .min_by(f64::total_cmp),
             });
             record.safety = Some(out.report.safety);
         }
@@ -357,42 +382,83 @@ pub fn junit(records: &[BatchRecord]) -> String {
     x
 }
 
-/// The readable summary: pass/fail per family and predictor, then each NCAP family's grid
+/// One summary row's tallies.
+#[derive(Default)]
+struct Row {
+    runs: usize,
+    pass: usize,
+    error: usize,
+    ego_ped_collisions: usize,
+    ade: Vec<f64>,
+    seen_at: Vec<f64>,
+}
+
+/// The readable summary: pass/fail, ego–pedestrian collisions, mean ADE and mean first-sighting
+/// distance per family, predictor and sensor, then each NCAP family's grid
 /// (ego speed × impact position, a band letter per cell) and score.
 pub fn summary(records: &[BatchRecord]) -> String {
     let mut t = String::new();
-    let mut rows: BTreeMap<(&str, &str), (usize, usize, usize)> = BTreeMap::new();
+    let sensor = |r: &BatchRecord| {
+        r.perception
+            .as_ref()
+            .map_or_else(|| "perfect".to_string(), |p| p.sensor.clone())
+    };
+    let mut rows: BTreeMap<(&str, &str, String), Row> = BTreeMap::new();
     for r in records {
-        let e = rows.entry((&r.family, &r.predictor)).or_default();
-        e.0 += 1;
+        let e = rows
+            .entry((&r.family, &r.predictor, sensor(r)))
+            .or_default();
+        e.runs += 1;
         if r.passed {
-            e.1 += 1;
+            e.pass += 1;
         } else if r.error.is_some() {
-            e.2 += 1;
+            e.error += 1;
+        }
+        if let Some(s) = &r.safety {
+            e.ego_ped_collisions += s.ego_pedestrian_collisions;
+        }
+        if let Some(a) = r.accuracy.as_ref().and_then(|a| a.ade_m) {
+            e.ade.push(a);
+        }
+        if let Some(d) = r.perception.as_ref().and_then(|p| p.min_first_visible_m) {
+            e.seen_at.push(d);
         }
     }
     let _ = writeln!(
         t,
-        "{:<28} {:<10} {:>6} {:>6} {:>6} {:>6}",
-        "family", "predictor", "runs", "pass", "fail", "error"
+        "{:<28} {:<10} {:>5} {:>5} {:>5} {:>5} {:>9} {:>7} {:>8}  perception",
+        "family", "predictor", "runs", "pass", "fail", "error", "ped hits", "ADE m", "seen at"
     );
-    for ((family, predictor), (n, pass, err)) in &rows {
+    let mean = |v: &[f64]| {
+        if v.is_empty() {
+            "—".to_string()
+        } else {
+            format!("{:.2}", v.iter().sum::<f64>() / v.len() as f64)
+        }
+    };
+    for ((family, predictor, sensor), row) in &rows {
         let _ = writeln!(
             t,
-            "{family:<28} {predictor:<10} {n:>6} {pass:>6} {:>6} {err:>6}",
-            n - pass - err
+            "{family:<28} {predictor:<10} {:>5} {:>5} {:>5} {:>5} {:>9} {:>7} {:>8}  {sensor}",
+            row.runs,
+            row.pass,
+            row.runs - row.pass - row.error,
+            row.error,
+            row.ego_ped_collisions,
+            mean(&row.ade),
+            mean(&row.seen_at),
         );
     }
-    let mut grids: BTreeMap<(String, &str), Vec<&BatchRecord>> = BTreeMap::new();
+    let mut grids: BTreeMap<(String, &str, String), Vec<&BatchRecord>> = BTreeMap::new();
     for r in records {
         if let Some(c) = &r.ncap {
             grids
-                .entry((c.protocol.clone(), &r.predictor))
+                .entry((c.protocol.clone(), &r.predictor, sensor(r)))
                 .or_default()
                 .push(r);
         }
     }
-    for ((protocol, predictor), rs) in &grids {
+    for ((protocol, predictor, sensor), rs) in &grids {
         let cells: Vec<&NcapCell> = rs.iter().filter_map(|r| r.ncap.as_ref()).collect();
         let key = |v: f64| (v * 1000.0).round() as i64;
         let mut speeds: Vec<i64> = cells.iter().map(|c| key(c.test_speed_kmh)).collect();
@@ -405,7 +471,7 @@ pub fn summary(records: &[BatchRecord]) -> String {
         let points = cells.first().map_or(1.0, |c| c.available_points);
         let _ = writeln!(
             t,
-            "\nEuro NCAP {protocol} ({predictor}): score {:.3} of {points} (G green, Y yellow, O orange, B brown, R red)",
+            "\nEuro NCAP {protocol} ({predictor}, perception {sensor}): score {:.3} of {points} (G green, Y yellow, O orange, B brown, R red)",
             ncap::score(&bands, points)
         );
         let _ = write!(t, "  {:>10}", "km/h \\ %");

@@ -11,6 +11,7 @@ use crossloop_scenarios::format::{PlannerName, perception_overrides};
 use crossloop_scenarios::runner::{self, RunOptions, planner_for};
 use crossloop_sim::components::{AgentId, AgentKind, Footprint, ObservedHistory, Pose, Velocity};
 use crossloop_sim::perception::SensorModel;
+use crossloop_sim::perception::tracker::Track;
 use crossloop_sim::record::RunLog;
 use crossloop_sim::world::Clock;
 use crossloop_sim::{SimTick, TickSystems};
@@ -231,10 +232,12 @@ fn a_sensor_with_no_noise_drop_outs_or_latency_reproduces_the_perfect_run_byte_f
     }
 }
 
-/// (observed − true) position and heading errors of every non-ego agent observed this tick.
-type Errors = Arc<Mutex<Vec<(DVec2, f64, DVec2)>>>;
+/// (observed − true) position, heading and velocity errors of every non-ego agent observed
+/// this tick, with the number of detections its track has had.
+type Sample = (DVec2, f64, DVec2, u32);
+type Errors = Arc<Mutex<Vec<Sample>>>;
 
-fn noise_samples(spec: &str, ticks: u64) -> Vec<(DVec2, f64, DVec2)> {
+fn noise_samples(spec: &str, ticks: u64) -> Vec<Sample> {
     // Different seeds, so that no two runs share noise draws.
     [
         "urban_group.toml",
@@ -247,7 +250,7 @@ fn noise_samples(spec: &str, ticks: u64) -> Vec<(DVec2, f64, DVec2)> {
     .collect()
 }
 
-fn noise_samples_of(name: &str, seed: u64, spec: &str, ticks: u64) -> Vec<(DVec2, f64, DVec2)> {
+fn noise_samples_of(name: &str, seed: u64, spec: &str, ticks: u64) -> Vec<Sample> {
     let file = Scenario::load(&library(name)).expect("library file");
     let scenario = with(&file, spec);
     let errors: Errors = Arc::default();
@@ -261,9 +264,9 @@ fn noise_samples_of(name: &str, seed: u64, spec: &str, ticks: u64) -> Vec<(DVec2
         app.add_systems(
             SimTick,
             (move |clock: Res<Clock>,
-                   q: Query<(&AgentKind, &Pose, &Velocity, &ObservedHistory)>| {
+                   q: Query<(&AgentKind, &Pose, &Velocity, &ObservedHistory, &Track)>| {
                 let mut v = into.lock().expect("lock");
-                for (k, pose, vel, h) in &q {
+                for (k, pose, vel, h, track) in &q {
                     if let (false, Some(s)) = (*k == AgentKind::Ego, h.latest())
                         && s.tick == clock.tick
                     {
@@ -271,6 +274,7 @@ fn noise_samples_of(name: &str, seed: u64, spec: &str, ticks: u64) -> Vec<(DVec2
                             s.position - pose.position,
                             s.heading_rad - pose.heading_rad,
                             s.velocity_mps - vel.linear_mps,
+                            track.updates,
                         ));
                     }
                 }
@@ -317,8 +321,13 @@ fn injected_noise_matches_its_sigma_within_ten_percent() {
         (sd_h / 5f64.to_radians() - 1.0).abs() < 0.1,
         "heading σ {sd_h}"
     );
-    // The default α–β tracker: position and velocity errors as the steady state predicts.
-    let filtered = noise_samples("noise_m=0.2", 300);
+    // The default α–β tracker: position and velocity errors as the steady state predicts, once
+    // the start-up gains have settled (tracks with 30 detections or more).
+    let filtered: Vec<Sample> = noise_samples("noise_m=0.2", 300)
+        .into_iter()
+        .filter(|s| s.3 >= 30)
+        .collect();
+    assert!(filtered.len() > 1000, "{} settled samples", filtered.len());
     let (a, b) = (0.5f64, 0.1f64);
     let den = a * (4.0 - 2.0 * a - b);
     let sd_p = 0.2 * ((2.0 * a * a + 2.0 * b - 3.0 * a * b) / den).sqrt();

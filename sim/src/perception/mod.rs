@@ -118,6 +118,39 @@ impl SensorModel {
     }
 }
 
+impl SensorModel {
+    /// A short label: `perfect`, or the settings that differ from the perfect sensor.
+    pub fn label(&self) -> String {
+        if self.is_perfect() {
+            return "perfect".into();
+        }
+        let p = Self::perfect();
+        let mut parts = Vec::new();
+        if let Some(r) = self.range_m {
+            parts.push(format!("range {r} m"));
+        }
+        if self.fov_rad < p.fov_rad {
+            parts.push(format!("fov {:.0}°", self.fov_rad.to_degrees()));
+        }
+        if self.occlusion {
+            parts.push("occlusion".into());
+        }
+        for (name, v, unit) in [
+            ("σ", self.noise_sigma_m, " m"),
+            ("heading σ", self.heading_sigma_rad.to_degrees(), "°"),
+            ("bias", self.bias_along_heading_m, " m"),
+            ("drop-out", self.dropout_p, ""),
+            ("burst", self.burst_p, ""),
+            ("latency", self.start_latency_s, " s"),
+        ] {
+            if v != 0.0 {
+                parts.push(format!("{name} {}{unit}", (v * 1000.0).round() / 1000.0));
+            }
+        }
+        parts.join(", ")
+    }
+}
+
 impl Default for SensorModel {
     fn default() -> Self {
         Self::perfect()

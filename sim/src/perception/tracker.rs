@@ -3,11 +3,12 @@
 //! state is the track's estimate.
 //!
 //! Estimates are kept as errors against the truth (estimate − truth). On a detection the error
-//! follows an α–β filter driven by the measurement error, so with no noise it stays exactly
-//! zero; the filter is linear, so this is the estimate an α–β tracker makes from the noisy
-//! positions except for its lag when the agent speeds up, slows or turns, which is not
-//! modelled. While coasting the published state moves on at the estimated velocity, and the
-//! error is what that guess really is against the truth.
+//! follows an α–β filter driven by the measurement error (least-squares start-up gains, then the
+//! model's), so with no noise it stays exactly zero; the filter is linear, so this is the
+//! estimate an α–β tracker makes from the noisy positions except for its lag when the agent
+//! speeds up, slows or turns, which is not modelled. The filter runs from the first detection,
+//! through the start latency. While coasting the published state moves on at the estimated
+//! velocity, and the error is what that guess really is against the truth.
 
 use bevy_ecs::component::Component;
 use glam::DVec2;
@@ -31,8 +32,19 @@ pub struct Track {
     pub err_position: DVec2,
     /// Velocity error of the estimate (m/s).
     pub err_velocity: DVec2,
-    /// Measurement error of the last detection before the track started (m).
-    pub last_meas_err: Option<DVec2>,
+    /// Detections the filter has taken since the (tentative) track began.
+    pub updates: u32,
+}
+
+/// The α–β gains for the `k`-th detection of a track (k ≥ 2): the growing-memory (least-squares)
+/// start-up gains 2(2k − 1)/(k(k + 1)) and 6/(k(k + 1)) until they fall to the model's steady
+/// gains, so a new track's estimate is the straight-line fit of its detections so far.
+pub fn gains(model: &SensorModel, k: u32) -> (f64, f64) {
+    let k = f64::from(k);
+    (
+        (2.0 * (2.0 * k - 1.0) / (k * (k + 1.0))).max(model.tracker_alpha),
+        (6.0 / (k * (k + 1.0))).max(model.tracker_beta),
+    )
 }
 
 /// True state of an agent at the observation.
@@ -105,47 +117,48 @@ pub fn update(
 ) -> bool {
     if detected {
         let meas = measurement_error(model, truth.heading_rad, rng);
-        let heading_noise = if model.heading_sigma_rad > 0.0 {
+        let heading_rad = if model.heading_sigma_rad > 0.0 {
             let z: f64 = rng.sample(rand_distr::StandardNormal);
-            z * model.heading_sigma_rad
+            truth.heading_rad + z * model.heading_sigma_rad
         } else {
-            0.0
+            truth.heading_rad
         };
-        if track.tracked {
-            let (a, b) = (model.tracker_alpha, model.tracker_beta);
+        if track.updates == 0 {
+            // The first detection: the position as measured; no velocity error yet (the
+            // second detection replaces it with the two-point estimate's).
+            track.err_position = meas;
+            track.err_velocity = DVec2::ZERO;
+        } else {
+            let (a, b) = gains(model, track.updates + 1);
             let predicted = track.err_position + track.err_velocity * dt_s;
             let r = meas - predicted;
             track.err_position = predicted + r * a;
             track.err_velocity += r * (b / dt_s);
-            track.misses = 0;
-        } else {
+        }
+        track.updates += 1;
+        track.misses = 0;
+        if !track.tracked {
             track.streak += 1;
             let latency = (model.start_latency_s / dt_s).round() as u32;
             if track.streak <= latency {
-                track.last_meas_err = Some(meas);
                 return false;
             }
             // A new track: its history starts now (re-detection gives a short history).
             track.tracked = true;
-            track.misses = 0;
-            track.err_position = meas;
-            track.err_velocity = track
-                .last_meas_err
-                .map_or(DVec2::ZERO, |prev| (meas - prev) / dt_s);
-            track.last_meas_err = None;
             history.states.clear();
         }
         history.push(ObservedState {
             tick,
             position: plus(truth.position, track.err_position),
-            heading_rad: truth.heading_rad + heading_noise,
+            heading_rad,
             velocity_mps: plus(truth.velocity_mps, track.err_velocity),
         });
         return true;
     }
-    track.streak = 0;
-    track.last_meas_err = None;
     if !track.tracked {
+        // A tentative track ends at its first miss.
+        track.streak = 0;
+        track.updates = 0;
         return false;
     }
     track.misses += 1;
@@ -274,6 +287,42 @@ mod tests {
             })
             .collect();
         assert_eq!(tracked, [false, false, false, false, false, true]);
+    }
+
+    #[test]
+    fn start_up_gains_fit_a_line_then_settle_on_the_model_gains() {
+        let model = SensorModel::perfect();
+        assert_eq!(gains(&model, 2), (1.0, 1.0));
+        let (a, b) = gains(&model, 3);
+        assert!((a - 5.0 / 6.0).abs() < 1e-12 && (b - 0.5).abs() < 1e-12);
+        assert_eq!(gains(&model, 20), (0.5, 0.1));
+        // Two detections: the velocity error is the two-point difference of their errors.
+        let noisy = SensorModel {
+            noise_sigma_m: 0.1,
+            ..SensorModel::perfect()
+        };
+        let (mut track, mut hist) = (Track::default(), ObservedHistory::default());
+        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        for t in 0..2 {
+            update(
+                &noisy,
+                &mut track,
+                &mut hist,
+                t,
+                0.1,
+                walking(t),
+                true,
+                &mut rng,
+            );
+        }
+        let e0 = hist.states[0].position - walking(0).position;
+        let e1 = hist.states[1].position - walking(1).position;
+        let v = hist.states[1].velocity_mps - walking(1).velocity_mps;
+        assert!(
+            (v - (e1 - e0) / 0.1).length() < 1e-9,
+            "{v} vs {}",
+            (e1 - e0) / 0.1
+        );
     }
 
     #[test]
