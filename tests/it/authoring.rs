@@ -543,7 +543,7 @@ fn the_library_runs_with_cvm_every_family_passes_and_the_junit_is_valid() {
         "CPTA-nearside-opposite",
     ] {
         assert!(
-            stdout.contains(&format!("Euro NCAP {family} (cvm)")),
+            stdout.contains(&format!("Euro NCAP {family} (cvm, perception ")),
             "{family}: {stdout}"
         );
     }
