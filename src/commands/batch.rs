@@ -93,9 +93,7 @@ fn sweep_override(s: &str) -> anyhow::Result<(String, toml::Value)> {
     let (key, values) = s.split_once('=').with_context(|| {
         format!("--sweep {s}: give KEY=VALUES, e.g. \"ego.speed_kmh=10..60 step 5\"")
     })?;
-    let value = toml::from_str::<toml::Table>(&format!("v = {values}"))
-        .ok()
-        .and_then(|mut t| t.remove("v"))
+    let value = crossloop_scenarios::format::sweep::parse_value(values)
         .filter(toml::Value::is_array)
         .unwrap_or_else(|| toml::Value::String(values.trim().to_string()));
     Ok((key.trim().to_string(), value))

@@ -90,10 +90,8 @@ pub fn perception_overrides(spec: &str) -> Result<Vec<(String, toml::Value)>, St
             let (k, v) = kv.split_once('=').ok_or_else(|| {
                 format!("`{kv}`: give perfect, realistic or KEY=VALUE,… (e.g. noise_m=0.2)")
             })?;
-            let value = toml::from_str::<toml::Table>(&format!("v = {v}"))
-                .ok()
-                .and_then(|mut t| t.remove("v"))
-                .unwrap_or_else(|| toml::Value::String(v.trim().to_string()));
+            let value =
+                sweep::parse_value(v).unwrap_or_else(|| toml::Value::String(v.trim().to_string()));
             Ok((format!("perception.{}", k.trim()), value))
         })
         .collect()

@@ -182,6 +182,13 @@ pub fn set(table: &mut Table, key: &str, value: Value) -> Result<(), String> {
     }
 }
 
+/// A command-line value written in TOML (`0.2`, `[25, 75]`, `"x"`), if it is one.
+pub fn parse_value(text: &str) -> Option<Value> {
+    toml::from_str::<Table>(&format!("v = {text}"))
+        .ok()
+        .and_then(|mut t| t.remove("v"))
+}
+
 /// The short name of a swept value in a variant name: the last part of its key.
 pub fn label(combo: &[(String, Value)]) -> String {
     let short = |k: &str| k.rsplit('.').next().unwrap_or(k).to_string();

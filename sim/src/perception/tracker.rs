@@ -192,6 +192,15 @@ mod tests {
 
     use super::*;
 
+    /// A new track, an empty history and a seeded generator.
+    fn fresh(seed: u64) -> (Track, ObservedHistory, ChaCha8Rng) {
+        (
+            Track::default(),
+            ObservedHistory::default(),
+            ChaCha8Rng::seed_from_u64(seed),
+        )
+    }
+
     fn walking(t: u64) -> Truth {
         Truth {
             position: DVec2::new(1.4 * 0.1 * t as f64, 0.0),
@@ -203,8 +212,7 @@ mod tests {
     #[test]
     fn a_perfect_sensor_publishes_the_truth_from_the_first_tick() {
         let model = SensorModel::perfect();
-        let (mut track, mut hist) = (Track::default(), ObservedHistory::default());
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (mut track, mut hist, mut rng) = fresh(1);
         let before = rng.clone();
         for t in 0..12 {
             assert!(update(
@@ -232,8 +240,7 @@ mod tests {
             keep_s: 0.3,
             ..SensorModel::perfect()
         };
-        let (mut track, mut hist) = (Track::default(), ObservedHistory::default());
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (mut track, mut hist, mut rng) = fresh(1);
         let mut step = |t: u64, det: bool, track: &mut Track, hist: &mut ObservedHistory| {
             update(&model, track, hist, t, 0.1, walking(t), det, &mut rng)
         };
@@ -266,8 +273,7 @@ mod tests {
             start_latency_s: 0.2,
             ..SensorModel::perfect()
         };
-        let (mut track, mut hist) = (Track::default(), ObservedHistory::default());
-        let mut rng = ChaCha8Rng::seed_from_u64(1);
+        let (mut track, mut hist, mut rng) = fresh(1);
         let outcomes = [true, true, false, true, true, true];
         let tracked: Vec<bool> = outcomes
             .iter()
@@ -301,8 +307,7 @@ mod tests {
             noise_sigma_m: 0.1,
             ..SensorModel::perfect()
         };
-        let (mut track, mut hist) = (Track::default(), ObservedHistory::default());
-        let mut rng = ChaCha8Rng::seed_from_u64(5);
+        let (mut track, mut hist, mut rng) = fresh(5);
         for t in 0..2 {
             update(
                 &noisy,
@@ -353,8 +358,7 @@ mod tests {
             noise_sigma_m: 0.1,
             ..SensorModel::perfect()
         };
-        let (mut track, mut hist) = (Track::default(), ObservedHistory::default());
-        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let (mut track, mut hist, mut rng) = fresh(3);
         let (mut sum2, mut n) = (0.0, 0.0);
         for t in 0..50_000 {
             update(
