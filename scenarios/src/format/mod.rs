@@ -773,11 +773,12 @@ impl Scenario {
                     .find(|k| {
                         message.contains(&format!("`{}`", k.rsplit('.').next().unwrap_or(k)))
                     });
-                let message = format!("variant {label}: {message}");
                 match key {
-                    Some(k) if combo.iter().any(|(c, _)| c == k) => self.sweep_error(k, message),
-                    Some(k) => self.invalid(k, message),
-                    None => self.invalid("sweep", message),
+                    Some(k) if combo.iter().any(|(c, _)| c == k) => {
+                        self.sweep_error(k, format!("variant {label}: {message}"))
+                    }
+                    Some(k) => self.from_command_line(k, message),
+                    None => self.invalid("sweep", format!("variant {label}: {message}")),
                 }
             })?;
         v.source = self.source.clone();
@@ -785,8 +786,28 @@ impl Scenario {
         v.text = self.text.clone();
         v.variant = label;
         v.overrides = self.overrides.clone();
-        v.validate()?;
+        v.validate().map_err(|e| match e {
+            ScenarioError::Invalid { field, message, .. }
+                if self
+                    .overrides
+                    .iter()
+                    .any(|(k, _)| field == *k || field.starts_with(&format!("{k}."))) =>
+            {
+                self.from_command_line(&field, message)
+            }
+            e => e,
+        })?;
         Ok(v)
+    }
+
+    /// An error in a value set on the command line: named by its key, not a place in the file.
+    fn from_command_line(&self, field: &str, message: String) -> ScenarioError {
+        ScenarioError::Invalid {
+            path: self.source.clone(),
+            line_col: None,
+            field: field.to_string(),
+            message: format!("{message} (set on the command line)"),
+        }
     }
 
     /// The seeds each variant runs with.
