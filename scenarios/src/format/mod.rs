@@ -777,7 +777,7 @@ impl Scenario {
                     Some(k) if combo.iter().any(|(c, _)| c == k) => {
                         self.sweep_error(k, format!("variant {label}: {message}"))
                     }
-                    Some(k) => self.from_command_line(k, message),
+                    Some(k) => self.command_line_error(k, message),
                     None => self.invalid("sweep", format!("variant {label}: {message}")),
                 }
             })?;
@@ -793,7 +793,7 @@ impl Scenario {
                     .iter()
                     .any(|(k, _)| field == *k || field.starts_with(&format!("{k}."))) =>
             {
-                self.from_command_line(&field, message)
+                self.command_line_error(&field, message)
             }
             e => e,
         })?;
@@ -801,7 +801,7 @@ impl Scenario {
     }
 
     /// An error in a value set on the command line: named by its key, not a place in the file.
-    fn from_command_line(&self, field: &str, message: String) -> ScenarioError {
+    fn command_line_error(&self, field: &str, message: String) -> ScenarioError {
         ScenarioError::Invalid {
             path: self.source.clone(),
             line_col: None,
