@@ -162,6 +162,38 @@ pub fn summary(r: &RunReport) -> String {
     for (k, v) in rows {
         let _ = writeln!(t, "  {k:<34} {v}");
     }
+    let _ = writeln!(t, "  {:<34} {}", "perception", r.perception.sensor.label());
+    // The pedestrian seen latest before its conflict point: the one perception left least room.
+    let latest = r
+        .perception
+        .pedestrians
+        .iter()
+        .filter_map(|p| Some((p.id, p.first_visible?, p.first_tracked)))
+        .filter(|(_, v, _)| v.distance_m.is_some_and(|d| d > 0.0))
+        .min_by(|a, b| {
+            let d = |e: &crossloop_sim::metrics::detection::EgoToConflict| {
+                e.distance_m.unwrap_or(f64::INFINITY)
+            };
+            d(&a.1).total_cmp(&d(&b.1))
+        });
+    if let Some((id, v, tracked)) = latest {
+        let at = |e: &crossloop_sim::metrics::detection::EgoToConflict| {
+            format!(
+                "tick {} ({}, {})",
+                e.tick,
+                opt(e.distance_m, "m"),
+                opt(e.time_s, "s")
+            )
+        };
+        let _ = writeln!(
+            t,
+            "  {:<34} pedestrian {}: seen {}, tracked {}",
+            "least warning (to conflict point)",
+            id.0,
+            at(&v),
+            tracked.as_ref().map_or("never".into(), at)
+        );
+    }
     t
 }
 
