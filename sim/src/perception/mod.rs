@@ -207,7 +207,10 @@ pub fn observe(
     mut rng: ResMut<PerceptionRng>,
     mut log: ResMut<RunLog>,
     mut ego: Query<(&Pose, &Velocity, &mut ObservedHistory), With<Ego>>,
-    mut agents: Query<Targets<'_>, Without<Ego>>,
+    mut queries: ParamSet<(
+        Query<Targets<'_>, Without<Ego>>,
+        Query<(&Pose, &Velocity, &mut ObservedHistory), Without<Ego>>,
+    )>,
 ) {
     let mut sensor = None;
     for (pose, vel, mut hist) in &mut ego {
@@ -225,8 +228,8 @@ pub fn observe(
     let mut sightings = Vec::new();
     let all_seen = model.is_perfect();
     if all_seen {
-        for (.., pose, vel, _, mut hist, mut track) in &mut agents {
-            track.tracked = true;
+        // The narrow query: copying 10 000 states is a tenth of a millisecond.
+        for (pose, vel, mut hist) in &mut queries.p1() {
             hist.push(ObservedState {
                 tick: clock.tick,
                 position: pose.position,
@@ -235,6 +238,7 @@ pub fn observe(
             });
         }
     } else {
+        let mut agents = queries.p0();
         let occluders = match sensor {
             Some(s) if model.occlusion => {
                 let reach = model.range_m.unwrap_or(f64::INFINITY) + 15.0;
