@@ -198,6 +198,9 @@ type Targets<'a> = (
     &'a mut Track,
 );
 
+/// What the perfect sensor needs: the true state and the history it copies it into.
+type Copies<'a> = (&'a Pose, &'a Velocity, &'a mut ObservedHistory);
+
 /// Writes this tick's observed tracks and records what was visible, detected and tracked.
 #[allow(clippy::too_many_arguments)]
 pub fn observe(
@@ -209,7 +212,7 @@ pub fn observe(
     mut ego: Query<(&Pose, &Velocity, &mut ObservedHistory), With<Ego>>,
     mut queries: ParamSet<(
         Query<Targets<'_>, Without<Ego>>,
-        Query<(&Pose, &Velocity, &mut ObservedHistory), Without<Ego>>,
+        Query<Copies<'_>, Without<Ego>>,
     )>,
 ) {
     let mut sensor = None;
