@@ -202,7 +202,7 @@ type Targets<'a> = (
 type Copies<'a> = (&'a Pose, &'a Velocity, &'a mut ObservedHistory);
 
 /// Writes this tick's observed tracks and records what was visible, detected and tracked.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, clippy::type_complexity)]
 pub fn observe(
     clock: Res<Clock>,
     config: Res<SimConfig>,
