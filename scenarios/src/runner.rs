@@ -541,10 +541,11 @@ pub fn run_with(
     }
     let sensor = sim.world().resource::<SensorModel>().clone();
     let mut report = report(scenario, &source, &crossings, seed, ticks, &log);
+    let sightings = detection::sightings(&log);
     report.perception = PerceptionReport {
         sensor,
-        pedestrians: detection::pedestrian_detections(&log),
-        sightings: detection::sightings(&log),
+        pedestrians: detection::pedestrian_detections(&log, &sightings),
+        sightings,
     };
     Ok(RunOutput { report, log })
 }

@@ -133,6 +133,18 @@ pub struct ObservedState {
     pub velocity_mps: DVec2,
 }
 
+impl ObservedState {
+    /// The true state at `tick`, observed exactly.
+    pub fn exact(tick: u64, pose: &Pose, vel: &Velocity) -> Self {
+        Self {
+            tick,
+            position: pose.position,
+            heading_rad: pose.heading_rad,
+            velocity_mps: vel.linear_mps,
+        }
+    }
+}
+
 /// The last [`HISTORY_LEN`] observed states of an agent, oldest first. Predictor and planner read
 /// this, never the true state.
 #[derive(Component, Clone, Debug, Default)]

@@ -139,10 +139,10 @@ fn ego_at(log: &RunLog, tick: u64, s_conflict: Option<f64>) -> EgoToConflict {
     }
 }
 
-/// Perception milestones of every pedestrian, in id order.
-pub fn pedestrian_detections(log: &RunLog) -> Vec<DetectionEvents> {
+/// Perception milestones of every pedestrian, in id order, from the log and its
+/// [`sightings`].
+pub fn pedestrian_detections(log: &RunLog, sightings: &[AgentSightings]) -> Vec<DetectionEvents> {
     let route = Path::new(log.ego_route.clone());
-    let sightings = sightings(log);
     log.agents
         .iter()
         .filter(|a| a.kind == AgentKind::Pedestrian)
@@ -198,7 +198,7 @@ mod tests {
             id: AgentId(1),
             positions: Vec::new(),
         });
-        let d = pedestrian_detections(&log);
+        let d = pedestrian_detections(&log, &sightings(&log));
         assert_eq!(d.len(), 1);
         let v = d[0].first_visible.expect("seen");
         // Tick 10 sees the state of tick 9: ego centre at 9 m, front at 11.3 m.

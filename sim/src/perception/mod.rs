@@ -217,12 +217,7 @@ pub fn observe(
 ) {
     let mut sensor = None;
     for (pose, vel, mut hist) in &mut ego {
-        hist.push(ObservedState {
-            tick: clock.tick,
-            position: pose.position,
-            heading_rad: pose.heading_rad,
-            velocity_mps: vel.linear_mps,
-        });
+        hist.push(ObservedState::exact(clock.tick, pose, vel));
         sensor = Some(Sensor {
             origin: pose.position + DVec2::from_angle(pose.heading_rad) * model.mount_forward_m,
             heading_rad: pose.heading_rad,
@@ -231,14 +226,9 @@ pub fn observe(
     let mut sightings = Vec::new();
     let all_seen = model.is_perfect();
     if all_seen {
-        // The narrow query: copying 10 000 states is a tenth of a millisecond.
+        // A narrow query: the copy is all the perfect sensor does, on every agent every tick.
         for (pose, vel, mut hist) in &mut queries.p1() {
-            hist.push(ObservedState {
-                tick: clock.tick,
-                position: pose.position,
-                heading_rad: pose.heading_rad,
-                velocity_mps: vel.linear_mps,
-            });
+            hist.push(ObservedState::exact(clock.tick, pose, vel));
         }
     } else {
         let mut agents = queries.p0();
