@@ -13,6 +13,7 @@ use serde::{Deserialize, Serialize};
 use crate::compare::{PredictorChoice, run_predicting};
 use crate::format::{PredictorName, Scenario, ScenarioError};
 use crate::ncap::{self, Band};
+use crate::runner::OracleCheck;
 use crate::verdict::{self, Check, NcapCell};
 
 /// One run of a batch.
@@ -88,6 +89,9 @@ pub struct BatchRecord {
     /// What the ego's perception was and saw.
     #[serde(default)]
     pub perception: Option<PerceptionSummary>,
+    /// With the oracle: whether its future was the one its run realised.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<OracleCheck>,
 }
 
 /// Perception in a record.
@@ -212,6 +216,7 @@ pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord
         safety: None,
         accuracy: None,
         perception: None,
+        oracle: None,
     };
     match run_predicting(s, job.seed, None, choice) {
         Ok(out) => {
@@ -240,6 +245,7 @@ pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord
                     .filter(|d| *d > 0.0)
                     .min_by(f64::total_cmp),
             });
+            record.oracle = out.report.oracle;
             record.safety = Some(out.report.safety);
         }
         Err(e) => record.error = Some(e.to_string()),

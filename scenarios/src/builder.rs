@@ -57,6 +57,7 @@ impl PedestrianEntry {
             spawn_jitter_s: 0.0,
             kerb_wait: None,
             hesitate: None,
+            speed_change: None,
         }
     }
 

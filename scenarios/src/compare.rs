@@ -14,7 +14,11 @@ use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::format::{PlannerName, Scenario, ScenarioError};
-use crate::runner::{RunOptions, RunOutput, planner_for, run_with};
+use crate::runner::{OracleCheck, RunOptions, RunOutput, planner_for, run_with};
+use crossloop_sim::components::{AgentId, AgentKind};
+use crossloop_sim::record::{ReplayStarts, RunLog};
+use glam::DVec2;
+use std::collections::{BTreeMap, BTreeSet};
 
 /// A predictor to put in the loop.
 #[derive(Clone)]
@@ -25,7 +29,8 @@ pub enum PredictorChoice {
     Cvm,
     /// Snapshot with these weights (distance selection), prepared once for every run.
     Snapshot(Arc<FastSnapshot>),
-    /// The realised future of a first pass with the same seed and no prediction.
+    /// The realised future of the same seed: a first pass without prediction, re-run until the
+    /// future it is given is the one its run realises.
     Oracle,
 }
 
@@ -99,16 +104,97 @@ pub fn run_predicting(
             m.clone(),
             Selection::Distance,
         ))),
-        PredictorChoice::Oracle => {
-            let first = run_predicting(scenario, seed, duration_s, &PredictorChoice::None)?;
-            Some(Box::new(OraclePredictor::from_log(&first.log)))
-        }
+        PredictorChoice::Oracle => return run_oracle(scenario, seed, duration_s),
     };
     run_with(scenario, &opts, |app| {
         if let Some(p) = predictor {
             app.add_plugins(PredictorPlugin::new(p));
         }
     })
+}
+
+/// Most runs with the oracle in the loop before its future is taken as it is.
+pub const ORACLE_PASSES: usize = 4;
+
+/// Distance under which the oracle's future and its run agree (m).
+const ORACLE_TOLERANCE_M: f64 = 1e-3;
+
+/// The oracle: a first pass without prediction, then runs fed the future of the run before, with
+/// the pedestrians' start triggers replayed from the first pass,
+/// until a run realises the future it was given (reacting pedestrians change theirs when the ego
+/// drives differently) or [`ORACLE_PASSES`] runs are done — then the run whose future was
+/// nearest the one given; the report says which.
+fn run_oracle(
+    scenario: &Scenario,
+    seed: u64,
+    duration_s: Option<f64>,
+) -> Result<RunOutput, ScenarioError> {
+    let opts = RunOptions {
+        seed: Some(seed),
+        duration_s,
+        planner: planner_for(scenario, PlannerName::Predictive),
+    };
+    let mut given = run_predicting(scenario, seed, duration_s, &PredictorChoice::None)?.log;
+    // Pedestrians start when they did in the first pass: a trigger that watches the ego would
+    // otherwise fire later for an ego that slows down because it knows what comes.
+    let starts = ReplayStarts::of(&given);
+    let mut best: Option<(f64, RunOutput)> = None;
+    for passes in 1..=ORACLE_PASSES {
+        let oracle = OraclePredictor::from_log(&given);
+        let mut out = run_with(scenario, &opts, |app| {
+            app.insert_resource(starts.clone());
+            app.add_plugins(PredictorPlugin::new(Box::new(oracle)));
+        })?;
+        let max_deviation_m = pedestrian_deviation(&given, &out.log);
+        let distance = max_deviation_m.unwrap_or(f64::INFINITY);
+        let consistent = max_deviation_m.is_some_and(|d| d <= ORACLE_TOLERANCE_M);
+        out.report.oracle = Some(OracleCheck {
+            passes,
+            max_deviation_m,
+            consistent,
+        });
+        if consistent {
+            return Ok(out);
+        }
+        given = out.log.clone();
+        if best.as_ref().is_none_or(|(d, _)| distance < *d) {
+            best = Some((distance, out));
+        }
+    }
+    best.map(|(_, out)| out).ok_or_else(|| ScenarioError::Invalid {
+        path: scenario.source.clone(),
+        line_col: None,
+        field: "oracle".into(),
+        message: "no oracle pass ran".into(),
+    })
+}
+
+/// Largest distance between the same pedestrian's positions at the same tick in two runs (m);
+/// `None` when a pedestrian is present at a tick in one run only.
+fn pedestrian_deviation(a: &RunLog, b: &RunLog) -> Option<f64> {
+    let peds: BTreeSet<AgentId> = a
+        .agents
+        .iter()
+        .chain(&b.agents)
+        .filter(|i| i.kind == AgentKind::Pedestrian)
+        .map(|i| i.id)
+        .collect();
+    let positions = |log: &RunLog| -> BTreeMap<(u64, AgentId), DVec2> {
+        log.ticks
+            .iter()
+            .flat_map(|t| {
+                t.states
+                    .iter()
+                    .filter(|s| peds.contains(&s.id))
+                    .map(move |s| ((t.tick, s.id), s.position))
+            })
+            .collect()
+    };
+    let (pa, pb) = (positions(a), positions(b));
+    let keys: BTreeSet<&(u64, AgentId)> = pa.keys().chain(pb.keys()).collect();
+    keys.into_iter()
+        .map(|k| Some(pa.get(k)?.distance(*pb.get(k)?)))
+        .try_fold(0.0, |m: f64, d| Some(m.max(d?)))
 }
 
 /// Runs every (predictor, seed) pair on `jobs` threads; the result does not depend on `jobs`.

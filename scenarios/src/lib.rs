@@ -9,6 +9,7 @@ pub mod library;
 pub mod ncap;
 pub mod runner;
 pub mod soak;
+pub mod study;
 pub mod verdict;
 
 pub use format::{Scenario, ScenarioError};

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 
 use bevy_app::App;
 use crossloop_planner::{BaselinePlanner, PlannerKind, PlannerPlugin, PredictivePlanner};
-use crossloop_sim::agents::pedestrian::{Hesitation, KerbWait, draw_hesitation_s};
+use crossloop_sim::agents::pedestrian::{Hesitation, KerbWait, SpeedChange, draw_hesitation_s};
 use crossloop_sim::agents::trigger::{SpeedProfile, StartTrigger};
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
 use crossloop_sim::geometry::{Path, heading_of};
@@ -79,6 +79,23 @@ pub struct RunReport {
     /// What the ego's perception saw.
     #[serde(default)]
     pub perception: PerceptionReport,
+    /// With the oracle in the loop: whether the future it was given is the one its run realised.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub oracle: Option<OracleCheck>,
+}
+
+/// How far the oracle's future is from the run it was used in: pedestrians that react to the ego
+/// walk differently once the ego drives differently, so the oracle re-runs with the future of its
+/// own last run until the two agree (or the passes run out).
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct OracleCheck {
+    /// Runs with the oracle in the loop (after the first pass without prediction).
+    pub passes: usize,
+    /// Largest distance between a pedestrian's position in the future given and in the run (m;
+    /// `None`: a pedestrian was in one of them only).
+    pub max_deviation_m: Option<f64>,
+    /// Whether they agree (within 1 mm): the oracle is the true future.
+    pub consistent: bool,
 }
 
 /// What the ego's perception saw: the sensor model, each pedestrian's milestones, and every
@@ -413,6 +430,10 @@ pub fn queue_agents(
                 startup_s: k.startup_s,
             }),
             hesitation,
+            speed_change: p.speed_change.map(|c| SpeedChange {
+                at_waypoint: c.at_waypoint,
+                speed_mps: kmh_to_mps(c.speed_kmh),
+            }),
             footprint: pedestrian_footprint(p.size),
             trigger,
             script: (p.motion == Motion::Scripted).then_some(profile),
@@ -587,5 +608,6 @@ fn report(
         collisions: log.collisions.clone(),
         agents,
         perception: PerceptionReport::default(),
+        oracle: None,
     }
 }

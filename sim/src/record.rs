@@ -142,6 +142,32 @@ pub struct RunLog {
     pub perception: Vec<PerceptionTick>,
     /// The ego's route (world, m), when there is an ego.
     pub ego_route: Vec<DVec2>,
+    /// When each triggered pedestrian started, in the order they started.
+    #[serde(default)]
+    pub starts: Vec<TriggerStart>,
+}
+
+/// A pedestrian's start trigger firing.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize, Deserialize)]
+pub struct TriggerStart {
+    /// The pedestrian.
+    pub id: AgentId,
+    /// Tick at which it fired.
+    pub tick: u64,
+    /// Head start of a scripted walk (s).
+    pub head_s: f64,
+}
+
+/// Start triggers replayed from an earlier run: each listed pedestrian starts at the tick (and
+/// with the head start) it started then, whatever the ego does now.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct ReplayStarts(pub std::collections::BTreeMap<AgentId, TriggerStart>);
+
+impl ReplayStarts {
+    /// The starts of `log`.
+    pub fn of(log: &RunLog) -> Self {
+        Self(log.starts.iter().map(|s| (s.id, *s)).collect())
+    }
 }
 
 impl RunLog {

@@ -20,6 +20,7 @@
 //! kerb_wait = { at_waypoint = 0, min_gap_s = 3.0 }   # optional; startup_s drawn if absent
 //! # or: walker = "adult" (child, elderly, runner) instead of speed_kmh, speed drawn per seed
 //! # hesitate = { at_waypoint = 1, wait_s = 2.0, then = "return" }   # optional
+//! # speed_change = { at_waypoint = 1, speed_kmh = 11.0 }   # optional: runs from waypoint 1 on
 //! # start = { when = "sync", impact_pct = 50 }   # with motion = "scripted"
 //!
 //! [[vehicle]]
@@ -349,6 +350,18 @@ pub struct PedestrianEntry {
     pub kerb_wait: Option<KerbWaitEntry>,
     /// Optional stop on the way.
     pub hesitate: Option<HesitateEntry>,
+    /// Optional change of pace on the way (reactive walkers).
+    pub speed_change: Option<SpeedChangeEntry>,
+}
+
+/// A change of pace: from a waypoint on, walk or run at another speed.
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SpeedChangeEntry {
+    /// Index of the waypoint where the new pace starts (before the last).
+    pub at_waypoint: usize,
+    /// The new speed (km/h).
+    pub speed_kmh: f64,
 }
 
 /// A stop on the way: stand at a waypoint, then go on or turn back.
@@ -1025,6 +1038,20 @@ impl Scenario {
                 return Err(bad(
                     format!("pedestrian.{i}.hesitate"),
                     "at_waypoint must name a waypoint before the last; wait_s in [0, 60] s",
+                ));
+            }
+            let bad_pace = p.speed_change.is_some_and(|c| {
+                c.at_waypoint + 1 >= p.waypoints.len()
+                    || !(c.speed_kmh > 0.0 && speed_ok(c.speed_kmh, pmax))
+                    || p.motion == Motion::Scripted
+            });
+            if bad_pace {
+                return Err(bad(
+                    format!("pedestrian.{i}.speed_change"),
+                    &format!(
+                        "a reactive walker only; at_waypoint must name a waypoint before the last; speed_kmh in (0, {}] km/h",
+                        pmax * 3.6
+                    ),
                 ));
             }
             if !time_ok(p.spawn_s) {

@@ -9,6 +9,7 @@ use glam::DVec2;
 use super::trigger::{EgoView, ScriptedWalk, StartTrigger};
 use super::{AgentGrid, GridEntry};
 use crate::components::{AgentId, AgentKind, Ego, Footprint, Pose, RoutePath, Velocity};
+use crate::record::{ReplayStarts, RunLog, TriggerStart};
 use crate::world::Clock;
 
 /// Distance at which a waypoint counts as reached (m).
@@ -107,6 +108,16 @@ pub struct Hesitation {
     pub turn_back: bool,
 }
 
+/// A change of pace on the way: from waypoint `at_waypoint` on, the pedestrian walks (or runs)
+/// at `speed_mps`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct SpeedChange {
+    /// Index of the waypoint where the new pace starts.
+    pub at_waypoint: usize,
+    /// The new desired speed (m/s).
+    pub speed_mps: f64,
+}
+
 /// A hesitation's stand time when the scenario does not give one: uniform 1…3 s (our choice).
 pub fn draw_hesitation_s(rng: &mut impl rand::Rng) -> f64 {
     rng.random_range(1.0..=3.0)
@@ -133,6 +144,8 @@ pub struct PedestrianBehaviour {
     pub leaves_at_end: bool,
     /// A stop still to come.
     pub hesitation: Option<Hesitation>,
+    /// A change of pace still to come.
+    pub speed_change: Option<SpeedChange>,
     /// Time until which it stands for its hesitation (s).
     pub standing_until_s: Option<f64>,
     /// A start trigger that has not fired yet (it stands until then).
@@ -154,6 +167,7 @@ impl PedestrianBehaviour {
             gap_accepted: false,
             leaves_at_end: false,
             hesitation: None,
+            speed_change: None,
             standing_until_s: None,
             trigger: None,
             script: None,
@@ -300,22 +314,45 @@ fn hesitating(b: &mut PedestrianBehaviour, now: f64) -> bool {
     false
 }
 
-/// Whether the pedestrian may move this tick: its trigger has fired (now or before); a scripted
-/// walk starts with the trigger's head start.
+/// Takes up a change of pace once its waypoint is passed.
+fn change_pace(b: &mut PedestrianBehaviour) {
+    if let Some(c) = b.speed_change.filter(|c| b.next > c.at_waypoint) {
+        b.desired_speed_mps = c.speed_mps;
+        b.max_speed_mps = b.max_speed_mps.max(c.speed_mps * 1.2);
+        b.speed_change = None;
+    }
+}
+
+/// Whether the pedestrian may move this tick: its trigger has fired (now or before), or, when
+/// starts are replayed, its recorded start has come; a scripted walk starts with the trigger's
+/// head start. A start is recorded in `starts`.
+#[allow(clippy::too_many_arguments)]
 fn started(
     b: &mut PedestrianBehaviour,
-    now_s: f64,
-    dt_s: f64,
+    id: AgentId,
+    clock: &Clock,
     p: DVec2,
     ego: Option<&EgoView>,
+    replay: Option<&ReplayStarts>,
+    starts: &mut Vec<TriggerStart>,
 ) -> bool {
     let Some(trigger) = b.trigger else {
         return true;
     };
-    let Some(head_s) = trigger.fires(now_s, dt_s, p, ego) else {
+    let head = match replay.map(|r| r.0.get(&id)) {
+        Some(Some(s)) => (clock.tick >= s.tick).then_some(s.head_s),
+        Some(None) => None,
+        None => trigger.fires(clock.time_s(), clock.dt_s, p, ego),
+    };
+    let Some(head_s) = head else {
         return false;
     };
     b.trigger = None;
+    starts.push(TriggerStart {
+        id,
+        tick: clock.tick,
+        head_s,
+    });
     if let Some(script) = &mut b.script {
         script.elapsed_s = head_s;
     }
@@ -328,6 +365,8 @@ pub fn walk(
     grid: Res<AgentGrid>,
     ego: Query<(&Pose, &Velocity, &RoutePath, &Footprint), With<Ego>>,
     mut peds: Query<(&AgentId, &Pose, &mut Velocity, &mut PedestrianBehaviour), Without<Ego>>,
+    replay: Option<Res<ReplayStarts>>,
+    mut log: ResMut<RunLog>,
 ) {
     let dt = clock.dt_s;
     let ego = ego.iter().next().map(|(pose, vel, route, fp)| EgoView {
@@ -338,7 +377,15 @@ pub fn walk(
     });
     for (id, pose, mut vel, mut b) in &mut peds {
         let p = pose.position;
-        if !started(&mut b, clock.time_s(), dt, p, ego.as_ref()) {
+        if !started(
+            &mut b,
+            *id,
+            &clock,
+            p,
+            ego.as_ref(),
+            replay.as_deref(),
+            &mut log.starts,
+        ) {
             vel.accel_mps2 = 0.0;
             vel.linear_mps = DVec2::ZERO;
             continue;
@@ -356,6 +403,7 @@ pub fn walk(
         while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
             b.next += 1;
         }
+        change_pace(&mut b);
         let mut desired = DVec2::ZERO;
         if hesitating(&mut b, clock.time_s()) {
             // Standing.

@@ -4,6 +4,7 @@
 pub mod accuracy;
 pub mod collisions;
 pub mod comfort;
+pub mod conflict;
 pub mod crossing;
 pub mod detection;
 pub mod distance;
@@ -53,6 +54,15 @@ pub struct SafetyMetrics {
     pub stops_without_conflict: usize,
     /// Distance the ego covered along its route (m).
     pub progress_m: f64,
+    /// Braking episodes begun with nothing in the ego's way (lower is better; `conflict`).
+    #[serde(default)]
+    pub false_alarm_brakes: usize,
+    /// Truth conflicts within 1 s with no braking since they began (lower is better).
+    #[serde(default)]
+    pub missed_conflicts: usize,
+    /// Braking onset minus the first pedestrian step into the ego's path (s; lower is earlier).
+    #[serde(default)]
+    pub brake_onset_s: Option<f64>,
 }
 
 impl SafetyMetrics {
@@ -62,6 +72,7 @@ impl SafetyMetrics {
         let (max_decel, max_jerk) = comfort::ego_decel_and_jerk(log);
         let (time_to_goal_s, progress_m) = progress::ego_progress(log);
         let (tet_s, tit_s2) = ttc::ego_pedestrian_tet_tit(log, ttc::TAU_S);
+        let truth = conflict::braking_vs_truth(log);
         Self {
             collisions: c.total,
             ego_collisions: c.ego,
@@ -81,6 +92,9 @@ impl SafetyMetrics {
             time_stopped_s: progress::time_stopped(log),
             stops_without_conflict: progress::stops_without_conflict(log, 15.0),
             progress_m,
+            false_alarm_brakes: truth.false_alarms,
+            missed_conflicts: truth.missed_conflicts,
+            brake_onset_s: truth.brake_onset_s,
         }
     }
 }

@@ -6,7 +6,9 @@ use glam::DVec2;
 
 use crate::agents::junction::JunctionState;
 use crate::agents::lane_change::LaneChange;
-use crate::agents::pedestrian::{Hesitation, KerbWait, PedestrianBehaviour, draw_startup_s};
+use crate::agents::pedestrian::{
+    Hesitation, KerbWait, PedestrianBehaviour, SpeedChange, draw_startup_s,
+};
 use crate::agents::trigger::{ScriptedWalk, SpeedProfile, StartTrigger};
 use crate::agents::vehicle::{Controls, DriverMemory, IdmDriver};
 use crate::agents::{AgentGrid, GridEntry};
@@ -108,6 +110,8 @@ pub struct PedestrianSpec {
     pub kerb_wait: Option<KerbWait>,
     /// Optional stop on the way (then on, or back).
     pub hesitation: Option<Hesitation>,
+    /// Optional change of pace on the way.
+    pub speed_change: Option<SpeedChange>,
     /// Footprint (Euro NCAP adult or child target, or explicit).
     pub footprint: Footprint,
     /// Optional start trigger: it stands where it spawned until the trigger fires.
@@ -124,6 +128,7 @@ impl PedestrianSpec {
             speed_mps,
             kerb_wait: None,
             hesitation: None,
+            speed_change: None,
             footprint: Footprint::PEDESTRIAN,
             trigger: None,
             script: None,
@@ -432,6 +437,7 @@ pub fn spawn_due(
                     PedestrianBehaviour {
                         leaves_at_end: s.waypoints.last().is_some_and(|w| !map.on_road(*w)),
                         hesitation: s.hesitation,
+                        speed_change: s.speed_change,
                         trigger: s.trigger,
                         script,
                         ..PedestrianBehaviour::new(
