@@ -18,10 +18,12 @@ struct Cli {
 #[derive(Subcommand, Debug)]
 enum Command {
     /// Run a scenario (default: the built-in crossing demo) and report its metrics.
-    /// Without a subcommand, crossloop compares none / cvm / snapshot on the crossing demo.
+    /// Without a subcommand, crossloop runs a reduced value-of-prediction study.
     Run(commands::run::RunArgs),
     /// Paired runs of one scenario with several predictors and seeds, side by side.
     Compare(commands::compare::CompareArgs),
+    /// What a better predictor buys: paired runs over scenario files with bootstrap intervals.
+    Study(commands::study::StudyArgs),
     /// Export or inspect maps.
     #[command(subcommand)]
     Map(commands::map::MapCommand),
@@ -50,9 +52,10 @@ enum Command {
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
-        None => commands::compare::default_suite(),
+        None => commands::study::default_suite(),
         Some(Command::Run(a)) => commands::run::run(a),
         Some(Command::Compare(a)) => commands::compare::run(a),
+        Some(Command::Study(a)) => commands::study::run(a),
         Some(Command::Map(c)) => commands::map::run(c),
         Some(Command::Render(a)) => commands::render::run(a),
         Some(Command::Eval(c)) => commands::eval::run(c),

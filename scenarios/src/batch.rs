@@ -116,7 +116,7 @@ impl BatchRecord {
 }
 
 /// Scenario files under `paths` (a folder: its `*.toml` files, recursively), sorted; a
-/// `builtin:NAME` stays as it is.
+/// `builtin:NAME` stays as it is (`builtin:prediction`: each of the prediction library's).
 pub fn collect_files(paths: &[PathBuf]) -> Result<Vec<String>, ScenarioError> {
     fn walk(dir: &Path, out: &mut Vec<String>) -> Result<(), ScenarioError> {
         let io = |source| {
@@ -143,7 +143,9 @@ pub fn collect_files(paths: &[PathBuf]) -> Result<Vec<String>, ScenarioError> {
     let mut out = Vec::new();
     for p in paths {
         let s = p.to_string_lossy();
-        if s.starts_with("builtin:") || !p.is_dir() {
+        if s.starts_with("builtin:") {
+            out.extend(crate::library::expand(&s));
+        } else if !p.is_dir() {
             out.push(s.into_owned());
         } else {
             walk(p, &mut out)?;

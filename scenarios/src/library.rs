@@ -25,14 +25,54 @@ speed_jitter_kmh = 1.0
 spawn_jitter_s = 1.0
 "#;
 
+/// The prediction library (`scenarios/library/prediction/`), built in as
+/// `builtin:prediction/NAME`; `builtin:prediction` names them all.
+pub const PREDICTION: &[(&str, &str)] = &[
+    (
+        "accelerator",
+        include_str!("../library/prediction/accelerator.toml"),
+    ),
+    (
+        "crosswalk_turner",
+        include_str!("../library/prediction/crosswalk_turner.toml"),
+    ),
+    ("gap_taker", include_str!("../library/prediction/gap_taker.toml")),
+    ("hesitator", include_str!("../library/prediction/hesitator.toml")),
+    (
+        "kerb_stopper",
+        include_str!("../library/prediction/kerb_stopper.toml"),
+    ),
+    (
+        "parked_jaywalker",
+        include_str!("../library/prediction/parked_jaywalker.toml"),
+    ),
+    ("turner", include_str!("../library/prediction/turner.toml")),
+];
+
 /// Names of the built-in scenarios.
-pub const NAMES: &[&str] = &["crossing_demo"];
+pub const NAMES: &[&str] = &["crossing_demo", "prediction/NAME", "prediction"];
+
+/// `builtin:prediction` as its files' names; any other name as it is.
+pub fn expand(name: &str) -> Vec<String> {
+    if name == "builtin:prediction" {
+        PREDICTION
+            .iter()
+            .map(|(n, _)| format!("builtin:prediction/{n}"))
+            .collect()
+    } else {
+        vec![name.to_string()]
+    }
+}
 
 /// Loads a built-in scenario by name (with or without the `builtin:` prefix).
 pub fn load(name: &str) -> Result<Scenario, ScenarioError> {
     let short = name.strip_prefix("builtin:").unwrap_or(name);
-    let text = match short {
-        "crossing_demo" => CROSSING_DEMO,
+    let prediction = short
+        .strip_prefix("prediction/")
+        .and_then(|n| PREDICTION.iter().find(|(k, _)| *k == n));
+    let text = match (short, prediction) {
+        ("crossing_demo", _) => CROSSING_DEMO,
+        (_, Some((_, text))) => text,
         _ => {
             return Err(ScenarioError::Invalid {
                 path: name.into(),

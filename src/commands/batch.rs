@@ -107,14 +107,18 @@ fn predictor_name(s: &str) -> anyhow::Result<PredictorName> {
 }
 
 /// Everything checked before the first run.
-struct Prepared {
-    jobs: Vec<Job>,
-    total: usize,
-    choices: BTreeMap<PredictorName, PredictorChoice>,
+pub struct Prepared {
+    /// The jobs to run.
+    pub jobs: Vec<Job>,
+    /// Jobs in the whole batch.
+    pub total: usize,
+    /// The predictors, prepared once.
+    pub choices: BTreeMap<PredictorName, PredictorChoice>,
     kept: Vec<BatchRecord>,
 }
 
-fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
+/// Loads, expands and checks every job; claims the outputs (an empty `out` path: none).
+pub fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
     super::compare::check_jobs(a.jobs)?;
     let shard = a.shard.as_deref().map(parse_shard).transpose()?;
     let seeds = a
@@ -159,7 +163,9 @@ fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
             .iter()
             .map(PathBuf::as_path),
     );
-    outputs.claim(&a.out)?;
+    if !a.out.as_os_str().is_empty() {
+        outputs.claim(&a.out)?;
+    }
     if let Some(j) = &a.junit {
         outputs.claim(j)?;
     }

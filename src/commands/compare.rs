@@ -104,33 +104,6 @@ pub fn choices(names: &[String], weights: Option<PathBuf>) -> anyhow::Result<Vec
         .collect()
 }
 
-/// The main job on built-in defaults: the crossing demo, seeds 1…3, with none, CVM and Snapshot
-/// in the loop (Snapshot needs the official weights beside the checkout; without them it is left
-/// out, with a note).
-pub fn default_suite() -> anyhow::Result<()> {
-    let have_weights = super::model::resolve_weights(None, false).is_ok();
-    let predictors = if have_weights {
-        "none,cvm,snapshot"
-    } else {
-        "none,cvm"
-    };
-    if !have_weights {
-        crate::output::note(&format!(
-            "no Snapshot weights at {}; comparing none and cvm only",
-            super::model::OFFICIAL_WEIGHTS_DIR
-        ));
-    }
-    run(CompareArgs {
-        scenario: None,
-        predictors: predictors.split(',').map(String::from).collect(),
-        seeds: "1..3".into(),
-        jobs: std::thread::available_parallelism().map_or(1, |n| n.get().min(MAX_JOBS)),
-        weights: None,
-        out: None,
-        perception: None,
-    })
-}
-
 /// Runs the command.
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     let scenario = super::with_perception(

@@ -10,6 +10,7 @@ pub mod render;
 pub mod run;
 pub mod schema;
 pub mod soak;
+pub mod study;
 
 use std::path::{Path, PathBuf};
 

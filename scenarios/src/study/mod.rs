@@ -159,7 +159,8 @@ pub struct PredictorStats {
     pub missing: usize,
     /// Paired difference (this − other) to every other predictor of the study.
     pub versus: BTreeMap<String, Interval>,
-    /// Share of the none → oracle gap closed: Δ(this − none) / Δ(oracle − none).
+    /// Share of the none → oracle gap closed: Δ(this − none) / Δ(oracle − none), where the
+    /// oracle's interval excludes zero (otherwise there is no gap to close).
     pub value_of_prediction: Option<f64>,
 }
 
@@ -301,7 +302,7 @@ pub fn family_study(family: &str, records: &[&BatchRecord], predictors: &[String
                             .filter_map(|(j, q)| Some((q.clone(), paired(vals, &per[j].0)?)))
                             .collect();
                         let value_of_prediction = match (versus.get("none"), gap) {
-                            (Some(d), Some(g)) if g.mean.abs() > 1e-9 => Some(d.mean / g.mean),
+                            (Some(d), Some(g)) if g.excludes_zero() => Some(d.mean / g.mean),
                             _ => None,
                         };
                         PredictorStats {

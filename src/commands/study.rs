@@ -1,0 +1,165 @@
+//! `crossloop study`: a value-of-prediction study — every variant of scenario files run with each
+//! predictor on the same seeds, with paired differences, bootstrap intervals and the share of
+//! the none → oracle gap each predictor closes. Without a subcommand, crossloop runs a reduced
+//! study over the built-in prediction library.
+
+use std::path::PathBuf;
+
+use anyhow::Context;
+use clap::Args;
+use crossloop_scenarios::batch::{self, BatchRecord};
+use crossloop_scenarios::study::{self, StudyRun, markdown};
+use rayon::prelude::*;
+
+use super::batch::BatchArgs;
+use crate::output::{print, write_output};
+
+/// Arguments of `crossloop study`.
+#[derive(Args, Debug)]
+pub struct StudyArgs {
+    /// Scenario files, folders or `builtin:NAME` (default: `builtin:prediction`, the prediction
+    /// library).
+    pub paths: Vec<PathBuf>,
+    /// Predictors, comma-separated (none, cvm, snapshot, oracle); `none` is the baseline.
+    #[arg(long, value_delimiter = ',', default_value = "none,cvm,snapshot,oracle")]
+    pub predictors: Vec<String>,
+    /// Seeds (`A..B` or a comma list), the same for every predictor.
+    #[arg(long, default_value = "1..30")]
+    pub seeds: String,
+    /// Parallel runs.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// JSON with the statistics and every run.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Markdown report.
+    #[arg(long)]
+    pub md: Option<PathBuf>,
+    /// Sweep `KEY=VALUES` in every file (as `batch --sweep`).
+    #[arg(long = "sweep")]
+    pub sweeps: Vec<String>,
+    /// Ego perception in every file (as `batch --perception`).
+    #[arg(long)]
+    pub perception: Option<String>,
+    /// Snapshot weights (default: the official main weights next to the checkout).
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+}
+
+/// The study's records in job order; ego speeds from the variants.
+fn run_jobs(a: &StudyArgs) -> anyhow::Result<study::Study> {
+    let paths = if a.paths.is_empty() {
+        vec![PathBuf::from("builtin:prediction")]
+    } else {
+        a.paths.clone()
+    };
+    let plan = super::batch::prepare(&BatchArgs {
+        paths,
+        predictors: Some(a.predictors.clone()),
+        seeds: Some(a.seeds.clone()),
+        jobs: a.jobs,
+        shard: None,
+        out: a.out.clone().unwrap_or_default(),
+        // Claimed like a JUnit file: never one of the inputs.
+        junit: a.md.clone(),
+        sweeps: a.sweeps.clone(),
+        perception: a.perception.clone(),
+        resume: false,
+        weights: a.weights.clone(),
+    })?;
+    anyhow::ensure!(
+        a.predictors.iter().any(|p| p == "none"),
+        "--predictors must include none, the baseline every difference is taken against"
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.jobs)
+        .build()
+        .context("thread pool")?;
+    let bar = indicatif::ProgressBar::new(plan.jobs.len() as u64).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} runs, {elapsed} elapsed, ETA {eta}",
+        )
+        .context("progress style")?,
+    );
+    let runs: anyhow::Result<Vec<StudyRun>> = pool.install(|| {
+        plan.jobs
+            .par_iter()
+            .map(|job| {
+                let choice = plan
+                    .choices
+                    .get(&job.predictor)
+                    .context("predictor prepared")?;
+                let record: BatchRecord = batch::run_job(job, plan.total, choice);
+                bar.inc(1);
+                Ok(StudyRun {
+                    ego_speed_kmh: job.scenario.ego.as_ref().map(|e| e.speed_kmh),
+                    record,
+                })
+            })
+            .collect()
+    });
+    bar.finish_and_clear();
+    let seeds = super::compare::parse_seeds(&a.seeds)?;
+    Ok(study::analyse(runs?, &a.predictors, &seeds))
+}
+
+/// The command line that reproduces a study.
+fn command_line(a: &StudyArgs) -> String {
+    let mut c = String::from("crossloop study");
+    for p in &a.paths {
+        c += &format!(" {}", p.display());
+    }
+    c += &format!(" --predictors {} --seeds {}", a.predictors.join(","), a.seeds);
+    for s in &a.sweeps {
+        c += &format!(" --sweep \"{s}\"");
+    }
+    if let Some(p) = &a.perception {
+        c += &format!(" --perception {p}");
+    }
+    c
+}
+
+/// Runs `crossloop study`.
+pub fn run(a: StudyArgs) -> anyhow::Result<()> {
+    let s = run_jobs(&a)?;
+    if let Some(out) = &a.out {
+        write_output(out, &serde_json::to_vec_pretty(&s)?)?;
+    }
+    if let Some(md) = &a.md {
+        write_output(md, markdown::report(&s, &command_line(&a), &[]).as_bytes())?;
+    }
+    print(&markdown::value_table(&s))
+}
+
+/// The main job on built-in defaults: a reduced study over the prediction library (seeds 1…5),
+/// cvm, snapshot (when the weights are found) and oracle against none, with the command of the
+/// full study underneath.
+pub fn default_suite() -> anyhow::Result<()> {
+    let have_weights = super::model::resolve_weights(None, false).is_ok();
+    let mut predictors = vec!["none", "cvm"];
+    if have_weights {
+        predictors.push("snapshot");
+    } else {
+        crate::output::note(&format!(
+            "no Snapshot weights at {}; studying none, cvm and oracle only",
+            super::model::OFFICIAL_WEIGHTS_DIR
+        ));
+    }
+    predictors.push("oracle");
+    let a = StudyArgs {
+        paths: Vec::new(),
+        predictors: predictors.into_iter().map(String::from).collect(),
+        seeds: "1..5".into(),
+        jobs: std::thread::available_parallelism()
+            .map_or(1, |n| n.get().min(crossloop_sim::limits::MAX_JOBS)),
+        out: None,
+        md: None,
+        sweeps: Vec::new(),
+        perception: None,
+        weights: None,
+    };
+    run(a)?;
+    print(
+        "\nThe full study (30 seeds, JSON and a Markdown report):\n  crossloop study --seeds 1..30 --jobs 2 --out study.json --md study.md\n",
+    )
+}

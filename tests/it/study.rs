@@ -1,0 +1,77 @@
+//! `crossloop study`: determinism across `--jobs`, the oracle's consistency, and that the
+//! prediction library tells constant velocity from the oracle.
+
+use std::process::Command;
+
+use serde_json::Value;
+
+fn study(dir: &std::path::Path, jobs: &str) -> (Vec<u8>, Value) {
+    let out = dir.join(format!("study_{jobs}.json"));
+    let md = dir.join(format!("study_{jobs}.md"));
+    let o = Command::new(env!("CARGO_BIN_EXE_crossloop"))
+        .args([
+            "study",
+            "builtin:prediction/kerb_stopper",
+            "builtin:prediction/accelerator",
+            "--predictors",
+            "none,cvm,oracle",
+            "--seeds",
+            "1..3",
+            "--jobs",
+            jobs,
+            "--out",
+            out.to_str().expect("utf8"),
+            "--md",
+            md.to_str().expect("utf8"),
+        ])
+        .output()
+        .expect("runs");
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    assert!(stdout.contains("pred-kerb-stopper"), "{stdout}");
+    let text = std::fs::read_to_string(&md).expect("md written");
+    assert!(text.contains("## pred-accelerator") && text.contains("cvm − oracle"));
+    let bytes = std::fs::read(&out).expect("json written");
+    let v = serde_json::from_slice(&bytes).expect("json");
+    (bytes, v)
+}
+
+/// The paired interval of `predictor − other` on `metric` in `family`.
+fn interval<'a>(v: &'a Value, family: &str, metric: &str, predictor: &str, other: &str) -> &'a Value {
+    let f = v["families"]
+        .as_array()
+        .and_then(|fs| fs.iter().find(|f| f["family"] == family))
+        .unwrap_or_else(|| panic!("no family {family}"));
+    let m = f["metrics"]
+        .as_array()
+        .and_then(|ms| ms.iter().find(|m| m["metric"] == metric))
+        .unwrap_or_else(|| panic!("no metric {metric}"));
+    let p = m["predictors"]
+        .as_array()
+        .and_then(|ps| ps.iter().find(|p| p["predictor"] == predictor))
+        .unwrap_or_else(|| panic!("no predictor {predictor}"));
+    &p["versus"][other]
+}
+
+#[test]
+fn study_is_identical_across_jobs_its_oracle_is_consistent_and_it_separates_cvm_from_the_oracle() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (one, v) = study(dir.path(), "1");
+    let (two, _) = study(dir.path(), "2");
+    assert!(one == two, "study JSON differs between --jobs 1 and 2");
+    // 2 families × 9 variants × 3 predictors × 3 seeds.
+    assert_eq!(v["runs"].as_array().map(Vec::len), Some(162));
+    for f in v["families"].as_array().expect("families") {
+        assert_eq!(f["oracle_consistent"], serde_json::json!([27, 27]), "{}", f["family"]);
+    }
+    // The kerb stopper never enters the road: constant velocity brakes for it (a false alarm,
+    // paid in time), the oracle does not.
+    let t = interval(&v, "pred-kerb-stopper", "time to goal s", "cvm", "oracle");
+    assert!(t["lo"].as_f64().expect("lo") > 0.0, "{t}");
+    let fa = interval(&v, "pred-kerb-stopper", "false-alarm brakes", "cvm", "oracle");
+    assert!(fa["lo"].as_f64().expect("lo") > 0.0, "{fa}");
+    // The accelerator breaks into a run: constant velocity is late, the oracle brakes early and
+    // gently.
+    let d = interval(&v, "pred-accelerator", "max decel m/s²", "cvm", "oracle");
+    assert!(d["lo"].as_f64().expect("lo") > 0.0, "{d}");
+}
