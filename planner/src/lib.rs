@@ -4,6 +4,7 @@
 
 pub mod baseline;
 pub mod cruise;
+pub mod following;
 pub mod predictive;
 
 use bevy_app::{App, Plugin};
@@ -11,6 +12,7 @@ use bevy_ecs::schedule::IntoScheduleConfigs;
 use crossloop_sim::{SimTick, TickSystems};
 
 pub use baseline::BaselinePlanner;
+pub use following::Following;
 pub use predictive::PredictivePlanner;
 
 /// Which planner drives the ego.

@@ -5,21 +5,20 @@
 //! profile with no predicted conflict (never beyond −8 m/s²), and yields to a pedestrian on, or
 //! predicted within 2 s to enter, a crossing on its route. Without predictions (`none`) it
 //! treats each pedestrian as standing where it is seen now. Other vehicles and the route end are
-//! followed with IDM as in the baseline. Commands take effect after `reaction_latency_s`.
+//! followed with the baseline's [`Following`]. Commands take effect after `reaction_latency_s`.
 
 use std::collections::{BTreeMap, VecDeque};
 
 use bevy_ecs::prelude::*;
 use crossloop_sim::agents::crossing;
 use crossloop_sim::agents::route::envelope_over;
-use crossloop_sim::agents::vehicle::{
-    IdmDriver, Obstacle, idm_accel, nearest_in_corridor, pure_pursuit,
-};
+use crossloop_sim::agents::vehicle::{IdmDriver, Obstacle, idm_accel, pure_pursuit};
 use crossloop_sim::components::*;
 use crossloop_sim::map::RoadMap;
 use crossloop_sim::world::Clock;
 
 use crate::baseline::EgoQuery;
+use crate::following::Following;
 use glam::DVec2;
 
 /// Settings of the prediction-aware planner.
@@ -37,6 +36,8 @@ pub struct PredictivePlanner {
     pub reaction_latency_s: f64,
     /// How far ahead a pedestrian's predicted entry onto a crossing makes the ego yield (s).
     pub yield_lookahead_s: f64,
+    /// Following other vehicles and stopping at the route end (the baseline's).
+    pub following: Following,
 }
 
 impl Default for PredictivePlanner {
@@ -48,6 +49,7 @@ impl Default for PredictivePlanner {
             creep_mps: 1.5,
             reaction_latency_s: 0.0,
             yield_lookahead_s: 2.0,
+            following: Following::default(),
         }
     }
 }
@@ -225,27 +227,14 @@ pub fn plan(
             }
         }
         let mut accel = best.map_or(-cfg.max_decel_mps2, |(_, a)| a);
-        // Other vehicles and the route end: IDM as in the baseline.
+        // Other vehicles and the route end: the baseline's following.
         let vehicles = others
             .iter()
             .filter(|(_, k, _, _)| k.is_vehicle())
             .filter_map(|(h, k, _, f)| h.latest().map(|s| Obstacle::observed(s, *f, *k)));
-        let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.5, 80.0, vehicles);
-        let remaining = route.path.length() - s0;
-        let idm = IdmDriver {
-            desired_speed_mps: target,
-            min_gap_m: 2.5,
-            comfort_decel_mps2: 3.0,
-            ..IdmDriver::default()
-        };
-        let end = (remaining + idm.min_gap_m, v);
-        let obstacle = match lead {
-            Some((gap, speed)) if gap < end.0 => Some((gap, v - speed)),
-            _ if remaining < 80.0 => Some(end),
-            _ => None,
-        };
-        if obstacle.is_some() {
-            accel = accel.min(idm_accel(&idm, v, obstacle));
+        let (follow, bound) = cfg.following.obstacle_accel(route, fp, v, target, vehicles);
+        if bound {
+            accel = accel.min(follow);
         }
         let accel = accel.clamp(
             -cfg.max_decel_mps2.min(bike.max_decel_mps2),

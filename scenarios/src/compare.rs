@@ -161,12 +161,13 @@ fn run_oracle(
             best = Some((distance, out));
         }
     }
-    best.map(|(_, out)| out).ok_or_else(|| ScenarioError::Invalid {
-        path: scenario.source.clone(),
-        line_col: None,
-        field: "oracle".into(),
-        message: "no oracle pass ran".into(),
-    })
+    best.map(|(_, out)| out)
+        .ok_or_else(|| ScenarioError::Invalid {
+            path: scenario.source.clone(),
+            line_col: None,
+            field: "oracle".into(),
+            message: "no oracle pass ran".into(),
+        })
 }
 
 /// Largest distance between the same pedestrian's positions at the same tick in two runs (m);

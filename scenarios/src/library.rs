@@ -36,8 +36,14 @@ pub const PREDICTION: &[(&str, &str)] = &[
         "crosswalk_turner",
         include_str!("../library/prediction/crosswalk_turner.toml"),
     ),
-    ("gap_taker", include_str!("../library/prediction/gap_taker.toml")),
-    ("hesitator", include_str!("../library/prediction/hesitator.toml")),
+    (
+        "gap_taker",
+        include_str!("../library/prediction/gap_taker.toml"),
+    ),
+    (
+        "hesitator",
+        include_str!("../library/prediction/hesitator.toml"),
+    ),
     (
         "kerb_stopper",
         include_str!("../library/prediction/kerb_stopper.toml"),

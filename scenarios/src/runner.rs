@@ -3,7 +3,9 @@
 use std::path::PathBuf;
 
 use bevy_app::App;
-use crossloop_planner::{BaselinePlanner, PlannerKind, PlannerPlugin, PredictivePlanner};
+use crossloop_planner::{
+    BaselinePlanner, Following, PlannerKind, PlannerPlugin, PredictivePlanner,
+};
 use crossloop_sim::agents::pedestrian::{Hesitation, KerbWait, SpeedChange, draw_hesitation_s};
 use crossloop_sim::agents::trigger::{SpeedProfile, StartTrigger};
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
@@ -469,11 +471,13 @@ pub fn planner_for(scenario: &Scenario, default: PlannerName) -> PlannerKind {
     let p = ego.map(|e| e.planner_params).unwrap_or_default();
     match ego.and_then(|e| e.planner).unwrap_or(default) {
         PlannerName::Baseline => {
-            let d = BaselinePlanner::default();
+            let d = Following::default();
             PlannerKind::Baseline(BaselinePlanner {
-                comfort_decel_mps2: p.comfort_decel_mps2.unwrap_or(d.comfort_decel_mps2),
-                time_headway_s: p.time_headway_s.unwrap_or(d.time_headway_s),
-                ..d
+                following: Following {
+                    comfort_decel_mps2: p.comfort_decel_mps2.unwrap_or(d.comfort_decel_mps2),
+                    time_headway_s: p.time_headway_s.unwrap_or(d.time_headway_s),
+                    ..d
+                },
             })
         }
         PlannerName::Predictive => {

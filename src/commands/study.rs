@@ -3,12 +3,12 @@
 //! the none → oracle gap each predictor closes. Without a subcommand, crossloop runs a reduced
 //! study over the built-in prediction library.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use clap::Args;
 use crossloop_scenarios::batch::{self, BatchRecord};
-use crossloop_scenarios::study::{self, StudyRun, markdown};
+use crossloop_scenarios::study::{self, StudyRun, markdown, plot};
 use rayon::prelude::*;
 
 use super::batch::BatchArgs;
@@ -21,7 +21,11 @@ pub struct StudyArgs {
     /// library).
     pub paths: Vec<PathBuf>,
     /// Predictors, comma-separated (none, cvm, snapshot, oracle); `none` is the baseline.
-    #[arg(long, value_delimiter = ',', default_value = "none,cvm,snapshot,oracle")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "none,cvm,snapshot,oracle"
+    )]
     pub predictors: Vec<String>,
     /// Seeds (`A..B` or a comma list), the same for every predictor.
     #[arg(long, default_value = "1..30")]
@@ -109,7 +113,11 @@ fn command_line(a: &StudyArgs) -> String {
     for p in &a.paths {
         c += &format!(" {}", p.display());
     }
-    c += &format!(" --predictors {} --seeds {}", a.predictors.join(","), a.seeds);
+    c += &format!(
+        " --predictors {} --seeds {}",
+        a.predictors.join(","),
+        a.seeds
+    );
     for s in &a.sweeps {
         c += &format!(" --sweep \"{s}\"");
     }
@@ -119,6 +127,39 @@ fn command_line(a: &StudyArgs) -> String {
     c
 }
 
+/// Writes the plots beside the Markdown report (`STEM_FAMILY.svg`, `STEM_ade.svg`); their titles
+/// and file names relative to the report.
+fn write_plots(s: &study::Study, md: &Path) -> anyhow::Result<Vec<(String, String)>> {
+    let stem = md
+        .file_stem()
+        .map_or_else(|| "study".into(), |x| x.to_string_lossy().into_owned());
+    let dir = md.parent().unwrap_or(Path::new(""));
+    let mut plots = Vec::new();
+    let mut put = |title: String, name: String, svg: Option<String>| -> anyhow::Result<()> {
+        if let Some(svg) = svg {
+            write_output(&dir.join(&name), svg.as_bytes())?;
+            plots.push((title, name));
+        }
+        Ok(())
+    };
+    for f in &s.families {
+        let metric = markdown::plot_metric(f);
+        if let Some(m) = study::METRICS.iter().find(|m| m.name == metric) {
+            put(
+                format!("{}: {metric} by ego speed", f.family),
+                format!("{stem}_{}.svg", f.family),
+                plot::metric_vs_speed(s, &f.family, m),
+            )?;
+        }
+    }
+    put(
+        "closed-loop ADE vs largest deceleration".into(),
+        format!("{stem}_ade.svg"),
+        plot::ade_vs_safety(s, "max decel m/s²"),
+    )?;
+    Ok(plots)
+}
+
 /// Runs `crossloop study`.
 pub fn run(a: StudyArgs) -> anyhow::Result<()> {
     let s = run_jobs(&a)?;
@@ -126,7 +167,11 @@ pub fn run(a: StudyArgs) -> anyhow::Result<()> {
         write_output(out, &serde_json::to_vec_pretty(&s)?)?;
     }
     if let Some(md) = &a.md {
-        write_output(md, markdown::report(&s, &command_line(&a), &[]).as_bytes())?;
+        let plots = write_plots(&s, md)?;
+        write_output(
+            md,
+            markdown::report(&s, &command_line(&a), &plots).as_bytes(),
+        )?;
     }
     print(&markdown::value_table(&s))
 }

@@ -12,7 +12,7 @@ mod perception;
 mod prediction_loop;
 mod properties;
 mod reliability;
-mod study;
 mod snapshot_golden;
 mod snapshot_model;
+mod study;
 mod traffic;

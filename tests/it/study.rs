@@ -37,7 +37,13 @@ fn study(dir: &std::path::Path, jobs: &str) -> (Vec<u8>, Value) {
 }
 
 /// The paired interval of `predictor − other` on `metric` in `family`.
-fn interval<'a>(v: &'a Value, family: &str, metric: &str, predictor: &str, other: &str) -> &'a Value {
+fn interval<'a>(
+    v: &'a Value,
+    family: &str,
+    metric: &str,
+    predictor: &str,
+    other: &str,
+) -> &'a Value {
     let f = v["families"]
         .as_array()
         .and_then(|fs| fs.iter().find(|f| f["family"] == family))
@@ -62,13 +68,24 @@ fn study_is_identical_across_jobs_its_oracle_is_consistent_and_it_separates_cvm_
     // 2 families × 9 variants × 3 predictors × 3 seeds.
     assert_eq!(v["runs"].as_array().map(Vec::len), Some(162));
     for f in v["families"].as_array().expect("families") {
-        assert_eq!(f["oracle_consistent"], serde_json::json!([27, 27]), "{}", f["family"]);
+        assert_eq!(
+            f["oracle_consistent"],
+            serde_json::json!([27, 27]),
+            "{}",
+            f["family"]
+        );
     }
     // The kerb stopper never enters the road: constant velocity brakes for it (a false alarm,
     // paid in time), the oracle does not.
     let t = interval(&v, "pred-kerb-stopper", "time to goal s", "cvm", "oracle");
     assert!(t["lo"].as_f64().expect("lo") > 0.0, "{t}");
-    let fa = interval(&v, "pred-kerb-stopper", "false-alarm brakes", "cvm", "oracle");
+    let fa = interval(
+        &v,
+        "pred-kerb-stopper",
+        "false-alarm brakes",
+        "cvm",
+        "oracle",
+    );
     assert!(fa["lo"].as_f64().expect("lo") > 0.0, "{fa}");
     // The accelerator breaks into a run: constant velocity is late, the oracle brakes early and
     // gently.

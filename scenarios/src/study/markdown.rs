@@ -45,8 +45,30 @@ pub fn interval(i: &Interval) -> String {
     )
 }
 
+/// The share of the gap closed; beyond ±500 % (a gap near zero) it is left out of the text.
 fn share(v: Option<f64>) -> String {
-    v.map_or_else(String::new, |v| format!(" ({:.0} %)", 100.0 * v))
+    v.filter(|v| v.abs() <= 5.0)
+        .map_or_else(String::new, |v| format!(" ({:.0} %)", 100.0 * v))
+}
+
+/// The metric a family's plot shows: the first headline metric on which a predictor other than
+/// `none` and `oracle` differs from the oracle (interval excluding 0), else the largest
+/// deceleration.
+pub fn plot_metric(f: &FamilyStudy) -> &'static str {
+    HEADLINE
+        .iter()
+        .find(|name| {
+            f.metrics.iter().any(|m| {
+                m.metric == **name
+                    && m.predictors.iter().any(|p| {
+                        p.predictor != "none"
+                            && p.predictor != "oracle"
+                            && p.vs("oracle").is_some_and(Interval::excludes_zero)
+                    })
+            })
+        })
+        .copied()
+        .unwrap_or("max decel m/s²")
 }
 
 /// Whether any predictor's difference to `none` on `m` excludes zero.
@@ -208,7 +230,11 @@ pub fn report(study: &Study, command: &str, plots: &[(String, String)]) -> Strin
         study.runs.len(),
         study.resamples
     );
-    let _ = writeln!(t, "## What each predictor buys\n\n```\n{}```\n", value_table(study));
+    let _ = writeln!(
+        t,
+        "## What each predictor buys\n\n```\n{}```\n",
+        value_table(study)
+    );
     for (title, file) in plots {
         let _ = writeln!(t, "![{title}]({file})\n");
     }

@@ -14,6 +14,7 @@ use serde::{Deserialize, Serialize};
 use crate::batch::BatchRecord;
 
 pub mod markdown;
+pub mod plot;
 
 /// Bootstrap resamples per interval.
 pub const RESAMPLES: usize = 2000;
@@ -105,7 +106,11 @@ pub const METRICS: [Metric; 17] = [
     Metric {
         name: "goal not reached",
         lower_is_better: true,
-        value: |r| Some(f64::from(u8::from(r.safety.as_ref()?.time_to_goal_s.is_none()))),
+        value: |r| {
+            Some(f64::from(u8::from(
+                r.safety.as_ref()?.time_to_goal_s.is_none(),
+            )))
+        },
     },
     Metric {
         name: "time stopped s",
@@ -266,10 +271,7 @@ fn values(
 }
 
 fn paired(a: &BTreeMap<PairKey, f64>, b: &BTreeMap<PairKey, f64>) -> Option<Interval> {
-    let diffs: Vec<f64> = a
-        .iter()
-        .filter_map(|(k, x)| Some(x - b.get(k)?))
-        .collect();
+    let diffs: Vec<f64> = a.iter().filter_map(|(k, x)| Some(x - b.get(k)?)).collect();
     bootstrap(&diffs, RESAMPLES, BOOTSTRAP_SEED)
 }
 
@@ -340,7 +342,10 @@ pub fn family_study(family: &str, records: &[&BatchRecord], predictors: &[String
 pub fn analyse(runs: Vec<StudyRun>, predictors: &[String], seeds: &[u64]) -> Study {
     let mut by_family: BTreeMap<&str, Vec<&BatchRecord>> = BTreeMap::new();
     for r in &runs {
-        by_family.entry(&r.record.family).or_default().push(&r.record);
+        by_family
+            .entry(&r.record.family)
+            .or_default()
+            .push(&r.record);
     }
     let families = by_family
         .iter()
@@ -371,12 +376,17 @@ mod tests {
 
     #[test]
     fn bootstrap_interval_covers_the_mean_and_straddles_zero_for_symmetric_noise() {
-        let d: Vec<f64> = (0..40).map(|k| if k % 2 == 0 { 1.0 } else { -1.0 }).collect();
+        let d: Vec<f64> = (0..40)
+            .map(|k| if k % 2 == 0 { 1.0 } else { -1.0 })
+            .collect();
         let i = bootstrap(&d, 2000, 7).unwrap_or_else(|| panic!("no interval"));
         assert_eq!(i.mean, 0.0);
         assert!(i.lo < 0.0 && i.hi > 0.0 && !i.excludes_zero(), "{i:?}");
         // Standard error of the mean of ±1 over 40 pairs: 1/√40 ≈ 0.158; 95 % ≈ ±0.31.
-        assert!((i.hi - 0.31).abs() < 0.08 && (i.lo + 0.31).abs() < 0.08, "{i:?}");
+        assert!(
+            (i.hi - 0.31).abs() < 0.08 && (i.lo + 0.31).abs() < 0.08,
+            "{i:?}"
+        );
         assert_eq!(bootstrap(&d, 2000, 7), Some(i), "same seed, same interval");
         assert_eq!(bootstrap(&[], 2000, 7), None);
     }

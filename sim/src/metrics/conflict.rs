@@ -72,7 +72,9 @@ pub fn braking_vs_truth(log: &RunLog) -> BrakingVsTruth {
             let st = t.state(ego)?;
             Some(EgoTick {
                 tick: t.tick,
-                s: st.progress_m.unwrap_or_else(|| route.project(st.position).0),
+                s: st
+                    .progress_m
+                    .unwrap_or_else(|| route.project(st.position).0),
                 speed: st.velocity_mps.length(),
                 accel: st.accel_mps2,
             })
@@ -106,8 +108,12 @@ pub fn braking_vs_truth(log: &RunLog) -> BrakingVsTruth {
             ((s_ego - s_other).abs() <= half_len).then_some(k as f64 * log.dt_s)
         })
     };
-    let first_meeting =
-        |e: &EgoTick| -> Option<f64> { others.iter().filter_map(|(id, _)| meets(e, *id)).reduce(f64::min) };
+    let first_meeting = |e: &EgoTick| -> Option<f64> {
+        others
+            .iter()
+            .filter_map(|(id, _)| meets(e, *id))
+            .reduce(f64::min)
+    };
     let braking = |e: &EgoTick| e.accel <= -BRAKE_MPS2;
     let route_end = |e: &EgoTick| {
         route.length() - e.s < e.speed * e.speed / (2.0 * BRAKE_MPS2) + ROUTE_END_SLACK_M
@@ -251,7 +257,10 @@ mod tests {
         }
         let log = with_route(scripted(&ego, &[ped]));
         let r = braking_vs_truth(&log);
-        assert_eq!(r.brake_onset_s.map(|s| (s * 10.0).round() / 10.0), Some(-1.3));
+        assert_eq!(
+            r.brake_onset_s.map(|s| (s * 10.0).round() / 10.0),
+            Some(-1.3)
+        );
         assert_eq!((r.false_alarms, r.missed_conflicts), (0, 0));
     }
 }
