@@ -1,6 +1,7 @@
 //! Paired predictor comparison: the same scenario and seeds with each predictor in the loop and
 //! the prediction-aware planner, accuracy and safety side by side, and deltas against `none`.
 
+use std::fmt::Write as _;
 use std::sync::Arc;
 
 use crossloop_predictor::fast::FastSnapshot;
@@ -236,4 +237,76 @@ pub fn compare(
         scenario: scenario.name.clone(),
         runs: runs?,
     })
+}
+
+fn mean(v: impl Iterator<Item = Option<f64>>) -> Option<f64> {
+    let xs: Vec<f64> = v.flatten().collect();
+    (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
+}
+
+fn cell(v: Option<f64>) -> String {
+    v.map_or_else(|| "—".into(), |v| format!("{v:.3}"))
+}
+
+/// Side-by-side means per predictor, with paired deltas against `none`. A mean is over the runs
+/// that have the value (a run that never reaches its goal has no time to goal); `no goal` is the
+/// share of runs that never reached it, so a mean time to goal is never read without it.
+pub fn table(cmp: &Comparison) -> String {
+    let mut names: Vec<&str> = Vec::new();
+    for r in &cmp.runs {
+        if !names.contains(&r.predictor.as_str()) {
+            names.push(&r.predictor);
+        }
+    }
+    type Col = (&'static str, fn(&CompareRun) -> Option<f64>);
+    let cols: [Col; 13] = [
+        ("ADE m", |r| r.accuracy.ade),
+        ("FDE m", |r| r.accuracy.fde),
+        ("miss", |r| r.accuracy.miss_rate),
+        ("coll", |r| Some(r.safety.ego_collisions as f64)),
+        ("impact m/s", |r| {
+            Some(r.safety.impact_speed_mps.unwrap_or(0.0))
+        }),
+        ("min dist m", |r| r.safety.min_distance_m),
+        ("min TTC s", |r| r.safety.min_ttc_s),
+        ("TET s", |r| Some(r.safety.tet_s)),
+        ("PET s", |r| r.safety.pet_s),
+        ("yield viol", |r| Some(r.safety.yield_violations as f64)),
+        ("max decel", |r| Some(r.safety.max_decel_mps2)),
+        ("goal s", |r| r.safety.time_to_goal_s),
+        ("no goal", |r| {
+            Some(f64::from(u8::from(r.safety.time_to_goal_s.is_none())))
+        }),
+    ];
+    let mut t = String::new();
+    let _ = write!(t, "{:<10}", "predictor");
+    for (h, _) in &cols {
+        let _ = write!(t, " {h:>10}");
+    }
+    t.push('\n');
+    let base: Vec<_> = cmp.runs.iter().filter(|r| r.predictor == "none").collect();
+    for n in &names {
+        let runs: Vec<_> = cmp.runs.iter().filter(|r| r.predictor == *n).collect();
+        let _ = write!(t, "{n:<10}");
+        for (_, f) in &cols {
+            let _ = write!(t, " {:>10}", cell(mean(runs.iter().map(|r| f(r)))));
+        }
+        t.push('\n');
+        if *n != "none" && !base.is_empty() {
+            let _ = write!(t, "{:<10}", "  Δ none");
+            for (_, f) in &cols {
+                let d = mean(runs.iter().map(|r| {
+                    let b = base.iter().find(|b| b.seed == r.seed)?;
+                    Some(f(r)? - f(b)?)
+                }));
+                let _ = write!(
+                    t,
+                    " {:>10}",
+                    d.map_or_else(|| "—".into(), |v| format!("{v:+.3}"))
+                );
+            }
+            t.push('\n');
+        }
+    }
+    t
 }

@@ -1,6 +1,5 @@
 //! `crossloop compare`: paired runs with several predictors over several seeds, side by side.
 
-use std::fmt::Write as _;
 use std::path::PathBuf;
 use std::sync::Arc;
 
@@ -9,7 +8,7 @@ use burn::tensor::Device;
 use clap::Args;
 use crossloop_predictor::Snapshot;
 use crossloop_predictor::fast::FastSnapshot;
-use crossloop_scenarios::compare::{Comparison, PredictorChoice, compare};
+use crossloop_scenarios::compare::{PredictorChoice, compare, table};
 use crossloop_scenarios::library;
 use crossloop_sim::limits::{MAX_JOBS, MAX_SEEDS};
 
@@ -131,74 +130,4 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         write_output(&out, &serde_json::to_vec_pretty(&cmp)?)?;
     }
     print(&table(&cmp))
-}
-
-fn mean(v: impl Iterator<Item = Option<f64>>) -> Option<f64> {
-    let xs: Vec<f64> = v.flatten().collect();
-    (!xs.is_empty()).then(|| xs.iter().sum::<f64>() / xs.len() as f64)
-}
-
-fn cell(v: Option<f64>) -> String {
-    v.map_or_else(|| "—".into(), |v| format!("{v:.3}"))
-}
-
-/// Side-by-side means per predictor, with paired deltas against `none`.
-pub fn table(cmp: &Comparison) -> String {
-    let mut names: Vec<&str> = Vec::new();
-    for r in &cmp.runs {
-        if !names.contains(&r.predictor.as_str()) {
-            names.push(&r.predictor);
-        }
-    }
-    type Col = (
-        &'static str,
-        fn(&crossloop_scenarios::compare::CompareRun) -> Option<f64>,
-    );
-    let cols: [Col; 12] = [
-        ("ADE m", |r| r.accuracy.ade),
-        ("FDE m", |r| r.accuracy.fde),
-        ("miss", |r| r.accuracy.miss_rate),
-        ("coll", |r| Some(r.safety.ego_collisions as f64)),
-        ("impact m/s", |r| {
-            Some(r.safety.impact_speed_mps.unwrap_or(0.0))
-        }),
-        ("min dist m", |r| r.safety.min_distance_m),
-        ("min TTC s", |r| r.safety.min_ttc_s),
-        ("TET s", |r| Some(r.safety.tet_s)),
-        ("PET s", |r| r.safety.pet_s),
-        ("yield viol", |r| Some(r.safety.yield_violations as f64)),
-        ("max decel", |r| Some(r.safety.max_decel_mps2)),
-        ("goal s", |r| r.safety.time_to_goal_s),
-    ];
-    let mut t = String::new();
-    let _ = write!(t, "{:<10}", "predictor");
-    for (h, _) in &cols {
-        let _ = write!(t, " {h:>10}");
-    }
-    t.push('\n');
-    let base: Vec<_> = cmp.runs.iter().filter(|r| r.predictor == "none").collect();
-    for n in &names {
-        let runs: Vec<_> = cmp.runs.iter().filter(|r| r.predictor == *n).collect();
-        let _ = write!(t, "{n:<10}");
-        for (_, f) in &cols {
-            let _ = write!(t, " {:>10}", cell(mean(runs.iter().map(|r| f(r)))));
-        }
-        t.push('\n');
-        if *n != "none" && !base.is_empty() {
-            let _ = write!(t, "{:<10}", "  Δ none");
-            for (_, f) in &cols {
-                let d = mean(runs.iter().map(|r| {
-                    let b = base.iter().find(|b| b.seed == r.seed)?;
-                    Some(f(r)? - f(b)?)
-                }));
-                let _ = write!(
-                    t,
-                    " {:>10}",
-                    d.map_or_else(|| "—".into(), |v| format!("{v:+.3}"))
-                );
-            }
-            t.push('\n');
-        }
-    }
-    t
 }

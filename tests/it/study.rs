@@ -5,14 +5,18 @@ use std::process::Command;
 
 use serde_json::Value;
 
-fn study(dir: &std::path::Path, jobs: &str) -> (Vec<u8>, Value) {
+const LIBRARY: [&str; 2] = [
+    "builtin:prediction/kerb_stopper",
+    "builtin:prediction/accelerator",
+];
+
+fn study(dir: &std::path::Path, paths: &[&str], jobs: &str) -> (Vec<u8>, Value) {
     let out = dir.join(format!("study_{jobs}.json"));
     let md = dir.join(format!("study_{jobs}.md"));
     let o = Command::new(env!("CARGO_BIN_EXE_crossloop"))
+        .arg("study")
+        .args(paths)
         .args([
-            "study",
-            "builtin:prediction/kerb_stopper",
-            "builtin:prediction/accelerator",
             "--predictors",
             "none,cvm,oracle",
             "--seeds",
@@ -27,10 +31,8 @@ fn study(dir: &std::path::Path, jobs: &str) -> (Vec<u8>, Value) {
         .output()
         .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-    let stdout = String::from_utf8_lossy(&o.stdout);
-    assert!(stdout.contains("pred-kerb-stopper"), "{stdout}");
     let text = std::fs::read_to_string(&md).expect("md written");
-    assert!(text.contains("## pred-accelerator") && text.contains("cvm − oracle"));
+    assert!(text.contains("cvm − oracle"), "{text}");
     let bytes = std::fs::read(&out).expect("json written");
     let v = serde_json::from_slice(&bytes).expect("json");
     (bytes, v)
@@ -62,8 +64,8 @@ fn interval<'a>(
 #[test]
 fn study_is_identical_across_jobs_its_oracle_is_consistent_and_it_separates_cvm_from_the_oracle() {
     let dir = tempfile::tempdir().expect("tmp");
-    let (one, v) = study(dir.path(), "1");
-    let (two, _) = study(dir.path(), "2");
+    let (one, v) = study(dir.path(), &LIBRARY, "1");
+    let (two, _) = study(dir.path(), &LIBRARY, "2");
     assert!(one == two, "study JSON differs between --jobs 1 and 2");
     // 2 families × 9 variants × 3 predictors × 3 seeds.
     assert_eq!(v["runs"].as_array().map(Vec::len), Some(162));
@@ -91,4 +93,29 @@ fn study_is_identical_across_jobs_its_oracle_is_consistent_and_it_separates_cvm_
     // gently.
     let d = interval(&v, "pred-accelerator", "max decel m/s²", "cvm", "oracle");
     assert!(d["lo"].as_f64().expect("lo") > 0.0, "{d}");
+}
+
+#[test]
+fn two_prediction_families_on_the_pittsburgh_map_separate_cvm_from_the_oracle() {
+    // Needs ../shared/av2 beside the checkout (the scenario files name the map there).
+    let dir = tempfile::tempdir().expect("tmp");
+    let av2 = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/av2");
+    let (_, v) = study(dir.path(), &[av2], "2");
+    assert_eq!(v["runs"].as_array().map(Vec::len), Some(162));
+    for f in v["families"].as_array().expect("families") {
+        assert_eq!(f["errors"], 0, "{}", f["family"]);
+        assert_eq!(
+            f["oracle_consistent"],
+            serde_json::json!([27, 27]),
+            "{}",
+            f["family"]
+        );
+    }
+    // At the crosswalk, constant velocity makes the ego yield to a pedestrian who stays on the
+    // kerb; the oracle drives on.
+    let t = interval(&v, "pit-kerb-stopper", "time to goal s", "cvm", "oracle");
+    assert!(t["lo"].as_f64().expect("lo") > 0.0, "{t}");
+    // The runner: the oracle slows early, so its closest TTC is higher than constant velocity's.
+    let ttc = interval(&v, "pit-accelerator", "min TTC s", "cvm", "oracle");
+    assert!(ttc["hi"].as_f64().expect("hi") < 0.0, "{ttc}");
 }
