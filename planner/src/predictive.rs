@@ -1,7 +1,8 @@
 //! Prediction-aware planner. Along its route the ego evaluates candidate speed profiles over the
 //! 6 s horizon — keep (IDM toward cruise speed), brake at −1.5 / −3 / −6 / −8 m/s², stop before the
 //! next crossing, creep at 1.5 m/s — and checks its swept footprint against every pedestrian's
-//! predicted position at the same time, with a safety margin. It takes the most progressive
+//! predicted position and every crossing vehicle's predicted footprint at the same time, with a
+//! safety margin (the risk rule: no predicted overlap within the horizon). It takes the most progressive
 //! profile with no predicted conflict (never beyond −8 m/s²), and yields to a pedestrian on, or
 //! predicted within 2 s to enter, a crossing on its route. Without predictions (`none`) it
 //! treats each pedestrian as standing where it is seen now. Other vehicles and the route end are
@@ -14,6 +15,7 @@ use crossloop_sim::agents::crossing;
 use crossloop_sim::agents::route::envelope_over;
 use crossloop_sim::agents::vehicle::{IdmDriver, Obstacle, idm_accel, pure_pursuit};
 use crossloop_sim::components::*;
+use crossloop_sim::geometry::boxes_overlap;
 use crossloop_sim::map::RoadMap;
 use crossloop_sim::world::Clock;
 
@@ -34,6 +36,13 @@ pub struct PredictivePlanner {
     pub creep_mps: f64,
     /// Delay before a command takes effect (s).
     pub reaction_latency_s: f64,
+    /// Age of the predictions planned on (s, rounded to ticks): a predictor slower than the tick
+    /// delivers at tick t what it computed from the data of tick t − k; the planner uses that
+    /// prediction's steps k + 1… as the future from now.
+    pub prediction_latency_s: f64,
+    /// Largest change of the command per second (m/s³); `None`: unlimited. The profiles start
+    /// from the current command at this rate, so the check sees what the car will do.
+    pub max_jerk_mps3: Option<f64>,
     /// How far ahead a pedestrian's predicted entry onto a crossing makes the ego yield (s).
     pub yield_lookahead_s: f64,
     /// Following other vehicles and stopping at the route end (the baseline's).
@@ -48,6 +57,8 @@ impl Default for PredictivePlanner {
             comfort_decel_mps2: 3.0,
             creep_mps: 1.5,
             reaction_latency_s: 0.0,
+            prediction_latency_s: 0.0,
+            max_jerk_mps3: None,
             yield_lookahead_s: 2.0,
             following: Following::default(),
         }
@@ -69,8 +80,7 @@ enum Profile {
 /// Speed and arc length at each 0.1 s step of a profile (60 steps).
 fn rollout(
     profile: Profile,
-    v0: f64,
-    s0: f64,
+    (v0, s0, a0): (f64, f64, f64),
     target: f64,
     cfg: &PredictivePlanner,
 ) -> Vec<(f64, f64)> {
@@ -78,10 +88,10 @@ fn rollout(
         desired_speed_mps: target,
         ..IdmDriver::default()
     };
-    let (mut v, mut s) = (v0, s0);
+    let (mut v, mut s, mut a_prev) = (v0, s0, a0);
     let mut out = Vec::with_capacity(PREDICTION_STEPS);
     for _ in 0..PREDICTION_STEPS {
-        let a = match profile {
+        let wanted = match profile {
             Profile::Keep => idm_accel(&idm, v, None),
             Profile::Brake(b) => -b,
             Profile::StopAt(stop) => {
@@ -100,7 +110,9 @@ fn rollout(
                 }
             }
         };
-        let v1 = (v + a.clamp(-cfg.max_decel_mps2, 3.0) * DT).max(0.0);
+        let a = jerk_limited(wanted.clamp(-cfg.max_decel_mps2, 3.0), a_prev, cfg);
+        a_prev = a;
+        let v1 = (v + a * DT).max(0.0);
         s += 0.5 * (v + v1) * DT;
         v = v1;
         out.push((v, s));
@@ -108,51 +120,174 @@ fn rollout(
     out
 }
 
-/// Whether the ego's footprint along `roll` comes within the margin of a predicted pedestrian.
+/// A crossing vehicle's predicted footprint: centre and heading at steps 1…60, half extents.
+struct VehicleFuture {
+    poses: Vec<(DVec2, f64)>,
+    half: DVec2,
+}
+
+/// `wanted`, moved from `previous` by at most the jerk limit over one step.
+fn jerk_limited(wanted: f64, previous: f64, cfg: &PredictivePlanner) -> f64 {
+    cfg.max_jerk_mps3.map_or(wanted, |j| {
+        wanted.clamp(previous - j * DT, previous + j * DT)
+    })
+}
+
+/// Whether the ego's footprint along `roll` comes within the margin of a predicted pedestrian
+/// (centre) or a predicted crossing vehicle's footprint at the same step.
 fn conflicts(
     route: &RoutePath,
     fp: &Footprint,
     roll: &[(f64, f64)],
     peds: &[(DVec2, Vec<DVec2>)],
+    vehicles: &[VehicleFuture],
     cfg: &PredictivePlanner,
 ) -> bool {
     let (hl, hw) = (
         0.5 * fp.length_m + cfg.margin_m + PED_RADIUS_M,
         0.5 * fp.width_m + cfg.margin_m + PED_RADIUS_M,
     );
+    let ego_half = DVec2::new(
+        0.5 * fp.length_m + cfg.margin_m,
+        0.5 * fp.width_m + cfg.margin_m,
+    );
     roll.iter().enumerate().any(|(k, &(_, s))| {
         let (p, t) = route.path.sample(s);
-        peds.iter().any(|(_, traj)| {
+        let hit_ped = peds.iter().any(|(_, traj)| {
             traj.get(k).or(traj.last()).is_some_and(|q| {
                 let q = *q - p;
                 q.dot(t).abs() <= hl && q.perp_dot(t).abs() <= hw
             })
-        })
+        });
+        hit_ped
+            || vehicles.iter().any(|v| {
+                v.poses.get(k).or(v.poses.last()).is_some_and(|&(c, h)| {
+                    boxes_overlap((p, t.to_angle(), ego_half), (c, h, v.half))
+                })
+            })
     })
 }
 
-/// The ego's command queue (reaction latency).
+/// Every other vehicle that is not in-lane traffic, with its predicted footprint: in-lane
+/// traffic (inside the ego's corridor, heading within 45° of the route) is followed, not
+/// planned around. Without a fresh prediction a vehicle stands where it is seen now.
+fn crossing_vehicles<'a>(
+    route: &RoutePath,
+    fp: &Footprint,
+    others: impl Iterator<Item = Other<'a>>,
+    future: impl Fn(Entity, &Prediction) -> Option<Vec<DVec2>>,
+) -> Vec<VehicleFuture> {
+    others
+        .filter(|(_, _, k, _, _)| k.is_vehicle())
+        .filter_map(|(e, h, _, p, f)| {
+            let now = h.latest()?;
+            let (s, lateral) = route.path.project(now.position);
+            let (_, tangent) = route.path.sample(s);
+            let in_lane = lateral.abs() <= 0.5 * (fp.width_m + f.width_m)
+                && DVec2::from_angle(now.heading_rad).dot(tangent)
+                    > std::f64::consts::FRAC_1_SQRT_2;
+            if in_lane {
+                return None;
+            }
+            let poses = match future(e, p) {
+                Some(positions) => {
+                    let mut last = (now.position, now.heading_rad);
+                    positions
+                        .iter()
+                        .map(|&q| {
+                            let d = q - last.0;
+                            let heading = if d.length() > 0.05 {
+                                d.to_angle()
+                            } else {
+                                last.1
+                            };
+                            last = (q, heading);
+                            last
+                        })
+                        .collect()
+                }
+                None => vec![(now.position, now.heading_rad); PREDICTION_STEPS],
+            };
+            Some(VehicleFuture {
+                poses,
+                half: DVec2::new(0.5 * f.length_m, 0.5 * f.width_m),
+            })
+        })
+        .collect()
+}
+
+/// The ego's command queue (reaction latency) and recent predictions (prediction latency).
 #[derive(Default)]
 pub struct PlannerMemory {
     pending: BTreeMap<Entity, VecDeque<f64>>,
+    recent: BTreeMap<Entity, VecDeque<(u64, Vec<DVec2>)>>,
 }
 
+impl PlannerMemory {
+    /// Keeps this tick's fresh predictions and forgets those older than `k` ticks.
+    fn record<'a>(
+        &mut self,
+        tick: u64,
+        k: u64,
+        agents: impl Iterator<Item = (Entity, &'a Prediction)>,
+    ) {
+        for (e, p) in agents {
+            if p.made_at_tick == tick && !p.positions.is_empty() {
+                self.recent
+                    .entry(e)
+                    .or_default()
+                    .push_back((tick, p.positions.clone()));
+            }
+        }
+        self.recent.retain(|_, q| {
+            while q.front().is_some_and(|(t, _)| *t + k < tick) {
+                q.pop_front();
+            }
+            !q.is_empty()
+        });
+    }
+
+    /// The future of `e` from now at steps 1…60 under a prediction latency of `k` ticks: the
+    /// prediction made k ticks ago from its step k + 1 on, held at its last point; `None` when
+    /// there is none.
+    fn future(&self, e: Entity, p: &Prediction, tick: u64, k: u64) -> Option<Vec<DVec2>> {
+        if k == 0 {
+            return (p.made_at_tick == tick && !p.positions.is_empty())
+                .then(|| p.positions.clone());
+        }
+        let (_, old) = self.recent.get(&e)?.iter().find(|(t, _)| t + k == tick)?;
+        let last = *old.last()?;
+        Some(
+            (0..PREDICTION_STEPS)
+                .map(|j| old.get(j + k as usize).copied().unwrap_or(last))
+                .collect(),
+        )
+    }
+}
+
+/// An agent as the planner reads it: its entity, observations, kind, prediction and footprint.
+type Other<'a> = (
+    Entity,
+    &'a ObservedHistory,
+    &'a AgentKind,
+    &'a Prediction,
+    &'a Footprint,
+);
+
 /// Each pedestrian's observed position now and its future at steps 1…60, as the planner sees
-/// them.
+/// them (standing where seen now without a prediction).
 fn pedestrian_futures<'a>(
-    tick: u64,
-    others: impl Iterator<Item = (&'a ObservedHistory, &'a AgentKind, &'a Prediction)>,
+    others: impl Iterator<Item = Other<'a>>,
+    future: impl Fn(Entity, &Prediction) -> Option<Vec<DVec2>>,
 ) -> Vec<(DVec2, Vec<DVec2>)> {
     others
-        .filter(|(_, k, _)| **k == AgentKind::Pedestrian)
-        .filter_map(|(h, _, p)| {
+        .filter(|(_, _, k, _, _)| **k == AgentKind::Pedestrian)
+        .filter_map(|(e, h, _, p, _)| {
             let now = h.latest()?.position;
-            let fresh = !p.positions.is_empty() && p.made_at_tick == tick;
-            Some(if fresh {
-                (now, p.positions.clone())
-            } else {
-                (now, vec![now; PREDICTION_STEPS])
-            })
+            Some((
+                now,
+                future(e, p).unwrap_or_else(|| vec![now; PREDICTION_STEPS]),
+            ))
         })
         .collect()
 }
@@ -165,12 +300,18 @@ pub fn plan(
     map: Res<RoadMap>,
     mut memory: Local<PlannerMemory>,
     mut ego: Query<(Entity, EgoQuery), With<Ego>>,
-    others: Query<(&ObservedHistory, &AgentKind, &Prediction, &Footprint), Without<Ego>>,
+    others: Query<Other, Without<Ego>>,
 ) {
-    let PlannerMemory { pending } = &mut *memory;
+    let k = (cfg.prediction_latency_s / clock.dt_s).round() as u64;
+    if k > 0 {
+        memory.record(clock.tick, k, others.iter().map(|(e, _, _, p, _)| (e, p)));
+    }
+    let memory = &mut *memory;
     for (entity, (pose, bike, route, plan, fp, goal, mut cmd)) in &mut ego {
         let crossings = &plan.crossings;
-        let peds = pedestrian_futures(clock.tick, others.iter().map(|(h, k, p, _)| (h, k, p)));
+        let future = |e: Entity, p: &Prediction| memory.future(e, p, clock.tick, k);
+        let peds = pedestrian_futures(others.iter(), future);
+        let crossing = crossing_vehicles(route, fp, others.iter(), future);
         let (v, s0) = (bike.speed_mps, route.progress_m);
         let front = s0 + 0.5 * fp.length_m;
         let target = goal.target_speed_mps.min(envelope_over(
@@ -212,8 +353,8 @@ pub fn plan(
         }
         let mut best: Option<(f64, f64)> = None;
         for p in candidates {
-            let roll = rollout(p, v, s0, target, &cfg);
-            if conflicts(route, fp, &roll, &peds, &cfg) {
+            let roll = rollout(p, (v, s0, cmd.accel_mps2), target, &cfg);
+            if conflicts(route, fp, &roll, &peds, &crossing, &cfg) {
                 continue;
             }
             let progress = roll.last().map_or(s0, |r| r.1);
@@ -230,8 +371,8 @@ pub fn plan(
         // Other vehicles and the route end: the baseline's following.
         let vehicles = others
             .iter()
-            .filter(|(_, k, _, _)| k.is_vehicle())
-            .filter_map(|(h, k, _, f)| h.latest().map(|s| Obstacle::observed(s, *f, *k)));
+            .filter(|(_, _, k, _, _)| k.is_vehicle())
+            .filter_map(|(_, h, k, _, f)| h.latest().map(|s| Obstacle::observed(s, *f, *k)));
         let (follow, bound) = cfg.following.obstacle_accel(route, fp, v, target, vehicles);
         if bound {
             accel = accel.min(follow);
@@ -241,7 +382,8 @@ pub fn plan(
             bike.max_accel_mps2,
         );
         let delay = (cfg.reaction_latency_s / clock.dt_s).round() as usize;
-        let queue = pending.entry(entity).or_default();
+        let queue = memory.pending.entry(entity).or_default();
+        let accel = jerk_limited(accel, queue.back().copied().unwrap_or(cmd.accel_mps2), &cfg);
         queue.push_back(accel);
         let applied = if queue.len() > delay {
             queue.pop_front().unwrap_or(accel)
@@ -250,5 +392,73 @@ pub fn plan(
         };
         cmd.accel_mps2 = applied;
         cmd.steer_rad = pure_pursuit(pose, bike, route);
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn prediction(tick: u64, x0: f64) -> Prediction {
+        Prediction {
+            made_at_tick: tick,
+            predictor: "test".into(),
+            positions: (1..=PREDICTION_STEPS)
+                .map(|k| DVec2::new(x0 + k as f64, 0.0))
+                .collect(),
+        }
+    }
+
+    #[test]
+    fn a_late_predictor_is_planned_on_from_the_step_that_is_now() {
+        let mut world = World::new();
+        let e = world.spawn_empty().id();
+        let mut memory = PlannerMemory::default();
+        // Predictions made at ticks 10, 11, 12: x = x0 + k at step k.
+        for t in 10..=12 {
+            let p = prediction(t, 100.0 * t as f64);
+            memory.record(t, 2, std::iter::once((e, &p)));
+        }
+        let now = prediction(12, 1200.0);
+        // No latency: this tick's prediction as it is.
+        assert_eq!(memory.future(e, &now, 12, 0), Some(now.positions.clone()));
+        // Two ticks late: the prediction of tick 10, from its step 3 (= 1 step after now) on,
+        // held at its last point for the two steps it does not reach.
+        let late = memory
+            .future(e, &now, 12, 2)
+            .unwrap_or_else(|| panic!("none"));
+        assert_eq!(late.len(), PREDICTION_STEPS);
+        assert_eq!(late[0], DVec2::new(1003.0, 0.0));
+        assert_eq!(late[57], DVec2::new(1060.0, 0.0));
+        assert_eq!(late[59], DVec2::new(1060.0, 0.0));
+        // Older ones are forgotten; an agent never predicted has none.
+        assert!(memory.recent.get(&e).is_some_and(|q| q.len() == 3));
+        memory.record(13, 2, std::iter::empty());
+        assert!(memory.recent.get(&e).is_some_and(|q| q.len() == 2));
+        assert_eq!(memory.future(world.spawn_empty().id(), &now, 12, 2), None);
+    }
+
+    #[test]
+    fn the_jerk_limit_bounds_each_step_of_a_profile_and_none_leaves_it_alone() {
+        let free = PredictivePlanner::default();
+        let limited = PredictivePlanner {
+            max_jerk_mps3: Some(10.0),
+            ..PredictivePlanner::default()
+        };
+        assert_eq!(jerk_limited(-8.0, 0.0, &free), -8.0);
+        assert!((jerk_limited(-8.0, 0.0, &limited) + 1.0).abs() < 1e-12);
+        // Braking at −8 from cruising: −1, −2, … −8 m/s² over the first 8 steps.
+        let roll = rollout(Profile::Brake(8.0), (10.0, 0.0, 0.0), 10.0, &limited);
+        let accel: Vec<f64> = std::iter::once(10.0)
+            .chain(roll.iter().map(|r| r.0))
+            .collect::<Vec<_>>()
+            .windows(2)
+            .map(|w| (w[1] - w[0]) / DT)
+            .take(9)
+            .collect();
+        for (k, a) in accel.iter().enumerate() {
+            let want = -((k + 1) as f64).min(8.0);
+            assert!((a - want).abs() < 1e-9, "step {k}: {a} vs {want}");
+        }
     }
 }

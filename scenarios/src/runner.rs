@@ -487,6 +487,8 @@ pub fn planner_for(scenario: &Scenario, default: PlannerName) -> PlannerKind {
                 max_decel_mps2: p.max_decel_mps2.unwrap_or(d.max_decel_mps2),
                 comfort_decel_mps2: p.comfort_decel_mps2.unwrap_or(d.comfort_decel_mps2),
                 reaction_latency_s: p.reaction_latency_s.unwrap_or(d.reaction_latency_s),
+                prediction_latency_s: p.prediction_latency_s.unwrap_or(d.prediction_latency_s),
+                max_jerk_mps3: p.max_jerk_mps3.or(d.max_jerk_mps3),
                 ..d
             })
         }

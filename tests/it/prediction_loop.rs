@@ -224,3 +224,34 @@ fn the_ego_yields_to_a_pedestrian_on_the_crossing_then_drives_on() {
         );
     }
 }
+
+const CROSSING_CAR: &str = r#"
+name = "crossing-car"
+map = "builtin:four_way"
+duration_s = 20.0
+seed = 1
+[ego]
+start = [-60.0, -1.75]
+goal = [60.0, -1.75]
+speed_kmh = 30.0
+[[vehicle]]
+start = [1.75, -60.0]
+goal = [1.75, 60.0]
+speed_kmh = 30.0
+motion = "scripted"
+"#;
+
+#[test]
+fn a_car_crossing_the_junction_is_avoided_on_its_prediction_and_hit_without() {
+    // A scripted car (it reacts to nothing) reaches the junction when the ego does. Without
+    // prediction the ego sees it standing where it is and only follows what is in its lane: it
+    // is hit; with constant velocity the car's predicted footprint crosses the ego's path and the
+    // ego brakes in time.
+    let s = scenario(CROSSING_CAR);
+    let none = run_with_predictor(&s, 1, &PredictorChoice::None).expect("runs");
+    let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("runs");
+    assert_eq!(none.report.safety.ego_collisions, 1);
+    assert_eq!(cvm.report.safety.ego_collisions, 0);
+    let braked = first_brake(&cvm).expect("cvm brakes");
+    assert!(braked < first_brake(&none).unwrap_or(u64::MAX), "{braked}");
+}

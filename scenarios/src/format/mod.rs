@@ -196,6 +196,11 @@ pub struct PlannerParams {
     pub comfort_decel_mps2: Option<f64>,
     /// Prediction-aware planner: delay before a command takes effect (s).
     pub reaction_latency_s: Option<f64>,
+    /// Prediction-aware planner: age of the predictions it plans on — a predictor slower than
+    /// the tick (s; rounded to ticks).
+    pub prediction_latency_s: Option<f64>,
+    /// Prediction-aware planner: largest rate of change of its command (m/s³; default: none).
+    pub max_jerk_mps3: Option<f64>,
     /// Baseline planner: IDM time headway (s).
     pub time_headway_s: Option<f64>,
 }
@@ -927,6 +932,8 @@ impl Scenario {
                 ("max_decel_mps2", p.max_decel_mps2, 0.1, 15.0),
                 ("comfort_decel_mps2", p.comfort_decel_mps2, 0.1, 15.0),
                 ("reaction_latency_s", p.reaction_latency_s, 0.0, 3.0),
+                ("prediction_latency_s", p.prediction_latency_s, 0.0, 3.0),
+                ("max_jerk_mps3", p.max_jerk_mps3, 0.5, 1000.0),
                 ("time_headway_s", p.time_headway_s, 0.0, 10.0),
             ];
             for (name, v, lo, hi) in checks {
@@ -1249,6 +1256,24 @@ mod tests {
             "pedestrian.0.waypoints",
         );
         check_err(&HEAD.replace("5.0", "0.0"), "duration_s");
+        check_err(
+            &format!(
+                "{HEAD}[[pedestrian]]\nwaypoints=[[0,0],[0,1]]\nspeed_kmh=5.0\nspeed_change={{at_waypoint=1,speed_kmh=11.0}}\n"
+            ),
+            "s.toml:7:14: pedestrian.0.speed_change: a reactive walker only; at_waypoint must name a waypoint before the last",
+        );
+        check_err(
+            &format!(
+                "{HEAD}[[pedestrian]]\nwaypoints=[[0,0],[0,1],[0,2]]\nspeed_kmh=5.0\nspeed_change={{at_waypoint=1,speed_kmh=0.0}}\n"
+            ),
+            "pedestrian.0.speed_change",
+        );
+        check_err(
+            &format!(
+                "{HEAD}[ego]\nstart=[0.0,0.0]\ngoal=[1.0,0.0]\nspeed_kmh=4.0\nplanner_params={{prediction_latency_s=9.0}}\n"
+            ),
+            "ego.planner_params.prediction_latency_s: must be in [0, 3]",
+        );
     }
 
     #[test]
