@@ -175,11 +175,12 @@ fn crossing_vehicles<'a>(
     route: &RoutePath,
     fp: &Footprint,
     others: impl Iterator<Item = Other<'a>>,
-    future: impl Fn(Entity, &Prediction) -> Option<Vec<DVec2>>,
+    future: impl Fn(&Other) -> Option<Vec<DVec2>>,
 ) -> Vec<VehicleFuture> {
     others
-        .filter(|(_, _, k, _, _)| k.is_vehicle())
-        .filter_map(|(e, h, _, p, f)| {
+        .filter(|o| o.3.is_vehicle())
+        .filter_map(|o| {
+            let (h, f) = (o.2, o.5);
             let now = h.latest()?;
             let (s, lateral) = route.path.project(now.position);
             let (_, tangent) = route.path.sample(s);
@@ -189,7 +190,7 @@ fn crossing_vehicles<'a>(
             if in_lane {
                 return None;
             }
-            let poses = match future(e, p) {
+            let poses = match future(&o) {
                 Some(positions) => {
                     let mut last = (now.position, now.heading_rad);
                     positions
@@ -265,9 +266,10 @@ impl PlannerMemory {
     }
 }
 
-/// An agent as the planner reads it: its entity, observations, kind, prediction and footprint.
+/// An agent as the planner reads it: its entity, id, observations, kind, prediction, footprint.
 type Other<'a> = (
     Entity,
+    &'a AgentId,
     &'a ObservedHistory,
     &'a AgentKind,
     &'a Prediction,
@@ -278,18 +280,150 @@ type Other<'a> = (
 /// them (standing where seen now without a prediction).
 fn pedestrian_futures<'a>(
     others: impl Iterator<Item = Other<'a>>,
-    future: impl Fn(Entity, &Prediction) -> Option<Vec<DVec2>>,
+    future: impl Fn(&Other) -> Option<Vec<DVec2>>,
 ) -> Vec<(DVec2, Vec<DVec2>)> {
     others
-        .filter(|(_, _, k, _, _)| **k == AgentKind::Pedestrian)
-        .filter_map(|(e, h, _, p, _)| {
-            let now = h.latest()?.position;
+        .filter(|o| *o.3 == AgentKind::Pedestrian)
+        .filter_map(|o| {
+            let now = o.2.latest()?.position;
             Some((
                 now,
-                future(e, p).unwrap_or_else(|| vec![now; PREDICTION_STEPS]),
+                future(&o).unwrap_or_else(|| vec![now; PREDICTION_STEPS]),
             ))
         })
         .collect()
+}
+
+/// What a profile choice is made from, besides the futures.
+struct Situation<'a> {
+    cfg: &'a PredictivePlanner,
+    map: &'a RoadMap,
+    route: &'a RoutePath,
+    plan: &'a RoutePlan,
+    fp: &'a Footprint,
+    /// Speed (m/s), progress (m) and current command (m/s²).
+    state: (f64, f64, f64),
+    target: f64,
+}
+
+/// The first-step acceleration of the most progressive profile with no predicted conflict
+/// (never beyond the largest deceleration), under the yield rule.
+fn choose(sit: &Situation, peds: &[(DVec2, Vec<DVec2>)], vehicles: &[VehicleFuture]) -> f64 {
+    let Situation {
+        cfg,
+        map,
+        route,
+        plan,
+        fp,
+        state: (v, s0, a0),
+        target,
+    } = *sit;
+    let crossings = &plan.crossings;
+    let front = s0 + 0.5 * fp.length_m;
+    // Yield: the one rule every driver shares, on this planner's predictions.
+    let yield_stop = crossing::yield_line(crossings, front, v, cfg.max_decel_mps2, |ci| {
+        let poly = map.crosswalks[ci].polygon();
+        peds.iter().any(|(now, traj)| {
+            crossing::claims(
+                &poly,
+                cfg.yield_lookahead_s,
+                std::iter::once(*now).chain(traj.iter().copied()),
+            )
+        })
+    });
+    let next_crossing = crossings
+        .iter()
+        .find(|(_, entry, _)| *entry > front)
+        .map(|(_, e, _)| *e - 0.5 * fp.length_m - crossing::STOP_LINE_M);
+    let mut candidates = vec![
+        Profile::Keep,
+        Profile::Creep,
+        Profile::Brake(1.5),
+        Profile::Brake(cfg.comfort_decel_mps2),
+        Profile::Brake(6.0),
+        Profile::Brake(cfg.max_decel_mps2),
+    ];
+    if let Some(stop) = next_crossing {
+        candidates.push(Profile::StopAt(stop));
+    }
+    // The planner's stop line is its centre's: the shared line is for the front.
+    let feasible_yield = yield_stop.map(|line| line - 0.5 * fp.length_m);
+    if let Some(stop) = feasible_yield {
+        candidates.retain(|p| matches!(p, Profile::StopAt(_) | Profile::Brake(_)));
+        candidates.push(Profile::StopAt(stop));
+    }
+    let mut best: Option<(f64, f64)> = None;
+    for p in candidates {
+        let roll = rollout(p, (v, s0, a0), target, cfg);
+        if conflicts(route, fp, &roll, peds, vehicles, cfg) {
+            continue;
+        }
+        let progress = roll.last().map_or(s0, |r| r.1);
+        // Yielding: no profile may carry the ego past the stop line before the crossing.
+        if feasible_yield.is_some_and(|stop| progress > stop + 0.05) {
+            continue;
+        }
+        let first = (roll[0].0 - v) / DT;
+        if best.is_none_or(|(bp, _)| progress > bp + 1e-9) {
+            best = Some((progress, first));
+        }
+    }
+    best.map_or(-cfg.max_decel_mps2, |(_, a)| a)
+}
+
+/// Planning-aware prediction error: with this resource present (the realised positions of an
+/// identical earlier run), the planner also chooses its profile on the true futures each tick —
+/// without acting on it — and records both choices.
+#[derive(Resource, Clone, Debug, Default)]
+pub struct PlanningProbe {
+    /// True positions per agent and tick, from the earlier run.
+    pub truth: BTreeMap<AgentId, BTreeMap<u64, DVec2>>,
+    /// Per tick: the profile's first acceleration chosen on the predictions, and on the truth.
+    pub choices: Vec<ProbeChoice>,
+}
+
+/// One tick's two choices.
+#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
+pub struct ProbeChoice {
+    /// Tick.
+    pub tick: u64,
+    /// First acceleration of the profile chosen on the predictions (m/s²).
+    pub predicted_mps2: f64,
+    /// First acceleration of the profile chosen on the true futures (m/s²).
+    pub true_mps2: f64,
+}
+
+impl PlanningProbe {
+    /// The probe for a run identical to the one `log` recorded.
+    pub fn from_log(log: &crossloop_sim::record::RunLog) -> Self {
+        let mut truth: BTreeMap<AgentId, BTreeMap<u64, DVec2>> = BTreeMap::new();
+        for t in &log.ticks {
+            for s in &t.states {
+                truth.entry(s.id).or_default().insert(t.tick, s.position);
+            }
+        }
+        Self {
+            truth,
+            choices: Vec::new(),
+        }
+    }
+
+    /// The true future of `id` seen at `tick`, steps 1…60 (observed at `tick` = recorded at
+    /// `tick − 1`, so step k is recorded at `tick − 1 + k`), held at its last known point.
+    fn future(&self, id: AgentId, tick: u64) -> Option<Vec<DVec2>> {
+        let track = self.truth.get(&id)?;
+        let mut last = *track.range(..tick).next_back()?.1;
+        Some(
+            (1..=PREDICTION_STEPS as u64)
+                .map(|k| {
+                    if let Some(p) = track.get(&(tick + k - 1)) {
+                        last = *p;
+                    }
+                    last
+                })
+                .collect(),
+        )
+    }
 }
 
 /// Picks the profile and writes the ego command.
@@ -299,81 +433,60 @@ pub fn plan(
     clock: Res<Clock>,
     map: Res<RoadMap>,
     mut memory: Local<PlannerMemory>,
+    mut probe: Option<ResMut<PlanningProbe>>,
     mut ego: Query<(Entity, EgoQuery), With<Ego>>,
     others: Query<Other, Without<Ego>>,
 ) {
     let k = (cfg.prediction_latency_s / clock.dt_s).round() as u64;
     if k > 0 {
-        memory.record(clock.tick, k, others.iter().map(|(e, _, _, p, _)| (e, p)));
+        memory.record(
+            clock.tick,
+            k,
+            others.iter().map(|(e, _, _, _, p, _)| (e, p)),
+        );
     }
     let memory = &mut *memory;
     for (entity, (pose, bike, route, plan, fp, goal, mut cmd)) in &mut ego {
-        let crossings = &plan.crossings;
-        let future = |e: Entity, p: &Prediction| memory.future(e, p, clock.tick, k);
+        let future = |o: &Other| memory.future(o.0, o.4, clock.tick, k);
         let peds = pedestrian_futures(others.iter(), future);
         let crossing = crossing_vehicles(route, fp, others.iter(), future);
         let (v, s0) = (bike.speed_mps, route.progress_m);
         let front = s0 + 0.5 * fp.length_m;
-        let target = goal.target_speed_mps.min(envelope_over(
-            &plan.speed_envelope,
-            2.0 * route.progress_m - front,
-            front,
-        ));
-        // Yield: the one rule every driver shares, on this planner's predictions.
-        let yield_stop = crossing::yield_line(crossings, front, v, cfg.max_decel_mps2, |ci| {
-            let poly = map.crosswalks[ci].polygon();
-            peds.iter().any(|(now, traj)| {
-                crossing::claims(
-                    &poly,
-                    cfg.yield_lookahead_s,
-                    std::iter::once(*now).chain(traj.iter().copied()),
-                )
-            })
-        });
-        let next_crossing = crossings
-            .iter()
-            .find(|(_, entry, _)| *entry > front)
-            .map(|(_, e, _)| *e - 0.5 * fp.length_m - crossing::STOP_LINE_M);
-        let mut candidates = vec![
-            Profile::Keep,
-            Profile::Creep,
-            Profile::Brake(1.5),
-            Profile::Brake(cfg.comfort_decel_mps2),
-            Profile::Brake(6.0),
-            Profile::Brake(cfg.max_decel_mps2),
-        ];
-        if let Some(stop) = next_crossing {
-            candidates.push(Profile::StopAt(stop));
+        let sit = Situation {
+            cfg: &cfg,
+            map: &map,
+            route,
+            plan,
+            fp,
+            state: (v, s0, cmd.accel_mps2),
+            target: goal.target_speed_mps.min(envelope_over(
+                &plan.speed_envelope,
+                2.0 * route.progress_m - front,
+                front,
+            )),
+        };
+        let mut accel = choose(&sit, &peds, &crossing);
+        if let Some(probe) = probe.as_deref_mut() {
+            let truth = |o: &Other| probe.future(*o.1, clock.tick);
+            let true_mps2 = choose(
+                &sit,
+                &pedestrian_futures(others.iter(), truth),
+                &crossing_vehicles(route, fp, others.iter(), truth),
+            );
+            probe.choices.push(ProbeChoice {
+                tick: clock.tick,
+                predicted_mps2: accel,
+                true_mps2,
+            });
         }
-        // The planner's stop line is its centre's: the shared line is for the front.
-        let feasible_yield = yield_stop.map(|line| line - 0.5 * fp.length_m);
-        if let Some(stop) = feasible_yield {
-            candidates.retain(|p| matches!(p, Profile::StopAt(_) | Profile::Brake(_)));
-            candidates.push(Profile::StopAt(stop));
-        }
-        let mut best: Option<(f64, f64)> = None;
-        for p in candidates {
-            let roll = rollout(p, (v, s0, cmd.accel_mps2), target, &cfg);
-            if conflicts(route, fp, &roll, &peds, &crossing, &cfg) {
-                continue;
-            }
-            let progress = roll.last().map_or(s0, |r| r.1);
-            // Yielding: no profile may carry the ego past the stop line before the crossing.
-            if feasible_yield.is_some_and(|stop| progress > stop + 0.05) {
-                continue;
-            }
-            let a0 = (roll[0].0 - v) / DT;
-            if best.is_none_or(|(bp, _)| progress > bp + 1e-9) {
-                best = Some((progress, a0));
-            }
-        }
-        let mut accel = best.map_or(-cfg.max_decel_mps2, |(_, a)| a);
         // Other vehicles and the route end: the baseline's following.
         let vehicles = others
             .iter()
-            .filter(|(_, _, k, _, _)| k.is_vehicle())
-            .filter_map(|(_, h, k, _, f)| h.latest().map(|s| Obstacle::observed(s, *f, *k)));
-        let (follow, bound) = cfg.following.obstacle_accel(route, fp, v, target, vehicles);
+            .filter(|o| o.3.is_vehicle())
+            .filter_map(|(_, _, h, k, _, f)| h.latest().map(|s| Obstacle::observed(s, *f, *k)));
+        let (follow, bound) = cfg
+            .following
+            .obstacle_accel(route, fp, v, sit.target, vehicles);
         if bound {
             accel = accel.min(follow);
         }

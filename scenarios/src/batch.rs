@@ -10,9 +10,10 @@ use std::path::{Path, PathBuf};
 use crossloop_sim::metrics::SafetyMetrics;
 use serde::{Deserialize, Serialize};
 
-use crate::compare::{PredictorChoice, run_predicting};
+use crate::compare::{PredictorChoice, run_planning_aware, run_predicting};
 use crate::format::{PredictorName, Scenario, ScenarioError};
 use crate::ncap::{self, Band};
+use crate::planning_aware::PlanningAware;
 use crate::runner::OracleCheck;
 use crate::verdict::{self, Check, NcapCell};
 
@@ -92,6 +93,9 @@ pub struct BatchRecord {
     /// With the oracle: whether its future was the one its run realised.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub oracle: Option<OracleCheck>,
+    /// When asked for: the planner's choices on predictions vs on the true futures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planning_aware: Option<PlanningAware>,
 }
 
 /// Perception in a record.
@@ -201,6 +205,17 @@ pub fn plan(
 
 /// Runs one job; a run that fails is a record with its error, not an abort.
 pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord {
+    run_job_with(job, total, choice, false)
+}
+
+/// Like [`run_job`]; with `planning_aware`, the record gets the planning-aware error
+/// ([`run_planning_aware`]).
+pub fn run_job_with(
+    job: &Job,
+    total: usize,
+    choice: &PredictorChoice,
+    planning_aware: bool,
+) -> BatchRecord {
     let s = &job.scenario;
     let mut record = BatchRecord {
         index: job.index,
@@ -219,8 +234,14 @@ pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord
         accuracy: None,
         perception: None,
         oracle: None,
+        planning_aware: None,
     };
-    match run_predicting(s, job.seed, None, choice) {
+    let out = if planning_aware {
+        run_planning_aware(s, job.seed, None, choice)
+    } else {
+        run_predicting(s, job.seed, None, choice)
+    };
+    match out {
         Ok(out) => {
             let cell = verdict::ncap_cell(s, &out.log);
             let checks = s
@@ -248,6 +269,7 @@ pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord
                     .min_by(f64::total_cmp),
             });
             record.oracle = out.report.oracle;
+            record.planning_aware = out.report.planning_aware.clone();
             record.safety = Some(out.report.safety);
         }
         Err(e) => record.error = Some(e.to_string()),

@@ -16,6 +16,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::format::{PlannerName, Scenario, ScenarioError};
 use crate::runner::{OracleCheck, RunOptions, RunOutput, planner_for, run_with};
+use crossloop_planner::predictive::PlanningProbe;
 use crossloop_sim::components::{AgentId, AgentKind};
 use crossloop_sim::record::{ReplayStarts, RunLog};
 use glam::DVec2;
@@ -98,20 +99,27 @@ pub fn run_predicting(
             message: "predictors work at 10 Hz: dt_s must be 0.1".into(),
         });
     }
-    let predictor: Option<Box<dyn TrajectoryPredictor>> = match choice {
-        PredictorChoice::None => None,
-        PredictorChoice::Cvm => Some(Box::new(CvmPredictor)),
-        PredictorChoice::Snapshot(m) => Some(Box::new(SnapshotPredictor::with_engine(
-            m.clone(),
-            Selection::Distance,
-        ))),
-        PredictorChoice::Oracle => return run_oracle(scenario, seed, duration_s),
-    };
+    if matches!(choice, PredictorChoice::Oracle) {
+        return run_oracle(scenario, seed, duration_s);
+    }
+    let predictor = predictor_of(choice);
     run_with(scenario, &opts, |app| {
         if let Some(p) = predictor {
             app.add_plugins(PredictorPlugin::new(p));
         }
     })
+}
+
+/// The predictor of `choice` (`None`: no prediction; the oracle is made by [`run_oracle`]).
+fn predictor_of(choice: &PredictorChoice) -> Option<Box<dyn TrajectoryPredictor>> {
+    match choice {
+        PredictorChoice::None | PredictorChoice::Oracle => None,
+        PredictorChoice::Cvm => Some(Box::new(CvmPredictor)),
+        PredictorChoice::Snapshot(m) => Some(Box::new(SnapshotPredictor::with_engine(
+            m.clone(),
+            Selection::Distance,
+        ))),
+    }
 }
 
 /// Most runs with the oracle in the loop before its future is taken as it is.
@@ -197,6 +205,44 @@ fn pedestrian_deviation(a: &RunLog, b: &RunLog) -> Option<f64> {
     keys.into_iter()
         .map(|k| Some(pa.get(k)?.distance(*pb.get(k)?)))
         .try_fold(0.0, |m: f64, d| Some(m.max(d?)))
+}
+
+/// Like [`run_predicting`], with the planning-aware error: the run is made twice, the second time
+/// with a [`PlanningProbe`] holding the first run's realised positions, so that each tick the
+/// planner also chooses on the true futures (without acting on it). The oracle has none (its
+/// prediction is the truth). An error if the probe changed the run.
+pub fn run_planning_aware(
+    scenario: &Scenario,
+    seed: u64,
+    duration_s: Option<f64>,
+    choice: &PredictorChoice,
+) -> Result<RunOutput, ScenarioError> {
+    let first = run_predicting(scenario, seed, duration_s, choice)?;
+    if matches!(choice, PredictorChoice::Oracle) {
+        return Ok(first);
+    }
+    let probe = PlanningProbe::from_log(&first.log);
+    let opts = RunOptions {
+        seed: Some(seed),
+        duration_s,
+        planner: planner_for(scenario, PlannerName::Predictive),
+    };
+    let predictor = predictor_of(choice);
+    let second = run_with(scenario, &opts, |app| {
+        app.insert_resource(probe);
+        if let Some(p) = predictor {
+            app.add_plugins(PredictorPlugin::new(p));
+        }
+    })?;
+    if second.log.ticks != first.log.ticks {
+        return Err(ScenarioError::Invalid {
+            path: scenario.source.clone(),
+            line_col: None,
+            field: "planning_aware".into(),
+            message: "the planning probe changed the run".into(),
+        });
+    }
+    Ok(second)
 }
 
 /// Runs every (predictor, seed) pair on `jobs` threads; the result does not depend on `jobs`.

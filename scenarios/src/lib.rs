@@ -7,6 +7,7 @@ pub mod compare;
 pub mod format;
 pub mod library;
 pub mod ncap;
+pub mod planning_aware;
 pub mod runner;
 pub mod soak;
 pub mod study;

@@ -2,7 +2,9 @@
 
 use std::path::PathBuf;
 
+use crate::planning_aware::PlanningAware;
 use bevy_app::App;
+use crossloop_planner::predictive::PlanningProbe;
 use crossloop_planner::{
     BaselinePlanner, Following, PlannerKind, PlannerPlugin, PredictivePlanner,
 };
@@ -84,6 +86,9 @@ pub struct RunReport {
     /// With the oracle in the loop: whether the future it was given is the one its run realised.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub oracle: Option<OracleCheck>,
+    /// With a planning probe: the planner's choices on predictions vs on the true futures.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planning_aware: Option<PlanningAware>,
 }
 
 /// How far the oracle's future is from the run it was used in: pedestrians that react to the ego
@@ -568,6 +573,10 @@ pub fn run_with(
     }
     let sensor = sim.world().resource::<SensorModel>().clone();
     let mut report = report(scenario, &source, &crossings, seed, ticks, &log);
+    report.planning_aware = sim
+        .world_mut()
+        .remove_resource::<PlanningProbe>()
+        .map(|p| crate::planning_aware::summarise(&p.choices, &log));
     let sightings = detection::sightings(&log);
     report.perception = PerceptionReport {
         sensor,
@@ -615,5 +624,6 @@ fn report(
         agents,
         perception: PerceptionReport::default(),
         oracle: None,
+        planning_aware: None,
     }
 }

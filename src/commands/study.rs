@@ -48,6 +48,9 @@ pub struct StudyArgs {
     /// Snapshot weights (default: the official main weights next to the checkout).
     #[arg(long)]
     pub weights: Option<PathBuf>,
+    /// Also measure the planning-aware prediction error (each run is made twice).
+    #[arg(long)]
+    pub planning_aware: bool,
 }
 
 /// The study's records in job order; ego speeds from the variants.
@@ -93,7 +96,8 @@ fn run_jobs(a: &StudyArgs) -> anyhow::Result<study::Study> {
                     .choices
                     .get(&job.predictor)
                     .context("predictor prepared")?;
-                let record: BatchRecord = batch::run_job(job, plan.total, choice);
+                let record: BatchRecord =
+                    batch::run_job_with(job, plan.total, choice, a.planning_aware);
                 bar.inc(1);
                 Ok(StudyRun {
                     ego_speed_kmh: job.scenario.ego.as_ref().map(|e| e.speed_kmh),
@@ -123,6 +127,9 @@ fn command_line(a: &StudyArgs) -> String {
     }
     if let Some(p) = &a.perception {
         c += &format!(" --perception {p}");
+    }
+    if a.planning_aware {
+        c += " --planning-aware";
     }
     c
 }
@@ -202,9 +209,10 @@ pub fn default_suite() -> anyhow::Result<()> {
         sweeps: Vec::new(),
         perception: None,
         weights: None,
+        planning_aware: false,
     };
     run(a)?;
     print(
-        "\nThe full study (30 seeds, JSON and a Markdown report):\n  crossloop study --seeds 1..30 --jobs 2 --out study.json --md study.md\n",
+        "\nThe full study (30 seeds, JSON and a Markdown report):\n  crossloop study --seeds 1..30 --jobs 2 --planning-aware --out study.json --md study.md\n",
     )
 }

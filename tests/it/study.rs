@@ -10,7 +10,7 @@ const LIBRARY: [&str; 2] = [
     "builtin:prediction/accelerator",
 ];
 
-fn study(dir: &std::path::Path, paths: &[&str], jobs: &str) -> (Vec<u8>, Value) {
+fn study(dir: &std::path::Path, paths: &[&str], jobs: &str, extra: &[&str]) -> (Vec<u8>, Value) {
     let out = dir.join(format!("study_{jobs}.json"));
     let md = dir.join(format!("study_{jobs}.md"));
     let o = Command::new(env!("CARGO_BIN_EXE_crossloop"))
@@ -28,6 +28,7 @@ fn study(dir: &std::path::Path, paths: &[&str], jobs: &str) -> (Vec<u8>, Value) 
             "--md",
             md.to_str().expect("utf8"),
         ])
+        .args(extra)
         .output()
         .expect("runs");
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
@@ -64,8 +65,8 @@ fn interval<'a>(
 #[test]
 fn study_is_identical_across_jobs_its_oracle_is_consistent_and_it_separates_cvm_from_the_oracle() {
     let dir = tempfile::tempdir().expect("tmp");
-    let (one, v) = study(dir.path(), &LIBRARY, "1");
-    let (two, _) = study(dir.path(), &LIBRARY, "2");
+    let (one, v) = study(dir.path(), &LIBRARY, "1", &["--planning-aware"]);
+    let (two, _) = study(dir.path(), &LIBRARY, "2", &["--planning-aware"]);
     assert!(one == two, "study JSON differs between --jobs 1 and 2");
     // 2 families × 9 variants × 3 predictors × 3 seeds.
     assert_eq!(v["runs"].as_array().map(Vec::len), Some(162));
@@ -93,6 +94,21 @@ fn study_is_identical_across_jobs_its_oracle_is_consistent_and_it_separates_cvm_
     // gently.
     let d = interval(&v, "pred-accelerator", "max decel m/s²", "cvm", "oracle");
     assert!(d["lo"].as_f64().expect("lo") > 0.0, "{d}");
+    // Planning-aware error: on the kerb stopper, no prediction (it stands where it is seen)
+    // chooses as the truth would, constant velocity does not.
+    let pa = interval(
+        &v,
+        "pred-kerb-stopper",
+        "planning-aware error m/s²",
+        "cvm",
+        "none",
+    );
+    assert!(pa["lo"].as_f64().expect("lo") > 0.0, "{pa}");
+    let runs = v["runs"].as_array().expect("runs");
+    assert!(
+        runs.iter()
+            .all(|r| (r["predictor"] == "oracle") == r["planning_aware"].is_null())
+    );
 }
 
 #[test]
@@ -100,7 +116,7 @@ fn two_prediction_families_on_the_pittsburgh_map_separate_cvm_from_the_oracle() 
     // Needs ../shared/av2 beside the checkout (the scenario files name the map there).
     let dir = tempfile::tempdir().expect("tmp");
     let av2 = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/av2");
-    let (_, v) = study(dir.path(), &[av2], "2");
+    let (_, v) = study(dir.path(), &[av2], "2", &[]);
     assert_eq!(v["runs"].as_array().map(Vec::len), Some(162));
     for f in v["families"].as_array().expect("families") {
         assert_eq!(f["errors"], 0, "{}", f["family"]);

@@ -178,7 +178,11 @@ fn family_section(t: &mut String, f: &FamilyStudy, predictors: &[String]) {
     t.push('\n');
     let cols = t.lines().last().map_or(0, |l| l.matches('|').count() - 1);
     let _ = writeln!(t, "|{}", " --- |".repeat(cols));
-    for m in &f.metrics {
+    for m in f
+        .metrics
+        .iter()
+        .filter(|m| m.predictors.iter().any(|p| p.runs > 0))
+    {
         let better = if m.lower_is_better { "↓" } else { "↑" };
         let _ = write!(t, "| {} {better} |", m.metric);
         for s in &m.predictors {

@@ -32,7 +32,7 @@ pub struct Metric {
 }
 
 /// Every metric of a study, in table order.
-pub const METRICS: [Metric; 17] = [
+pub const METRICS: [Metric; 19] = [
     Metric {
         name: "pedestrian collisions",
         lower_is_better: true,
@@ -121,6 +121,19 @@ pub const METRICS: [Metric; 17] = [
         name: "ADE m",
         lower_is_better: true,
         value: |r| r.accuracy.as_ref()?.ade_m,
+    },
+    Metric {
+        name: "planning-aware error m/s²",
+        lower_is_better: true,
+        value: |r| Some(r.planning_aware.as_ref()?.mean_abs_delta_mps2),
+    },
+    Metric {
+        name: "decisions changed",
+        lower_is_better: true,
+        value: |r| {
+            let p = r.planning_aware.as_ref()?;
+            (p.ticks > 0).then(|| p.changed_ticks as f64 / p.ticks as f64)
+        },
     },
 ];
 
