@@ -142,6 +142,11 @@ pub fn summary(r: &RunReport) -> String {
         ("PET on crossings", opt(s.pet_s, "s")),
         ("yield violations", s.yield_violations.to_string()),
         ("hard brakes (< −4 m/s²)", s.hard_brakes.to_string()),
+        (
+            "false alarms / missed conflicts",
+            format!("{} / {}", s.false_alarm_brakes, s.missed_conflicts),
+        ),
+        ("brake onset vs first step in", opt(s.brake_onset_s, "s")),
         ("predictor", r.accuracy.predictor.clone()),
         (
             "predictions scored (partial)",
