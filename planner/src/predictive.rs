@@ -377,7 +377,7 @@ fn choose(sit: &Situation, peds: &[(DVec2, Vec<DVec2>)], vehicles: &[VehicleFutu
 #[derive(Resource, Clone, Debug, Default)]
 pub struct PlanningProbe {
     /// True positions per agent and tick, from the earlier run.
-    pub truth: BTreeMap<AgentId, BTreeMap<u64, DVec2>>,
+    pub truth: crossloop_sim::record::Positions,
     /// Per tick: the profile's first acceleration chosen on the predictions, and on the truth.
     pub choices: Vec<ProbeChoice>,
 }
@@ -396,33 +396,22 @@ pub struct ProbeChoice {
 impl PlanningProbe {
     /// The probe for a run identical to the one `log` recorded.
     pub fn from_log(log: &crossloop_sim::record::RunLog) -> Self {
-        let mut truth: BTreeMap<AgentId, BTreeMap<u64, DVec2>> = BTreeMap::new();
-        for t in &log.ticks {
-            for s in &t.states {
-                truth.entry(s.id).or_default().insert(t.tick, s.position);
-            }
-        }
         Self {
-            truth,
+            truth: log.positions(),
             choices: Vec::new(),
         }
     }
 
-    /// The true future of `id` seen at `tick`, steps 1…60 (observed at `tick` = recorded at
-    /// `tick − 1`, so step k is recorded at `tick − 1 + k`), held at its last known point.
+    /// The true future of `id` seen at `tick`, steps 1…60.
     fn future(&self, id: AgentId, tick: u64) -> Option<Vec<DVec2>> {
         let track = self.truth.get(&id)?;
-        let mut last = *track.range(..tick).next_back()?.1;
-        Some(
-            (1..=PREDICTION_STEPS as u64)
-                .map(|k| {
-                    if let Some(p) = track.get(&(tick + k - 1)) {
-                        last = *p;
-                    }
-                    last
-                })
-                .collect(),
-        )
+        let from = *track.range(..tick).next_back()?.1;
+        Some(crossloop_sim::record::realised_future(
+            track,
+            tick,
+            PREDICTION_STEPS,
+            from,
+        ))
     }
 }
 

@@ -216,19 +216,15 @@ impl TrajectoryPredictor for SnapshotPredictor {
 /// The realised future from an earlier run with the same seed (an upper bound on prediction);
 /// valid only where pedestrians do not react to the ego.
 pub struct OraclePredictor {
-    futures: BTreeMap<AgentId, BTreeMap<u64, DVec2>>,
+    futures: crossloop_sim::record::Positions,
 }
 
 impl OraclePredictor {
     /// From the true positions of a first pass.
     pub fn from_log(log: &crossloop_sim::record::RunLog) -> Self {
-        let mut futures: BTreeMap<AgentId, BTreeMap<u64, DVec2>> = BTreeMap::new();
-        for t in &log.ticks {
-            for s in &t.states {
-                futures.entry(s.id).or_default().insert(t.tick, s.position);
-            }
+        Self {
+            futures: log.positions(),
         }
-        Self { futures }
     }
 }
 
@@ -243,17 +239,16 @@ impl TrajectoryPredictor for OraclePredictor {
             .iter()
             .map(|&i| {
                 let t = &scene.tracks[i];
-                let mut last = *t.history.last().unwrap_or(&DVec2::ZERO);
-                let track = self.futures.get(&t.id);
-                (1..=PREDICTION_STEPS as u64)
-                    .map(|k| {
-                        // Observed at `tick` = recorded at `tick − 1`; step k is recorded at `tick − 1 + k`.
-                        if let Some(p) = track.and_then(|f| f.get(&(scene.tick + k - 1))) {
-                            last = *p;
-                        }
-                        last
-                    })
-                    .collect()
+                let now = *t.history.last().unwrap_or(&DVec2::ZERO);
+                match self.futures.get(&t.id) {
+                    Some(track) => crossloop_sim::record::realised_future(
+                        track,
+                        scene.tick,
+                        PREDICTION_STEPS,
+                        now,
+                    ),
+                    None => vec![now; PREDICTION_STEPS],
+                }
             })
             .collect())
     }

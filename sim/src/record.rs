@@ -158,6 +158,42 @@ pub struct TriggerStart {
     pub head_s: f64,
 }
 
+/// Every agent's recorded positions by tick.
+pub type Positions = std::collections::BTreeMap<AgentId, std::collections::BTreeMap<u64, DVec2>>;
+
+impl RunLog {
+    /// Every agent's recorded positions by tick.
+    pub fn positions(&self) -> Positions {
+        let mut out = Positions::new();
+        for t in &self.ticks {
+            for s in &t.states {
+                out.entry(s.id).or_default().insert(t.tick, s.position);
+            }
+        }
+        out
+    }
+}
+
+/// The realised future, steps 1…`steps`, of an agent observed at `tick` with recorded positions
+/// `track`: observed at `tick` = recorded at `tick − 1`, so step k is recorded at `tick − 1 + k`;
+/// a step with no record holds the last known point (first `from`).
+pub fn realised_future(
+    track: &std::collections::BTreeMap<u64, DVec2>,
+    tick: u64,
+    steps: usize,
+    from: DVec2,
+) -> Vec<DVec2> {
+    let mut last = from;
+    (1..=steps as u64)
+        .map(|k| {
+            if let Some(p) = track.get(&(tick + k - 1)) {
+                last = *p;
+            }
+            last
+        })
+        .collect()
+}
+
 /// Start triggers replayed from an earlier run: each listed pedestrian starts at the tick (and
 /// with the head start) it started then, whatever the ego does now.
 #[derive(Resource, Clone, Debug, Default)]
