@@ -55,8 +55,15 @@ pub const PREDICTION: &[(&str, &str)] = &[
     ("turner", include_str!("../library/prediction/turner.toml")),
 ];
 
-/// Names of the built-in scenarios.
-pub const NAMES: &[&str] = &["crossing_demo", "prediction/NAME", "prediction"];
+/// Names of the built-in scenarios: the crossing demo, `prediction` (all of the prediction
+/// library) and `prediction/NAME` for each of its files.
+pub fn names() -> Vec<String> {
+    ["crossing_demo", "prediction"]
+        .into_iter()
+        .map(String::from)
+        .chain(PREDICTION.iter().map(|(n, _)| format!("prediction/{n}")))
+        .collect()
+}
 
 /// `builtin:prediction` as its files' names; any other name as it is.
 pub fn expand(name: &str) -> Vec<String> {
@@ -79,12 +86,23 @@ pub fn load(name: &str) -> Result<Scenario, ScenarioError> {
     let text = match (short, prediction) {
         ("crossing_demo", _) => CROSSING_DEMO,
         (_, Some((_, text))) => text,
+        ("prediction", _) => {
+            return Err(ScenarioError::Invalid {
+                path: name.into(),
+                line_col: None,
+                field: "name".into(),
+                message: format!(
+                    "the whole prediction library (for `batch` and `study`); one of its files: {}",
+                    names()[2..].join(", ")
+                ),
+            });
+        }
         _ => {
             return Err(ScenarioError::Invalid {
                 path: name.into(),
                 line_col: None,
                 field: "name".into(),
-                message: format!("unknown built-in scenario (known: {})", NAMES.join(", ")),
+                message: format!("unknown built-in scenario (known: {})", names().join(", ")),
             });
         }
     };

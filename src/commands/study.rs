@@ -60,6 +60,10 @@ fn run_jobs(a: &StudyArgs) -> anyhow::Result<study::Study> {
     } else {
         a.paths.clone()
     };
+    anyhow::ensure!(
+        a.predictors.iter().any(|p| p == "none"),
+        "--predictors must include none, the baseline every difference is taken against"
+    );
     let plan = super::batch::prepare(&BatchArgs {
         paths,
         predictors: Some(a.predictors.clone()),
@@ -74,10 +78,6 @@ fn run_jobs(a: &StudyArgs) -> anyhow::Result<study::Study> {
         resume: false,
         weights: a.weights.clone(),
     })?;
-    anyhow::ensure!(
-        a.predictors.iter().any(|p| p == "none"),
-        "--predictors must include none, the baseline every difference is taken against"
-    );
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.jobs)
         .build()
