@@ -2,9 +2,9 @@
 //! 6 s horizon — keep (IDM toward cruise speed), brake at −1.5 / −3 / −6 / −8 m/s², stop before the
 //! next crossing, creep at 1.5 m/s — and checks its swept footprint against every pedestrian's
 //! predicted position and every crossing vehicle's predicted footprint at the same time, with a
-//! safety margin (the risk rule: no predicted overlap within the horizon). It takes the most progressive
-//! profile with no predicted conflict (never beyond −8 m/s²), and yields to a pedestrian on, or
-//! predicted within 2 s to enter, a crossing on its route. Without predictions (`none`) it
+//! safety margin (the risk rule: no predicted overlap within the horizon). It takes the most
+//! progressive profile with no predicted conflict (never beyond −8 m/s²), and yields to a
+//! pedestrian on, or predicted within 2 s to enter, a crossing on its route. Without predictions (`none`) it
 //! treats each pedestrian as standing where it is seen now. Other vehicles and the route end are
 //! followed with the baseline's [`Following`]. Commands take effect after `reaction_latency_s`.
 
