@@ -41,6 +41,10 @@ pub const PREDICTION: &[(&str, &str)] = &[
         include_str!("../library/prediction/gap_taker.toml"),
     ),
     (
+        "group_lagger",
+        include_str!("../library/prediction/group_lagger.toml"),
+    ),
+    (
         "hesitator",
         include_str!("../library/prediction/hesitator.toml"),
     ),
