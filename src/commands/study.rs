@@ -183,7 +183,7 @@ pub fn run(a: StudyArgs) -> anyhow::Result<()> {
     print(&markdown::value_table(&s))
 }
 
-/// The main job on built-in defaults: a reduced study over the prediction library (seeds 1…5),
+/// The main job on built-in defaults: a reduced study over the prediction library (seeds 1…4),
 /// cvm, snapshot (when the weights are found) and oracle against none, with the command of the
 /// full study underneath.
 pub fn default_suite() -> anyhow::Result<()> {
@@ -201,7 +201,7 @@ pub fn default_suite() -> anyhow::Result<()> {
     let a = StudyArgs {
         paths: Vec::new(),
         predictors: predictors.into_iter().map(String::from).collect(),
-        seeds: "1..5".into(),
+        seeds: "1..4".into(),
         jobs: std::thread::available_parallelism()
             .map_or(1, |n| n.get().min(crossloop_sim::limits::MAX_JOBS)),
         out: None,
