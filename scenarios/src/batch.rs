@@ -119,8 +119,9 @@ impl BatchRecord {
     }
 }
 
-/// Scenario files under `paths` (a folder: its `*.toml` files, recursively), sorted; a
-/// `builtin:NAME` stays as it is (`builtin:prediction`: each of the prediction library's).
+/// Scenario files under `paths` (a folder: its `*.toml` files and AV2 `scenario_*.parquet`
+/// logs, recursively), sorted; a `builtin:NAME` stays as it is (`builtin:prediction`: each of
+/// the prediction library's).
 pub fn collect_files(paths: &[PathBuf]) -> Result<Vec<String>, ScenarioError> {
     fn walk(dir: &Path, out: &mut Vec<String>) -> Result<(), ScenarioError> {
         let io = |source| {
@@ -138,7 +139,8 @@ pub fn collect_files(paths: &[PathBuf]) -> Result<Vec<String>, ScenarioError> {
         for p in entries {
             if p.is_dir() {
                 walk(&p, out)?;
-            } else if p.extension().is_some_and(|e| e == "toml") {
+            } else if p.extension().is_some_and(|e| e == "toml") || crate::replay::is_av2_scenario(&p)
+            {
                 out.push(p.to_string_lossy().into_owned());
             }
         }

@@ -8,6 +8,7 @@ pub mod format;
 pub mod library;
 pub mod ncap;
 pub mod planning_aware;
+pub mod replay;
 pub mod runner;
 pub mod soak;
 pub mod study;

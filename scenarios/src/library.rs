@@ -113,10 +113,13 @@ pub fn load(name: &str) -> Result<Scenario, ScenarioError> {
     Scenario::parse(text, Path::new(&format!("builtin:{short}")))
 }
 
-/// Loads `arg` as a built-in scenario if it starts with `builtin:`, else as a file.
+/// Loads `arg` as a built-in scenario if it starts with `builtin:`, an AV2 scenario parquet
+/// (`*.parquet`, with the map beside it) as a replayed log, else as a scenario file.
 pub fn resolve(arg: &str) -> Result<Scenario, ScenarioError> {
     if arg.starts_with("builtin:") {
         load(arg)
+    } else if arg.ends_with(".parquet") {
+        crate::replay::scenario_for(Path::new(arg), None)
     } else {
         Scenario::load(Path::new(arg))
     }

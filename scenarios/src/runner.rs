@@ -3,6 +3,7 @@
 use std::path::PathBuf;
 
 use crate::planning_aware::PlanningAware;
+use crate::replay::ReplayReport;
 use bevy_app::App;
 use crossloop_planner::predictive::PlanningProbe;
 use crossloop_planner::{
@@ -89,7 +90,14 @@ pub struct RunReport {
     /// With a planning probe: the planner's choices on predictions vs on the true futures.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub planning_aware: Option<PlanningAware>,
+    /// A replayed log: which tracks were replayed or handed over, the ego's matched lanes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<ReplayReport>,
 }
+
+/// What [`queue_agents`] replayed, kept in the world until the report is written.
+#[derive(bevy_ecs::resource::Resource)]
+struct Replayed(ReplayReport);
 
 /// How far the oracle's future is from the run it was used in: pedestrians that react to the ego
 /// walk differently once the ego drives differently, so the oracle re-runs with the future of its
@@ -256,6 +264,7 @@ fn ego_spec(r: &Resolver, e: &EgoEntry) -> Result<EgoSpec, ScenarioError> {
         speed_mps: speed,
         target_speed_mps: speed,
         footprint: Footprint::CAR,
+        replay: None,
     })
 }
 
@@ -335,14 +344,19 @@ fn trigger(
     })
 }
 
-/// Queues every agent of the scenario through the spawn builder API; per-seed jitter is drawn
-/// from a generator seeded with `seed`.
+/// Queues every agent of the scenario through the spawn builder API (a replayed log's first);
+/// per-seed jitter is drawn from a generator seeded with `seed`. Returns what was replayed.
 pub fn queue_agents(
     scenario: &Scenario,
     map: &RoadMap,
     seed: u64,
     queue: &mut SpawnQueue,
-) -> Result<(), ScenarioError> {
+) -> Result<Option<ReplayReport>, ScenarioError> {
+    let replayed = scenario
+        .replay
+        .as_ref()
+        .map(|r| crate::replay::queue(scenario, r, map, &map_path(scenario), queue))
+        .transpose()?;
     let sim_err = |source| ScenarioError::Sim {
         path: scenario.source.clone(),
         source,
@@ -461,13 +475,13 @@ pub fn queue_agents(
             .push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec))
             .map_err(sim_err)?;
     }
-    Ok(())
+    Ok(replayed)
 }
 
 /// Checks before any run that every agent of the scenario can be placed on `map` with `seed`
 /// (map ids exist, routes exist, triggers are possible).
 pub fn preflight(scenario: &Scenario, map: &RoadMap, seed: u64) -> Result<(), ScenarioError> {
-    queue_agents(scenario, map, seed, &mut SpawnQueue::default())
+    queue_agents(scenario, map, seed, &mut SpawnQueue::default()).map(|_| ())
 }
 
 /// The planner a scenario asks for (`default` when it names none), with its settings.
@@ -523,7 +537,7 @@ pub fn build(
     let map = load_map(scenario)?;
     let mut queue = SpawnQueue::default();
     let seed = opts.seed.unwrap_or(scenario.seed);
-    queue_agents(scenario, &map, seed, &mut queue)?;
+    let replayed = queue_agents(scenario, &map, seed, &mut queue)?;
     let config = SimConfig {
         seed,
         dt_s: scenario.dt_s,
@@ -531,6 +545,9 @@ pub fn build(
     };
     let mut sim = Simulation::new(map, config);
     sim.app.insert_resource(queue);
+    if let Some(r) = replayed {
+        sim.app.insert_resource(Replayed(r));
+    }
     sim.app.insert_resource(sensor_model(scenario));
     sim.app.add_plugins(PlannerPlugin {
         planner: opts.planner.clone(),
@@ -553,6 +570,17 @@ pub fn run_with(
     let duration = opts.duration_s.unwrap_or(scenario.duration_s);
     scenario.check_duration(duration)?;
     let mut sim = build(scenario, opts, extend)?;
+    if let Some(r) = sim.world().get_resource::<Replayed>()
+        && duration > r.0.span_s + 1e-9
+    {
+        return Err(scenario.invalid(
+            "duration_s",
+            format!(
+                "{duration} s runs past the end of the replayed log ({} s)",
+                r.0.span_s
+            ),
+        ));
+    }
     let ticks = (duration / scenario.dt_s).round() as u64;
     for _ in 0..ticks {
         sim.step().map_err(|source| ScenarioError::Sim {
@@ -577,6 +605,11 @@ pub fn run_with(
         .world_mut()
         .remove_resource::<PlanningProbe>()
         .map(|p| crate::planning_aware::summarise(&p.choices, &log));
+    report.replay = sim.world_mut().remove_resource::<Replayed>().map(|r| {
+        let mut r = r.0;
+        r.count_collisions(&log.collisions);
+        r
+    });
     let sightings = detection::sightings(&log);
     report.perception = PerceptionReport {
         sensor,
@@ -625,5 +658,6 @@ fn report(
         perception: PerceptionReport::default(),
         oracle: None,
         planning_aware: None,
+        replay: None,
     }
 }

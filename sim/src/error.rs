@@ -39,6 +39,14 @@ pub enum SimError {
         /// What is wrong.
         message: String,
     },
+    /// A map that is not the map of the track log it is used with.
+    #[error("{path}: {message}")]
+    MapMismatch {
+        /// The map file.
+        path: PathBuf,
+        /// What does not match.
+        message: String,
+    },
     /// An unknown built-in map name.
     #[error("unknown built-in map `{0}` (known: {known})", known = crate::map::builtin::NAMES.join(", "))]
     UnknownMap(String),

@@ -15,7 +15,7 @@ use clap::Args;
 use crossloop_scenarios::batch::{self, BatchRecord, Job};
 use crossloop_scenarios::compare::PredictorChoice;
 use crossloop_scenarios::format::PredictorName;
-use crossloop_scenarios::{Scenario, library};
+use crossloop_scenarios::Scenario;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
@@ -54,6 +54,9 @@ pub struct BatchArgs {
     /// [perception] (e.g. noise_m=0.2); sweep its keys with `--sweep perception.noise_m=…`.
     #[arg(long)]
     pub perception: Option<String>,
+    /// Replayed-log options (for the AV2 logs and `[replay]` files among the paths).
+    #[command(flatten)]
+    pub replay: super::ReplayArgs,
     /// Keep the runs already in `--out` and run only the rest.
     #[arg(long)]
     pub resume: bool,
@@ -147,7 +150,7 @@ pub fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
         .collect::<anyhow::Result<Vec<_>>>()?;
     let mut loaded: Vec<(String, Scenario)> = Vec::with_capacity(files.len());
     for f in files {
-        let mut s = super::with_perception(library::resolve(&f)?, a.perception.as_deref())?;
+        let mut s = super::load_scenario(&f, None, a.perception.as_deref(), &a.replay, false)?;
         for (key, value) in &overrides {
             s.sweep
                 .get_or_insert_with(toml::Table::new)

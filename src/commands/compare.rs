@@ -9,7 +9,6 @@ use clap::Args;
 use crossloop_predictor::Snapshot;
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::compare::{PredictorChoice, compare, table};
-use crossloop_scenarios::library;
 use crossloop_sim::limits::{MAX_JOBS, MAX_SEEDS};
 
 use crate::output::{Outputs, print, write_output};
@@ -38,6 +37,12 @@ pub struct CompareArgs {
     /// (e.g. noise_m=0.2,start_latency_s=0.3).
     #[arg(long)]
     pub perception: Option<String>,
+    /// The AV2 map of a scenario parquet (default: the `log_map_archive_*.json` beside it).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Replayed-log options.
+    #[command(flatten)]
+    pub replay: super::ReplayArgs,
 }
 
 /// Parses `A..B` (inclusive) or `a,b,c`; at most [`MAX_SEEDS`] seeds.
@@ -105,9 +110,12 @@ pub fn choices(names: &[String], weights: Option<PathBuf>) -> anyhow::Result<Vec
 
 /// Runs the command.
 pub fn run(a: CompareArgs) -> anyhow::Result<()> {
-    let scenario = super::with_perception(
-        library::resolve(a.scenario.as_deref().unwrap_or("builtin:crossing_demo"))?,
+    let scenario = super::load_scenario(
+        a.scenario.as_deref().unwrap_or("builtin:crossing_demo"),
+        a.map.as_deref(),
         a.perception.as_deref(),
+        &a.replay,
+        true,
     )?
     .overridden()?;
     let seeds = parse_seeds(&a.seeds)?;

@@ -1,6 +1,6 @@
 //! `crossloop eval av2`: open-loop ADE/FDE of Snapshot or CVM on AV2 benchmark windows.
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 
 use anyhow::Context;
 use burn::tensor::Device;
@@ -92,8 +92,7 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
     .claim(&a.out)?;
     let log = tracks::av2::load(&a.scenario)?;
     let road = av2::load(&a.map)?;
-    check_same_log(&a.scenario, &log, &a.map)?;
-    check_tracks_on_map(&a.scenario, &log, &a.map, &road)?;
+    tracks::av2::check_map(&a.scenario, &log, &a.map, &road)?;
     let map = MapVectors::from_map(&road);
     let mode = match a.mode {
         ModeArg::Official => Mode::Official,
@@ -152,51 +151,4 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
         &serde_json::to_vec_pretty(&json).context("serialising")?,
     )?;
     print(&text)
-}
-
-/// AV2 names a scenario's map `log_map_archive_<scenario id>____<CITY>_city_<n>.json`: a map
-/// named for another log
-/// is refused (its features would be wrong and the ADE silently worse).
-fn check_same_log(scenario: &Path, log: &tracks::av2::TrackLog, map: &Path) -> anyhow::Result<()> {
-    let stem = map.file_stem().map(|s| s.to_string_lossy().to_string());
-    let id = stem
-        .as_deref()
-        .and_then(|s| s.strip_prefix("log_map_archive_"))
-        .map(|s| s.split("____").next().unwrap_or(s));
-    if let Some(id) = id
-        && !log.scenario_id.is_empty()
-        && id != log.scenario_id
-    {
-        anyhow::bail!(
-            "{}: map of log `{id}`, but {} is log `{}`; pass the map of the same log",
-            map.display(),
-            scenario.display(),
-            log.scenario_id
-        );
-    }
-    Ok(())
-}
-
-/// At least half of the tracks' positions must lie within 50 m of the map's extent; otherwise the
-/// map is of another place (another city's frame) and the evaluation would be meaningless.
-fn check_tracks_on_map(
-    scenario: &Path,
-    log: &tracks::av2::TrackLog,
-    map: &Path,
-    road: &crossloop_sim::map::RoadMap,
-) -> anyhow::Result<()> {
-    let (lo, hi) = road.extent();
-    let (lo, hi) = (lo - glam::DVec2::splat(50.0), hi + glam::DVec2::splat(50.0));
-    let (mut on, mut all) = (0usize, 0usize);
-    for s in log.tracks.iter().flat_map(|t| &t.states) {
-        all += 1;
-        on += usize::from(s.position.cmpge(lo).all() && s.position.cmple(hi).all());
-    }
-    anyhow::ensure!(
-        all == 0 || 2 * on >= all,
-        "{}: only {on} of {all} track positions of {} lie on this map (extent {lo} … {hi}); is it the map of another place?",
-        map.display(),
-        scenario.display()
-    );
-    Ok(())
 }

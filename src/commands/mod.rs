@@ -26,17 +26,84 @@ pub fn inputs_of(scenario: &Scenario, weights: Option<&Path>) -> Vec<PathBuf> {
     if !scenario.map.starts_with("builtin:") {
         files.push(crossloop_scenarios::runner::map_path(scenario));
     }
+    if let Some(r) = &scenario.replay {
+        files.push(crossloop_scenarios::replay::log_path(scenario, r));
+    }
     files
 }
 
-/// Sets the `--perception` overrides of `scenario` (applied to every variant); checks them on the
-/// scenario as written.
-pub fn with_perception(mut scenario: Scenario, spec: Option<&str>) -> anyhow::Result<Scenario> {
-    let Some(spec) = spec else {
-        return Ok(scenario);
+/// Options of a replayed AV2 log (a `scenario_*.parquet`, or a file with `[replay]`).
+#[derive(clap::Args, Clone, Debug, Default)]
+pub struct ReplayArgs {
+    /// Replayed logs: the ego driven by the planner from the AV's first state, or the AV replayed
+    /// as logged (a fidelity check).
+    #[arg(long, value_name = "planner|log")]
+    pub ego: Option<String>,
+    /// Replayed logs: other agents as logged, logged vehicles as IDM drivers once they move
+    /// (reactive-vehicles), or pedestrians handed to the pedestrian model too (reactive).
+    #[arg(long, value_name = "log|reactive-vehicles|reactive")]
+    pub agents: Option<String>,
+    /// Replayed logs: time from which agents are handed to the models (s).
+    #[arg(long, value_name = "SECONDS")]
+    pub reactive_from: Option<f64>,
+    /// Replayed logs: skip (and report) logs with fewer pedestrians within 20 m of the AV's path.
+    #[arg(long, value_name = "N")]
+    pub min_pedestrians: Option<usize>,
+}
+
+impl ReplayArgs {
+    /// The `[replay]` overrides these options set.
+    fn overrides(&self) -> Vec<(String, toml::Value)> {
+        let mut out: Vec<(String, toml::Value)> = Vec::new();
+        if let Some(e) = &self.ego {
+            out.push(("replay.ego".into(), e.clone().into()));
+        }
+        if let Some(a) = &self.agents {
+            out.push(("replay.agents".into(), a.clone().into()));
+        }
+        if let Some(t) = self.reactive_from {
+            out.push(("replay.reactive_from_s".into(), t.into()));
+        }
+        if let Some(n) = self.min_pedestrians {
+            out.push(("replay.min_pedestrians".into(), (n as i64).into()));
+        }
+        out
+    }
+}
+
+/// Loads `arg` (a scenario file, `builtin:NAME`, or an AV2 `scenario_*.parquet` on `map`, default
+/// the map beside it) with the `--perception` and replay overrides (applied to every variant;
+/// checked on the scenario as written). Replay options on a scenario without a log are an error
+/// when `strict`, else ignored (a batch of mixed files).
+pub fn load_scenario(
+    arg: &str,
+    map: Option<&Path>,
+    perception: Option<&str>,
+    replay: &ReplayArgs,
+    strict: bool,
+) -> anyhow::Result<Scenario> {
+    let mut scenario = match map {
+        Some(m) => {
+            anyhow::ensure!(
+                arg.ends_with(".parquet"),
+                "--map is for an AV2 scenario parquet, and {arg} is not one"
+            );
+            crossloop_scenarios::replay::scenario_for(Path::new(arg), Some(m))?
+        }
+        None => crossloop_scenarios::library::resolve(arg)?,
     };
-    scenario.overrides = crossloop_scenarios::format::perception_overrides(spec)
-        .map_err(|m| anyhow::anyhow!("--perception {spec}: {m}"))?;
+    if let Some(spec) = perception {
+        scenario.overrides = crossloop_scenarios::format::perception_overrides(spec)
+            .map_err(|m| anyhow::anyhow!("--perception {spec}: {m}"))?;
+    }
+    let replay = replay.overrides();
+    if scenario.replay.is_some() {
+        scenario.overrides.extend(replay);
+    } else if strict && !replay.is_empty() {
+        anyhow::bail!(
+            "--ego, --agents, --reactive-from and --min-pedestrians are for replayed logs, and {arg} is not one"
+        );
+    }
     scenario.overridden()?;
     Ok(scenario)
 }

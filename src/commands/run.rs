@@ -8,7 +8,6 @@ use anyhow::Context;
 use clap::Args;
 use crossloop_scenarios::compare::run_predicting;
 use crossloop_scenarios::format::PlannerName;
-use crossloop_scenarios::library;
 use crossloop_scenarios::runner::{RunOptions, RunReport, planner_for, run_with};
 use crossloop_sim::record::RunLog;
 
@@ -17,8 +16,15 @@ use crate::output::{Outputs, print, write_output};
 /// Arguments of `crossloop run`.
 #[derive(Args, Debug, Default)]
 pub struct RunArgs {
-    /// Scenario file (TOML) or `builtin:NAME`; default `builtin:crossing_demo`.
+    /// Scenario file (TOML), `builtin:NAME`, or an AV2 `scenario_*.parquet` (replayed around the
+    /// ego); default `builtin:crossing_demo`.
     pub scenario: Option<String>,
+    /// The AV2 map of a scenario parquet (default: the `log_map_archive_*.json` beside it).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Replayed-log options.
+    #[command(flatten)]
+    pub replay: super::ReplayArgs,
     /// Seed (overrides the scenario's).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -49,7 +55,13 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let name = args
         .scenario
         .unwrap_or_else(|| "builtin:crossing_demo".into());
-    let scenario = super::with_perception(library::resolve(&name)?, args.perception.as_deref())?;
+    let scenario = super::load_scenario(
+        &name,
+        args.map.as_deref(),
+        args.perception.as_deref(),
+        &args.replay,
+        true,
+    )?;
     let written = scenario.clone();
     let scenario = scenario.overridden()?;
     if written.sweep.is_some() {

@@ -45,6 +45,9 @@ pub struct StudyArgs {
     /// Ego perception in every file (as `batch --perception`).
     #[arg(long)]
     pub perception: Option<String>,
+    /// Replayed-log options (as `batch`).
+    #[command(flatten)]
+    pub replay: super::ReplayArgs,
     /// Snapshot weights (default: the official main weights next to the checkout).
     #[arg(long)]
     pub weights: Option<PathBuf>,
@@ -75,6 +78,7 @@ fn run_jobs(a: &StudyArgs) -> anyhow::Result<study::Study> {
         junit: a.md.clone(),
         sweeps: a.sweeps.clone(),
         perception: a.perception.clone(),
+        replay: a.replay.clone(),
         resume: false,
         weights: a.weights.clone(),
     })?;
@@ -208,6 +212,7 @@ pub fn default_suite() -> anyhow::Result<()> {
         md: None,
         sweeps: Vec::new(),
         perception: None,
+        replay: super::ReplayArgs::default(),
         weights: None,
         planning_aware: false,
     };

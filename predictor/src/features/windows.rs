@@ -228,6 +228,7 @@ mod tests {
     #[test]
     fn windows_score_only_complete_pedestrian_tracks() {
         let log = TrackLog {
+            city: None,
             scenario_id: "s".into(),
             tracks: vec![
                 track("walker", ObjectType::Pedestrian, 0..80),
@@ -257,6 +258,7 @@ mod tests {
         // Two complete walkers 10¹² steps apart: windows only where the tracks are.
         let far = 1_000_000_000_000;
         let log = TrackLog {
+            city: None,
             scenario_id: "s".into(),
             tracks: vec![
                 track("early", ObjectType::Pedestrian, 0..70),

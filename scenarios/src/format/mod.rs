@@ -126,6 +126,14 @@ pub enum ScenarioError {
         /// What is wrong.
         message: String,
     },
+    /// A replayed log left out by a filter (not a failure).
+    #[error("{}: skipped: {reason}", path.display())]
+    Skipped {
+        /// The log.
+        path: PathBuf,
+        /// Why.
+        reason: String,
+    },
     /// The map or a spawn could not be set up.
     #[error("{}: {source}", path.display())]
     Sim {
@@ -605,6 +613,54 @@ fn default_dt() -> f64 {
     0.1
 }
 
+/// Where a replayed log's ego comes from.
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReplayEgo {
+    /// The planner drives the ego from the AV's first state along the AV's matched lanes.
+    #[default]
+    Planner,
+    /// The AV is replayed too (a fidelity check).
+    Log,
+}
+
+/// What moves the other agents of a replayed log.
+#[derive(Clone, Copy, Debug, Default, Deserialize, JsonSchema, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "kebab-case")]
+pub enum ReplayAgents {
+    /// Every agent as logged (non-reactive).
+    #[default]
+    Log,
+    /// Logged vehicles become IDM drivers on their matched lanes once they move; pedestrians
+    /// stay as logged.
+    ReactiveVehicles,
+    /// Vehicles as with `reactive-vehicles`, and pedestrians hand over to the pedestrian model,
+    /// walking to their last logged position.
+    Reactive,
+}
+
+/// A real log replayed around the ego: an AV2 motion-forecasting scenario.
+#[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct ReplayEntry {
+    /// The AV2 scenario parquet (relative to this file).
+    pub log: String,
+    /// Where the ego comes from.
+    #[serde(default)]
+    pub ego: ReplayEgo,
+    /// What moves the other agents.
+    #[serde(default)]
+    pub agents: ReplayAgents,
+    /// Time from which agents are handed to the models (s).
+    #[serde(default)]
+    pub reactive_from_s: f64,
+    /// Planner cruise speed (km/h; default: the AV's highest logged speed).
+    pub target_speed_kmh: Option<f64>,
+    /// Logs with fewer pedestrians within 20 m of the AV's path are skipped (reported as such).
+    #[serde(default)]
+    pub min_pedestrians: usize,
+}
+
 /// A scenario as written in its file (one variant of it, after a sweep).
 #[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -646,6 +702,8 @@ pub struct Scenario {
     pub expect: Option<ExpectEntry>,
     /// Euro NCAP scoring.
     pub ncap: Option<NcapEntry>,
+    /// A real log replayed around the ego (its AV track is the ego).
+    pub replay: Option<ReplayEntry>,
     /// Directory that relative map paths are resolved against.
     #[serde(skip)]
     pub base_dir: PathBuf,
@@ -906,6 +964,26 @@ impl Scenario {
             ));
         }
         self.check_duration(self.duration_s)?;
+        if let Some(r) = &self.replay {
+            if self.ego.is_some() {
+                return Err(bad(
+                    "ego".into(),
+                    "a replayed log's ego is its AV track: remove [ego] (choose the planner and predictor on the command line)",
+                ));
+            }
+            if !time_ok(r.reactive_from_s) {
+                return Err(bad(
+                    "replay.reactive_from_s".into(),
+                    &format!("must be in [0, {}] s", limits::MAX_DURATION_S),
+                ));
+            }
+            if r.target_speed_kmh.is_some_and(|v| !speed_ok(v, vmax)) {
+                return Err(bad(
+                    "replay.target_speed_kmh".into(),
+                    &format!("must be a speed in [0, {:.0}] km/h", vmax * 3.6),
+                ));
+            }
+        }
         if let Some(e) = &self.ego {
             if !pos_ok(&e.start) || !e.goal.as_ref().is_none_or(pos_ok) {
                 return Err(bad("ego.start".into(), &format!("start and goal {far}")));

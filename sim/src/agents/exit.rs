@@ -1,12 +1,14 @@
 //! Leaving the world: a non-ego vehicle at the end of its route, or a pedestrian at the end of a
 //! path that ends off the road, is despawned after its last state is recorded; the run log keeps
-//! the tick ([`crate::record::AgentInfo::left_tick`]).
+//! the tick ([`crate::record::AgentInfo::left_tick`]). So is a replayed agent (not the ego) whose
+//! log has no state for the next tick.
 
 use bevy_ecs::prelude::*;
 
 use super::pedestrian::PedestrianBehaviour;
+use super::replay::Replay;
 use super::vehicle::IdmDriver;
-use crate::components::{AgentId, RoutePath};
+use crate::components::{AgentId, Ego, RoutePath};
 use crate::record::RunLog;
 use crate::world::Clock;
 
@@ -20,6 +22,7 @@ pub fn leave_world(
     mut log: ResMut<RunLog>,
     vehicles: Query<(Entity, &AgentId, &RoutePath), With<IdmDriver>>,
     peds: Query<(Entity, &AgentId, &PedestrianBehaviour)>,
+    replayed: Query<(Entity, &AgentId, &Replay), Without<Ego>>,
 ) {
     let done_driving = vehicles
         .iter()
@@ -29,7 +32,12 @@ pub fn leave_world(
         .iter()
         .filter(|(_, _, b)| b.finished() && b.leaves_at_end)
         .map(|(e, id, _)| (e, *id));
-    for (entity, id) in done_driving.chain(done_walking) {
+    let next_s = (clock.tick + 2) as f64 * clock.dt_s;
+    let log_ended = replayed
+        .iter()
+        .filter(|(_, _, r)| r.path.at(next_s).is_none())
+        .map(|(e, id, _)| (e, *id));
+    for (entity, id) in done_driving.chain(done_walking).chain(log_ended) {
         if let Ok(i) = log.agents.binary_search_by_key(&id, |a| a.id) {
             log.agents[i].left_tick = Some(clock.tick);
         }

@@ -4,6 +4,7 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 
 use super::pedestrian::PedestrianBehaviour;
+use super::replay::Replay;
 use super::vehicle::Controls;
 use crate::components::{Bicycle, EgoCommand, Pose, RoutePath, Velocity};
 use crate::world::Clock;
@@ -46,7 +47,7 @@ type BicycleQuery<'a> = (
 
 /// Moves the ego (by its `EgoCommand`) and other vehicles (by their `Controls`), and updates
 /// route progress.
-pub fn move_bicycles(clock: Res<Clock>, mut q: Query<BicycleQuery>) {
+pub fn move_bicycles(clock: Res<Clock>, mut q: Query<BicycleQuery, Without<Replay>>) {
     let dt = clock.dt_s;
     for (mut pose, mut vel, mut bike, mut route, cmd, controls) in &mut q {
         let (accel, steer) = match (cmd, controls) {

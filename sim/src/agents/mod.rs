@@ -6,6 +6,7 @@ pub mod junction;
 pub mod kinematics;
 pub mod lane_change;
 pub mod pedestrian;
+pub mod replay;
 pub mod route;
 pub mod trigger;
 pub mod vehicle;

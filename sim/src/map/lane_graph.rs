@@ -68,23 +68,28 @@ impl RoadMap {
         None
     }
 
-    /// Route from the vehicle lane nearest `start` to the one nearest `goal`.
-    pub fn route_between(&self, start: DVec2, goal: DVec2) -> Option<Route> {
-        let (a, _) = self.nearest_lane(start, Some(LaneType::Vehicle))?;
-        let (b, _) = self.nearest_lane(goal, Some(LaneType::Vehicle))?;
-        let lanes = self.lane_route(a.id, b.id)?;
+    /// The centre line through `lanes` in driving order; a lane followed by its neighbour (a lane
+    /// change) is left at once, continuing on the neighbour. `None` for an unknown lane.
+    pub fn lanes_polyline(&self, lanes: &[i64]) -> Option<Vec<DVec2>> {
         let mut pts: Vec<DVec2> = Vec::new();
         for (i, id) in lanes.iter().enumerate() {
             let lane = self.lane(*id)?;
             let next_is_neighbor = lanes
                 .get(i + 1)
                 .is_some_and(|n| lane.left_neighbor == Some(*n) || lane.right_neighbor == Some(*n));
-            if next_is_neighbor {
-                // A lane change: leave this lane at once, continuing on the neighbour.
-                continue;
+            if !next_is_neighbor {
+                pts.extend(lane.centerline.iter().copied());
             }
-            pts.extend(lane.centerline.iter().copied());
         }
+        Some(pts)
+    }
+
+    /// Route from the vehicle lane nearest `start` to the one nearest `goal`.
+    pub fn route_between(&self, start: DVec2, goal: DVec2) -> Option<Route> {
+        let (a, _) = self.nearest_lane(start, Some(LaneType::Vehicle))?;
+        let (b, _) = self.nearest_lane(goal, Some(LaneType::Vehicle))?;
+        let lanes = self.lane_route(a.id, b.id)?;
+        let pts = self.lanes_polyline(&lanes)?;
         let full = Path::new(pts);
         let (s0, _) = full.project(start);
         let (s1, _) = full.project(goal);

@@ -4,6 +4,7 @@ pub mod av2;
 pub mod builtin;
 pub mod conflicts;
 pub mod lane_graph;
+pub mod matching;
 pub mod spatial;
 
 use std::collections::BTreeMap;

@@ -94,8 +94,95 @@ impl Track {
 pub struct TrackLog {
     /// Scenario id.
     pub scenario_id: String,
+    /// The file's `city` column (`austin`, `PIT`, …), when it has one.
+    pub city: Option<String>,
     /// Tracks.
     pub tracks: Vec<Track>,
+}
+
+impl TrackLog {
+    /// The `AV` track (the logging vehicle), if the log has one.
+    pub fn av(&self) -> Option<&Track> {
+        self.tracks.iter().find(|t| t.id == "AV")
+    }
+
+    /// Time steps from the first to the last state of any track.
+    pub fn steps(&self) -> Option<(i64, i64)> {
+        let first = self.tracks.iter().filter_map(|t| t.states.first()).map(|s| s.timestep).min()?;
+        let last = self.tracks.iter().filter_map(|t| t.states.last()).map(|s| s.timestep).max()?;
+        Some((first, last))
+    }
+}
+
+/// AV2 city names and the codes its map file names use.
+const CITY_CODES: [(&str, &str); 6] = [
+    ("austin", "ATX"),
+    ("dearborn", "DTW"),
+    ("miami", "MIA"),
+    ("palo-alto", "PAO"),
+    ("pittsburgh", "PIT"),
+    ("washington-dc", "WDC"),
+];
+
+/// Checks that `map` (loaded from `map_path`) is the map of `log` (read from `log_path`): a map
+/// file named for another log (`log_map_archive_<id>…`) or another city (`…____<CODE>_city_…`)
+/// is refused, and so is a map whose extent (plus 50 m) holds fewer than half of the logged
+/// positions (the map of another place).
+pub fn check_map(
+    log_path: &Path,
+    log: &TrackLog,
+    map_path: &Path,
+    map: &crate::map::RoadMap,
+) -> Result<(), SimError> {
+    let mismatch = |message: String| SimError::MapMismatch {
+        path: map_path.to_path_buf(),
+        message,
+    };
+    let stem = map_path
+        .file_stem()
+        .map(|s| s.to_string_lossy().to_string())
+        .unwrap_or_default();
+    let named = stem.strip_prefix("log_map_archive_");
+    let id = named.map(|s| s.split("____").next().unwrap_or(s));
+    if let Some(id) = id
+        && !log.scenario_id.is_empty()
+        && id != log.scenario_id
+    {
+        return Err(mismatch(format!(
+            "map of log `{id}`, but {} is log `{}`; pass the map of the same log",
+            log_path.display(),
+            log.scenario_id
+        )));
+    }
+    let map_city = named
+        .and_then(|s| s.split("____").nth(1))
+        .and_then(|c| c.split("_city_").next());
+    if let (Some(code), Some(city)) = (map_city, log.city.as_deref()) {
+        let log_code = CITY_CODES
+            .iter()
+            .find(|(name, c)| name.eq_ignore_ascii_case(city) || c.eq_ignore_ascii_case(city))
+            .map_or(city, |(_, c)| c);
+        if !log_code.eq_ignore_ascii_case(code) {
+            return Err(mismatch(format!(
+                "a map of city {code}, but {} was logged in {city}",
+                log_path.display()
+            )));
+        }
+    }
+    let (lo, hi) = map.extent();
+    let (lo, hi) = (lo - DVec2::splat(50.0), hi + DVec2::splat(50.0));
+    let (mut on, mut all) = (0usize, 0usize);
+    for s in log.tracks.iter().flat_map(|t| &t.states) {
+        all += 1;
+        on += usize::from(s.position.cmpge(lo).all() && s.position.cmple(hi).all());
+    }
+    if all > 0 && 2 * on < all {
+        return Err(mismatch(format!(
+            "only {on} of {all} track positions of {} lie on this map (extent {lo} … {hi}); is it the map of another place?",
+            log_path.display()
+        )));
+    }
+    Ok(())
 }
 
 /// Loads an AV2 scenario parquet file.
@@ -136,6 +223,7 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
         col("object_category")?,
         col("timestep")?,
     );
+    let c_city = schema.columns().iter().position(|c| c.name() == "city");
     let (c_x, c_y, c_h, c_vx, c_vy, c_scn) = (
         col("position_x")?,
         col("position_y")?,
@@ -152,6 +240,7 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
     }
     let rows = reader.get_row_iter(None).map_err(|e| perr(e.to_string()))?;
     let mut scenario_id = String::new();
+    let mut city: Option<String> = None;
     let mut tracks: Vec<Track> = Vec::new();
     let mut index: std::collections::HashMap<String, usize> = std::collections::HashMap::new();
     for (r, row) in rows.enumerate() {
@@ -201,6 +290,11 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
                 state.timestep
             )));
         }
+        if let Some(c) = c_city
+            && city.is_none()
+        {
+            city = Some(row.get_string(c).map_err(|e| field("city", e))?.clone());
+        }
         if scenario_id.is_empty() {
             scenario_id = row
                 .get_string(c_scn)
@@ -232,6 +326,7 @@ pub fn load(path: &Path) -> Result<TrackLog, SimError> {
     }
     Ok(TrackLog {
         scenario_id,
+        city,
         tracks,
     })
 }

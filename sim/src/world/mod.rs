@@ -178,7 +178,12 @@ impl Plugin for SimPlugin {
             .add_systems(SimTick, stamp::<9>.after(TickSystems::ORDER[8]));
         app.add_systems(
             SimTick,
-            (spawn::spawn_due, ApplyDeferred)
+            (
+                spawn::spawn_due,
+                ApplyDeferred,
+                agents::replay::hand_over,
+                ApplyDeferred,
+            )
                 .chain()
                 .in_set(TickSystems::Spawn),
         )
@@ -200,6 +205,7 @@ impl Plugin for SimPlugin {
             (
                 agents::kinematics::move_pedestrians,
                 agents::kinematics::move_bicycles,
+                agents::replay::move_replayed,
             )
                 .in_set(TickSystems::Kinematics),
         )

@@ -6,6 +6,7 @@ use glam::DVec2;
 
 use crate::agents::junction::JunctionState;
 use crate::agents::lane_change::LaneChange;
+use crate::agents::replay::Replay;
 use crate::agents::pedestrian::{
     Hesitation, KerbWait, PedestrianBehaviour, SpeedChange, draw_startup_s,
 };
@@ -31,6 +32,8 @@ pub struct EgoSpec {
     pub target_speed_mps: f64,
     /// Footprint.
     pub footprint: Footprint,
+    /// Replayed from a log (the planner's command is then not applied).
+    pub replay: Option<Replay>,
 }
 
 /// The lane-route centre line from `start` to `goal`, or an error naming `who`.
@@ -58,6 +61,7 @@ impl EgoSpec {
             speed_mps,
             target_speed_mps: speed_mps,
             footprint: Footprint::CAR,
+            replay: None,
         })
     }
 }
@@ -147,6 +151,17 @@ pub struct ParkedSpec {
     pub footprint: Footprint,
 }
 
+/// An agent replayed from a log.
+#[derive(Clone, Debug)]
+pub struct ReplaySpec {
+    /// Kind (a pedestrian, or a vehicle for every other road user and object).
+    pub kind: AgentKind,
+    /// Footprint.
+    pub footprint: Footprint,
+    /// The logged trajectory and its hand-over.
+    pub replay: Replay,
+}
+
 /// What to spawn.
 #[derive(Clone, Debug)]
 pub enum SpawnSpec {
@@ -158,6 +173,8 @@ pub enum SpawnSpec {
     Pedestrian(PedestrianSpec),
     /// A parked vehicle or static obstacle.
     Parked(ParkedSpec),
+    /// An agent replayed from a log.
+    Replayed(ReplaySpec),
 }
 
 /// Agents waiting for their spawn tick, in queue order (which is also id order).
@@ -231,12 +248,21 @@ fn overlapping<'g>(grid: &'g AgentGrid, p: DVec2, h: f64, fp: &Footprint) -> Opt
     })
 }
 
-/// The position, unit direction, footprint and kind an agent spawns with.
-fn spawn_pose(spec: &SpawnSpec) -> (DVec2, DVec2, Footprint, AgentKind) {
+/// The position, unit direction, footprint and kind an agent spawns with at time `t_s`.
+fn spawn_pose(spec: &SpawnSpec, t_s: f64) -> (DVec2, DVec2, Footprint, AgentKind) {
+    let logged = |r: &Replay| r.path.at(t_s).map(|s| (s.position, DVec2::from_angle(s.heading_rad)));
     match spec {
         SpawnSpec::Ego(e) => {
-            let (p, t) = e.path.sample(0.0);
+            let (p, t) = e
+                .replay
+                .as_ref()
+                .and_then(logged)
+                .unwrap_or_else(|| e.path.sample(0.0));
             (p, t, e.footprint, AgentKind::Ego)
+        }
+        SpawnSpec::Replayed(r) => {
+            let (p, t) = logged(&r.replay).unwrap_or((DVec2::ZERO, DVec2::X));
+            (p, t, r.footprint, r.kind)
         }
         SpawnSpec::Vehicle(v) => {
             let (p, t) = v.path.sample(0.0);
@@ -292,8 +318,28 @@ pub fn spawn_due(
             queue.pending.push((tick, id, spec));
             continue;
         }
-        let (p, dir, fp, kind) = spawn_pose(&spec);
+        let (p, dir, fp, kind) = spawn_pose(&spec, clock.time_s());
         let h = heading_of(dir);
+        if let SpawnSpec::Replayed(r) = spec {
+            // The log is what it is: logged boxes may overlap, and that is the data's collision.
+            occupied.insert(entry(id, kind, p, h, fp));
+            let start = r.replay.path.at(clock.time_s());
+            commands.spawn((
+                (id, r.kind, r.footprint),
+                Pose {
+                    position: p,
+                    heading_rad: h,
+                },
+                Velocity {
+                    linear_mps: start.map_or(DVec2::ZERO, |s| s.velocity_mps),
+                    accel_mps2: 0.0,
+                },
+                r.replay,
+                (ObservedHistory::default(), Track::default()),
+                Prediction::default(),
+            ));
+            continue;
+        }
         if let SpawnSpec::Vehicle(v) = &spec {
             // A vehicle waits until its footprint and its desired gap ahead (IDM s₀ + v·T) are free.
             let idm = IdmDriver::default();
@@ -321,7 +367,7 @@ pub fn spawn_due(
         occupied.insert(entry(id, kind, p, h, fp));
         match spec {
             SpawnSpec::Ego(e) => {
-                commands.spawn((
+                let mut ego = commands.spawn((
                     (
                         id,
                         AgentKind::Ego,
@@ -355,6 +401,15 @@ pub fn spawn_due(
                     (ObservedHistory::default(), Track::default()),
                     Prediction::default(),
                 ));
+                if let Some(r) = e.replay {
+                    if let Some(s) = r.path.at(clock.time_s()) {
+                        ego.insert(Velocity {
+                            linear_mps: s.velocity_mps,
+                            accel_mps2: 0.0,
+                        });
+                    }
+                    ego.insert(r);
+                }
             }
             SpawnSpec::Vehicle(v) => {
                 let driver = IdmDriver {
@@ -364,12 +419,6 @@ pub fn spawn_due(
                     scripted: v.scripted,
                     ..IdmDriver::default()
                 };
-                let plan = RoutePlan::new(
-                    &map,
-                    &v.path,
-                    driver.lateral_accel_mps2,
-                    driver.comfort_decel_mps2,
-                );
                 commands.spawn((
                     (id, AgentKind::Vehicle, v.footprint),
                     Pose {
@@ -380,17 +429,7 @@ pub fn spawn_due(
                         linear_mps: dir * v.speed_mps,
                         accel_mps2: 0.0,
                     },
-                    Bicycle::car(v.speed_mps),
-                    RoutePath {
-                        path: v.path,
-                        progress_m: 0.0,
-                    },
-                    driver,
-                    plan,
-                    JunctionState::default(),
-                    DriverMemory::alert_until(clock.tick),
-                    LaneChange::default(),
-                    Controls::default(),
+                    driving(&map, v.path, v.speed_mps, driver, clock.tick),
                     (ObservedHistory::default(), Track::default()),
                     Prediction::default(),
                 ));
@@ -407,6 +446,7 @@ pub fn spawn_due(
                     Prediction::default(),
                 ));
             }
+            SpawnSpec::Replayed(_) => {}
             SpawnSpec::Pedestrian(s) => {
                 let standing = s.trigger.is_some() || s.script.is_some();
                 let script = s.script.map(|profile| ScriptedWalk {
@@ -457,4 +497,44 @@ pub fn spawn_due(
             }
         }
     }
+}
+
+/// The components of an IDM driver's vehicle on `path` at `speed_mps`: bicycle, route, plan,
+/// junction, memory, lane change and controls.
+fn driving(map: &RoadMap, path: Path, speed_mps: f64, driver: IdmDriver, tick: u64) -> impl Bundle {
+    let plan = RoutePlan::new(
+        map,
+        &path,
+        driver.lateral_accel_mps2,
+        driver.comfort_decel_mps2,
+    );
+    (
+        Bicycle::car(speed_mps),
+        RoutePath {
+            path,
+            progress_m: 0.0,
+        },
+        driver,
+        plan,
+        JunctionState::default(),
+        DriverMemory::alert_until(tick),
+        LaneChange::default(),
+        Controls::default(),
+    )
+}
+
+/// The components that make a vehicle at `speed_mps` an attentive IDM driver on `path` with
+/// desired speed `desired_speed_mps` (a replayed vehicle at its hand-over).
+pub fn driven(
+    map: &RoadMap,
+    path: Path,
+    speed_mps: f64,
+    desired_speed_mps: f64,
+    tick: u64,
+) -> impl Bundle {
+    let driver = IdmDriver {
+        desired_speed_mps,
+        ..IdmDriver::default()
+    };
+    driving(map, path, speed_mps, driver, tick)
 }
