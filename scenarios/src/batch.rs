@@ -96,6 +96,27 @@ pub struct BatchRecord {
     /// When asked for: the planner's choices on predictions vs on the true futures.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub planning_aware: Option<PlanningAware>,
+    /// A replayed log: what was in it and what the replay found.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub replay: Option<ReplaySummary>,
+    /// Why the job was left out (a replayed log below `--min-pedestrians`); not a failure.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub skipped: Option<String>,
+}
+
+/// A replayed log in a record.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct ReplaySummary {
+    /// The log's scenario id.
+    pub scenario_id: String,
+    /// Pedestrian tracks within 20 m of the AV's path.
+    pub pedestrians_near_route: usize,
+    /// Logged tracks replayed (or handed over).
+    pub tracks: usize,
+    /// Collisions of the ego with agents being replayed (they cannot yield).
+    pub ego_collisions_with_replayed: usize,
+    /// Onsets of overlap between the logged boxes themselves.
+    pub logged_overlaps: usize,
 }
 
 /// Perception in a record.
@@ -237,6 +258,8 @@ pub fn run_job_with(
         perception: None,
         oracle: None,
         planning_aware: None,
+        replay: None,
+        skipped: None,
     };
     let out = if planning_aware {
         run_planning_aware(s, job.seed, None, choice)
@@ -271,8 +294,19 @@ pub fn run_job_with(
                     .min_by(f64::total_cmp),
             });
             record.oracle = out.report.oracle;
+            record.replay = out.report.replay.as_ref().map(|r| ReplaySummary {
+                scenario_id: r.scenario_id.clone(),
+                pedestrians_near_route: r.pedestrians_near_route,
+                tracks: r.tracks.iter().filter(|t| t.id.is_some()).count(),
+                ego_collisions_with_replayed: r.ego_collisions_with_replayed,
+                logged_overlaps: r.logged_overlaps.len(),
+            });
             record.planning_aware = out.report.planning_aware.clone();
             record.safety = Some(out.report.safety);
+        }
+        Err(ScenarioError::Skipped { reason, .. }) => {
+            record.passed = true;
+            record.skipped = Some(reason);
         }
         Err(e) => record.error = Some(e.to_string()),
     }
@@ -362,20 +396,21 @@ pub fn junit(records: &[BatchRecord]) -> String {
     let count = |rs: &[&BatchRecord]| {
         let errors = rs.iter().filter(|r| r.error.is_some()).count();
         let failures = rs.iter().filter(|r| !r.passed && r.error.is_none()).count();
-        (rs.len(), failures, errors)
+        let skipped = rs.iter().filter(|r| r.skipped.is_some()).count();
+        (rs.len(), failures, errors, skipped)
     };
     let all: Vec<&BatchRecord> = records.iter().collect();
-    let (n, f, e) = count(&all);
+    let (n, f, e, k) = count(&all);
     let mut x = String::from("<?xml version=\"1.0\" encoding=\"UTF-8\"?>\n");
     let _ = writeln!(
         x,
-        "<testsuites name=\"crossloop batch\" tests=\"{n}\" failures=\"{f}\" errors=\"{e}\">"
+        "<testsuites name=\"crossloop batch\" tests=\"{n}\" failures=\"{f}\" errors=\"{e}\" skipped=\"{k}\">"
     );
     for (family, rs) in &families {
-        let (n, f, e) = count(rs);
+        let (n, f, e, k) = count(rs);
         let _ = writeln!(
             x,
-            "  <testsuite name=\"{}\" tests=\"{n}\" failures=\"{f}\" errors=\"{e}\">",
+            "  <testsuite name=\"{}\" tests=\"{n}\" failures=\"{f}\" errors=\"{e}\" skipped=\"{k}\">",
             xml_escape(family)
         );
         for r in rs {
@@ -385,7 +420,13 @@ pub fn junit(records: &[BatchRecord]) -> String {
                 xml_escape(&format!("{} [{}, seed {}]", r.name(), r.predictor, r.seed)),
                 xml_escape(&r.file)
             );
-            if let Some(err) = &r.error {
+            if let Some(why) = &r.skipped {
+                let _ = writeln!(
+                    x,
+                    ">\n      <skipped message=\"{}\"/>\n    </testcase>",
+                    xml_escape(why)
+                );
+            } else if let Some(err) = &r.error {
                 let _ = writeln!(
                     x,
                     ">\n      <error message=\"{}\"/>\n    </testcase>",
@@ -418,6 +459,7 @@ pub fn junit(records: &[BatchRecord]) -> String {
 #[derive(Default)]
 struct Row {
     runs: usize,
+    skipped: usize,
     pass: usize,
     error: usize,
     ego_ped_collisions: usize,
@@ -437,11 +479,17 @@ pub fn summary(records: &[BatchRecord]) -> String {
     };
     let mut rows: BTreeMap<(&str, &str, String), Row> = BTreeMap::new();
     for r in records {
-        let e = rows
-            .entry((&r.family, &r.predictor, sensor(r)))
-            .or_default();
+        // Replayed AV2 logs are one family each: their row is all of them together.
+        let family = if r.family.starts_with(crate::replay::FAMILY_PREFIX) {
+            "av2 logs"
+        } else {
+            &r.family
+        };
+        let e = rows.entry((family, &r.predictor, sensor(r))).or_default();
         e.runs += 1;
-        if r.passed {
+        if r.skipped.is_some() {
+            e.skipped += 1;
+        } else if r.passed {
             e.pass += 1;
         } else if r.error.is_some() {
             e.error += 1;
@@ -458,8 +506,17 @@ pub fn summary(records: &[BatchRecord]) -> String {
     }
     let _ = writeln!(
         t,
-        "{:<28} {:<10} {:>5} {:>5} {:>5} {:>5} {:>9} {:>7} {:>8}  perception",
-        "family", "predictor", "runs", "pass", "fail", "error", "ped hits", "ADE m", "seen at"
+        "{:<28} {:<10} {:>5} {:>5} {:>5} {:>5} {:>5} {:>9} {:>7} {:>8}  perception",
+        "family",
+        "predictor",
+        "runs",
+        "pass",
+        "fail",
+        "error",
+        "skip",
+        "ped hits",
+        "ADE m",
+        "seen at"
     );
     let mean = |v: &[f64]| {
         if v.is_empty() {
@@ -471,11 +528,12 @@ pub fn summary(records: &[BatchRecord]) -> String {
     for ((family, predictor, sensor), row) in &rows {
         let _ = writeln!(
             t,
-            "{family:<28} {predictor:<10} {:>5} {:>5} {:>5} {:>5} {:>9} {:>7} {:>8}  {sensor}",
+            "{family:<28} {predictor:<10} {:>5} {:>5} {:>5} {:>5} {:>5} {:>9} {:>7} {:>8}  {sensor}",
             row.runs,
             row.pass,
-            row.runs - row.pass - row.error,
+            row.runs - row.pass - row.error - row.skipped,
             row.error,
+            row.skipped,
             row.ego_ped_collisions,
             mean(&row.ade),
             mean(&row.seen_at),

@@ -17,6 +17,8 @@ use serde::{Deserialize, Serialize};
 
 use crate::format::{ReplayAgents, ReplayEgo, ReplayEntry, Scenario, ScenarioError, kmh_to_mps};
 
+/// Scenario names of replayed AV2 logs start with this (`av2/<scenario id>`).
+pub const FAMILY_PREFIX: &str = "av2/";
 /// Time between AV2 logged steps (s).
 pub const AV2_STEP_S: f64 = 0.1;
 /// A pedestrian counts as near the AV's path within this distance of a logged AV position (m).
@@ -504,7 +506,7 @@ pub fn scenario_for(parquet: &Path, map: Option<&Path>) -> Result<Scenario, Scen
     } else {
         log.scenario_id.clone()
     };
-    t.insert("name".into(), format!("av2/{id}").into());
+    t.insert("name".into(), format!("{FAMILY_PREFIX}{id}").into());
     t.insert("map".into(), abs(&map).display().to_string().into());
     t.insert("duration_s".into(), span_s.into());
     let mut replay = toml::Table::new();

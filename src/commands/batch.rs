@@ -182,7 +182,11 @@ pub fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
             maps.insert(key.clone(), crossloop_scenarios::runner::load_map(s)?);
         }
         if let Some(map) = maps.get(&key) {
-            crossloop_scenarios::runner::preflight(s, map, job.seed)?;
+            match crossloop_scenarios::runner::preflight(s, map, job.seed) {
+                // A log left out by --min-pedestrians: its record says so.
+                Ok(()) | Err(crossloop_scenarios::ScenarioError::Skipped { .. }) => {}
+                Err(e) => return Err(e.into()),
+            }
         }
     }
     let names: BTreeSet<PredictorName> = all.iter().map(|j| j.predictor).collect();

@@ -121,6 +121,12 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
         selection,
         a.obs_steps,
     )?;
+    if samples.is_empty() {
+        crate::output::note(&format!(
+            "{}: no pedestrian track covers a whole 70-step (7 s) window: nothing to score",
+            a.scenario.display()
+        ));
+    }
     let mut text = format!(
         "{} samples  ADE {:.4} m  FDE {:.4} m  ({:?}, {:?}, {:?}, k = {})\n",
         report.summary.samples,

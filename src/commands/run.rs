@@ -120,6 +120,14 @@ fn opt(v: Option<f64>, unit: &str) -> String {
     v.map_or_else(|| "—".to_string(), |v| format!("{v:.2} {unit}"))
 }
 
+/// The name serde writes for a unit enum variant.
+fn serde_name(v: impl serde::Serialize) -> String {
+    serde_json::to_value(v)
+        .ok()
+        .and_then(|v| v.as_str().map(String::from))
+        .unwrap_or_default()
+}
+
 /// The readable summary table.
 pub fn summary(r: &RunReport) -> String {
     let s = &r.safety;
@@ -209,6 +217,27 @@ pub fn summary(r: &RunReport) -> String {
             id.0,
             at(&v),
             tracked.as_ref().map_or("never".into(), at)
+        );
+    }
+    if let Some(rp) = &r.replay {
+        let replayed = rp.tracks.iter().filter(|k| k.id.is_some()).count();
+        let handed = rp.tracks.iter().filter(|k| k.handover_tick.is_some()).count();
+        let _ = writeln!(
+            t,
+            "  {:<34} log {} ({}), ego {}, agents {}: {replayed} of {} tracks, {handed} handed to a model",
+            "replay",
+            rp.scenario_id,
+            rp.city.as_deref().unwrap_or("city ?"),
+            serde_name(rp.ego),
+            serde_name(rp.agents),
+            rp.tracks.len(),
+        );
+        let _ = writeln!(
+            t,
+            "  {:<34} {} with replayed agents (they cannot yield); {} overlaps in the logged boxes themselves",
+            "ego collisions",
+            rp.ego_collisions_with_replayed,
+            rp.logged_overlaps.len(),
         );
     }
     t

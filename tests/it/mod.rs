@@ -12,6 +12,7 @@ mod perception;
 mod prediction_loop;
 mod properties;
 mod reliability;
+mod replay;
 mod snapshot_golden;
 mod snapshot_model;
 mod study;
