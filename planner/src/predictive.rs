@@ -159,10 +159,15 @@ fn conflicts(
                 q.dot(t).abs() <= hl && q.perp_dot(t).abs() <= hw
             })
         });
+        // A box lies inside the circle through its corners: only footprints whose circles
+        // meet can overlap.
+        let heading = t.to_angle();
         hit_ped
             || vehicles.iter().any(|v| {
+                let reach = ego_half.length() + v.half.length();
                 v.poses.get(k).or(v.poses.last()).is_some_and(|&(c, h)| {
-                    boxes_overlap((p, t.to_angle(), ego_half), (c, h, v.half))
+                    c.distance_squared(p) <= reach * reach
+                        && boxes_overlap((p, heading, ego_half), (c, h, v.half))
                 })
             })
     })

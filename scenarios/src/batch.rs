@@ -479,12 +479,7 @@ pub fn summary(records: &[BatchRecord]) -> String {
     };
     let mut rows: BTreeMap<(&str, &str, String), Row> = BTreeMap::new();
     for r in records {
-        // Replayed AV2 logs are one family each: their row is all of them together.
-        let family = if r.family.starts_with(crate::replay::FAMILY_PREFIX) {
-            "av2 logs"
-        } else {
-            &r.family
-        };
+        let family = crate::replay::family_group(&r.family);
         let e = rows.entry((family, &r.predictor, sensor(r))).or_default();
         e.runs += 1;
         if r.skipped.is_some() {

@@ -19,6 +19,16 @@ use crate::format::{ReplayAgents, ReplayEgo, ReplayEntry, Scenario, ScenarioErro
 
 /// Scenario names of replayed AV2 logs start with this (`av2/<scenario id>`).
 pub const FAMILY_PREFIX: &str = "av2/";
+/// The family a report groups a scenario under: every replayed AV2 log together (each is one
+/// sample of real traffic), any other scenario under its own name.
+pub fn family_group(name: &str) -> &str {
+    if name.starts_with(FAMILY_PREFIX) {
+        "av2 logs"
+    } else {
+        name
+    }
+}
+
 /// Time between AV2 logged steps (s).
 pub const AV2_STEP_S: f64 = 0.1;
 /// A pedestrian counts as near the AV's path within this distance of a logged AV position (m).

@@ -26,6 +26,27 @@ pub enum BenchCommand {
     Predict(PredictArgs),
     /// Closed loop with Snapshot on every pedestrian every tick (single thread).
     Loop(LoopArgs),
+    /// Replayed AV2 logs in the closed loop: logs per minute on one core, per predictor.
+    Replay(ReplayBenchArgs),
+}
+
+/// Arguments of `bench replay`.
+#[derive(Args, Debug)]
+pub struct ReplayBenchArgs {
+    /// AV2 `scenario_*.parquet` files or folders of them (default: ../shared/av2).
+    pub paths: Vec<std::path::PathBuf>,
+    /// Predictors, comma-separated.
+    #[arg(long, value_delimiter = ',', default_value = "none,cvm,snapshot")]
+    pub predictors: Vec<String>,
+    /// Timed runs of each log per predictor (after one warm-up run).
+    #[arg(long, default_value_t = 5)]
+    pub repeat: usize,
+    /// Logs of the split the estimate is for (the AV2 validation split by default).
+    #[arg(long, default_value_t = 25_000)]
+    pub split: usize,
+    /// Snapshot weights (default: the official main weights next to the checkout).
+    #[arg(long)]
+    pub weights: Option<std::path::PathBuf>,
 }
 
 /// Arguments of `bench loop`.
@@ -119,7 +140,72 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Tick(a) => tick(a),
         BenchCommand::Predict(a) => predict(a),
         BenchCommand::Loop(a) => closed_loop(a),
+        BenchCommand::Replay(a) => replay(a),
     }
+}
+
+/// Times whole closed-loop runs of replayed logs (loading the parquet and map, matching the
+/// AV's lanes, the run and its report) on one thread.
+fn replay(args: ReplayBenchArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(args.repeat >= 1, "--repeat must be at least 1");
+    rayon::ThreadPoolBuilder::new()
+        .num_threads(1)
+        .build_global()?;
+    let paths = if args.paths.is_empty() {
+        vec![std::path::PathBuf::from("../shared/av2")]
+    } else {
+        args.paths.clone()
+    };
+    let files: Vec<String> = crossloop_scenarios::batch::collect_files(&paths)?
+        .into_iter()
+        .filter(|f| f.ends_with(".parquet"))
+        .collect();
+    anyhow::ensure!(!files.is_empty(), "no AV2 scenario_*.parquet under the given paths");
+    let choices = super::compare::choices(&args.predictors, args.weights.clone())?;
+    print(&format!(
+        "{:<38} {:<9} {:>6} {:>6} {:>6} {:>10} {:>13}\n",
+        "log", "predictor", "tracks", "peds", "ticks", "ms/run", "logs/min/core"
+    ))?;
+    for (name, choice) in args.predictors.iter().zip(&choices) {
+        let mut total_s = 0.0;
+        for f in &files {
+            let scenario = crossloop_scenarios::library::resolve(f)?;
+            let first = crossloop_scenarios::compare::run_predicting(&scenario, 0, None, choice)?;
+            let t0 = Instant::now();
+            for _ in 0..args.repeat {
+                crossloop_scenarios::compare::run_predicting(&scenario, 0, None, choice)?;
+            }
+            let per_run = t0.elapsed().as_secs_f64() / args.repeat as f64;
+            total_s += per_run;
+            let r = first.report.replay.as_ref();
+            let peds = first
+                .report
+                .agents
+                .iter()
+                .filter(|a| a.kind == crossloop_sim::components::AgentKind::Pedestrian)
+                .count();
+            print(&format!(
+                "{:<38} {name:<9} {:>6} {peds:>6} {:>6} {:>10.1} {:>13.0}\n",
+                r.map_or("?", |r| r.scenario_id.as_str()),
+                r.map_or(0, |r| r.tracks.len()),
+                first.report.ticks,
+                per_run * 1e3,
+                60.0 / per_run
+            ))?;
+        }
+        let mean_s = total_s / files.len() as f64;
+        let hours = args.split as f64 * mean_s / 3600.0;
+        let cores = std::thread::available_parallelism().map_or(1, |n| n.get());
+        print(&format!(
+            "  {name}: mean {:.1} ms per log, {:.0} logs/min on one core; {} logs: {hours:.2} h on one core, {:.2} h on this machine's {cores} cores, {:.2} h on 10 such machines\n",
+            mean_s * 1e3,
+            60.0 / mean_s,
+            args.split,
+            hours / cores as f64,
+            hours / (10 * cores) as f64
+        ))?;
+    }
+    Ok(())
 }
 
 /// A world of `n` agents at constant density: one ego, 10 % vehicles on parallel straight paths

@@ -356,7 +356,7 @@ pub fn analyse(runs: Vec<StudyRun>, predictors: &[String], seeds: &[u64]) -> Stu
     let mut by_family: BTreeMap<&str, Vec<&BatchRecord>> = BTreeMap::new();
     for r in &runs {
         by_family
-            .entry(&r.record.family)
+            .entry(crate::replay::family_group(&r.record.family))
             .or_default()
             .push(&r.record);
     }
