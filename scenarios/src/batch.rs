@@ -160,7 +160,8 @@ pub fn collect_files(paths: &[PathBuf]) -> Result<Vec<String>, ScenarioError> {
         for p in entries {
             if p.is_dir() {
                 walk(&p, out)?;
-            } else if p.extension().is_some_and(|e| e == "toml") || crate::replay::is_av2_scenario(&p)
+            } else if p.extension().is_some_and(|e| e == "toml")
+                || crate::replay::is_av2_scenario(&p)
             {
                 out.push(p.to_string_lossy().into_owned());
             }

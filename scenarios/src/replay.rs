@@ -263,14 +263,14 @@ pub fn pedestrians_near(log: &TrackLog) -> usize {
 }
 
 /// Loads the log of `entry`, checks it against `map` (the scenario's map, from `map_path`),
-/// and queues the ego and every track; returns what was replayed.
+/// and queues the ego and every track; returns what was replayed and the ego.
 pub fn queue(
     scenario: &Scenario,
     entry: &ReplayEntry,
     map: &RoadMap,
     map_path: &Path,
     queue: &mut SpawnQueue,
-) -> Result<ReplayReport, ScenarioError> {
+) -> Result<(ReplayReport, EgoSpec), ScenarioError> {
     let path = log_path(scenario, entry);
     let file = |e| ScenarioError::File(e);
     let log = av2::load(&path).map_err(file)?;
@@ -332,7 +332,7 @@ pub fn queue(
             handover: None,
         });
     }
-    let ego_id = queue.push(0, SpawnSpec::Ego(ego)).map_err(sim)?;
+    let ego_id = queue.push(0, SpawnSpec::Ego(ego.clone())).map_err(sim)?;
     let dt = scenario.dt_s;
     let from_tick = (entry.reactive_from_s / dt - 1e-9).ceil().max(0.0) as u64;
     let mut tracks = Vec::new();
@@ -374,7 +374,7 @@ pub fn queue(
         }
         tracks.push(record);
     }
-    Ok(ReplayReport {
+    let report = ReplayReport {
         log: path.display().to_string(),
         scenario_id: log.scenario_id.clone(),
         city: log.city.clone(),
@@ -386,7 +386,8 @@ pub fn queue(
         tracks,
         ego_collisions_with_replayed: 0,
         logged_overlaps: logged_overlaps(&log, first, &ids),
-    })
+    };
+    Ok((report, ego))
 }
 
 /// The hand-over of track `t` under `agents`, not before tick `from_tick`: a pedestrian walks
@@ -512,7 +513,9 @@ pub fn scenario_for(parquet: &Path, map: Option<&Path>) -> Result<Scenario, Scen
     };
     let mut t = toml::Table::new();
     let id = if log.scenario_id.is_empty() {
-        parquet.file_stem().map_or_else(String::new, |s| s.to_string_lossy().into_owned())
+        parquet
+            .file_stem()
+            .map_or_else(String::new, |s| s.to_string_lossy().into_owned())
     } else {
         log.scenario_id.clone()
     };
@@ -536,8 +539,7 @@ pub fn scenario_for(parquet: &Path, map: Option<&Path>) -> Result<Scenario, Scen
 /// Whether `p` is an AV2 scenario parquet (`scenario_*.parquet`).
 pub fn is_av2_scenario(p: &Path) -> bool {
     p.extension().is_some_and(|e| e == "parquet")
-        && p
-            .file_name()
+        && p.file_name()
             .is_some_and(|n| n.to_string_lossy().starts_with("scenario_"))
 }
 

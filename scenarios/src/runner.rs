@@ -375,9 +375,12 @@ pub fn queue_agents(
         map,
         ego_path: None,
     };
-    let ego = scenario.ego.as_ref().map(|e| ego_spec(&r, e)).transpose()?;
+    let ego = match &replayed {
+        Some((_, logged)) => Some(logged.clone()),
+        None => scenario.ego.as_ref().map(|e| ego_spec(&r, e)).transpose()?,
+    };
     r.ego_path = ego.as_ref().map(|e| &e.path);
-    if let Some(spec) = &ego {
+    if let (Some(spec), None) = (&ego, &replayed) {
         queue
             .push(0, SpawnSpec::Ego(spec.clone()))
             .map_err(sim_err)?;
@@ -475,7 +478,7 @@ pub fn queue_agents(
             .push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec))
             .map_err(sim_err)?;
     }
-    Ok(replayed)
+    Ok(replayed.map(|(report, _)| report))
 }
 
 /// Checks before any run that every agent of the scenario can be placed on `map` with `seed`

@@ -12,10 +12,10 @@ use std::sync::Mutex;
 
 use anyhow::Context;
 use clap::Args;
+use crossloop_scenarios::Scenario;
 use crossloop_scenarios::batch::{self, BatchRecord, Job};
 use crossloop_scenarios::compare::PredictorChoice;
 use crossloop_scenarios::format::PredictorName;
-use crossloop_scenarios::Scenario;
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 

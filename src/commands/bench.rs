@@ -160,7 +160,10 @@ fn replay(args: ReplayBenchArgs) -> anyhow::Result<()> {
         .into_iter()
         .filter(|f| f.ends_with(".parquet"))
         .collect();
-    anyhow::ensure!(!files.is_empty(), "no AV2 scenario_*.parquet under the given paths");
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no AV2 scenario_*.parquet under the given paths"
+    );
     let choices = super::compare::choices(&args.predictors, args.weights.clone())?;
     print(&format!(
         "{:<38} {:<9} {:>6} {:>6} {:>6} {:>10} {:>13}\n",

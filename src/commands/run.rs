@@ -221,7 +221,11 @@ pub fn summary(r: &RunReport) -> String {
     }
     if let Some(rp) = &r.replay {
         let replayed = rp.tracks.iter().filter(|k| k.id.is_some()).count();
-        let handed = rp.tracks.iter().filter(|k| k.handover_tick.is_some()).count();
+        let handed = rp
+            .tracks
+            .iter()
+            .filter(|k| k.handover_tick.is_some())
+            .count();
         let _ = writeln!(
             t,
             "  {:<34} log {} ({}), ego {}, agents {}: {replayed} of {} tracks, {handed} handed to a model",

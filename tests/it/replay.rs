@@ -108,17 +108,35 @@ fn a_replayed_log_puts_every_agent_at_its_logged_state_and_collides_where_the_da
         let mut states = 0usize;
         for a in &out.report.agents {
             let t = tracks[&a.id];
-            assert_eq!(a.spawn_tick as i64, t.states[0].timestep - first, "{}", t.id);
-            assert_eq!(a.positions.len(), t.states.len() - 1, "{}: every logged step", t.id);
+            assert_eq!(
+                a.spawn_tick as i64,
+                t.states[0].timestep - first,
+                "{}",
+                t.id
+            );
+            assert_eq!(
+                a.positions.len(),
+                t.states.len() - 1,
+                "{}: every logged step",
+                t.id
+            );
             for (j, (p, h)) in a.positions.iter().zip(&a.headings_rad).enumerate() {
                 let step = first + a.spawn_tick as i64 + j as i64 + 1;
                 let logged = t.at(step).expect("logged step");
                 worst = worst.max(DVec2::from_array(*p).distance(logged.position));
-                assert!((h - logged.heading_rad).abs() < 1e-9, "{} step {step}", t.id);
+                assert!(
+                    (h - logged.heading_rad).abs() < 1e-9,
+                    "{} step {step}",
+                    t.id
+                );
                 states += 1;
             }
         }
-        assert!(worst <= 1e-6, "{}: {worst} m off the log", parquet.display());
+        assert!(
+            worst <= 1e-6,
+            "{}: {worst} m off the log",
+            parquet.display()
+        );
         let data = data_overlaps(&log, &tracks);
         let reported: Vec<(u64, AgentId, AgentId)> = r
             .logged_overlaps
@@ -152,7 +170,10 @@ fn a_replayed_log_puts_every_agent_at_its_logged_state_and_collides_where_the_da
             data.len()
         );
         if log.scenario_id.starts_with("0a1e6f0a") {
-            assert_eq!(hits, data, "the motion-forecasting log: exactly the data's overlaps");
+            assert_eq!(
+                hits, data,
+                "the motion-forecasting log: exactly the data's overlaps"
+            );
         }
     }
 }
@@ -185,12 +206,21 @@ fn the_planner_ego_drives_both_logs_to_the_end_with_none_cvm_and_snapshot() {
             let ego = out.log.ego().expect("ego");
             let start = out.log.state(0, ego).expect("ego at tick 0").position;
             let av1 = av.at(first + 1).expect("AV step 1").position;
-            assert!(start.distance(av1) < 1.5, "{name}: the ego starts where the AV does");
+            assert!(
+                start.distance(av1) < 1.5,
+                "{name}: the ego starts where the AV does"
+            );
             let r = out.report.replay.as_ref().expect("replay");
             assert!(!r.ego_route_lanes.is_empty());
-            assert!(out.report.safety.progress_m > 10.0, "{name}: the ego drives");
+            assert!(
+                out.report.safety.progress_m > 10.0,
+                "{name}: the ego drives"
+            );
             if name != "none" {
-                assert!(out.report.accuracy.predictions > 0, "{name}: predictions scored");
+                assert!(
+                    out.report.accuracy.predictions > 0,
+                    "{name}: predictions scored"
+                );
                 ade.insert(name, out.report.accuracy.ade.expect("ADE"));
             }
             eprintln!(
@@ -221,7 +251,10 @@ fn logged_vehicles_and_pedestrians_hand_over_to_the_models_after_their_logged_pa
     let (first, _) = log.steps().expect("steps");
     let s = replayed(
         &parquet,
-        &[("agents", "reactive".into()), ("reactive_from_s", 2.0.into())],
+        &[
+            ("agents", "reactive".into()),
+            ("reactive_from_s", 2.0.into()),
+        ],
     );
     let out = run(&s, &RunOptions::default()).expect("runs");
     let r = out.report.replay.as_ref().expect("replay");
@@ -231,8 +264,14 @@ fn logged_vehicles_and_pedestrians_hand_over_to_the_models_after_their_logged_pa
         .iter()
         .filter_map(|t| Some((t.id?, t.handover_tick?, t.object_type.as_str())))
         .collect();
-    assert!(handed.iter().any(|(_, _, t)| *t == "vehicle"), "vehicles hand over");
-    assert!(handed.iter().any(|(_, _, t)| *t == "pedestrian"), "pedestrians hand over");
+    assert!(
+        handed.iter().any(|(_, _, t)| *t == "vehicle"),
+        "vehicles hand over"
+    );
+    assert!(
+        handed.iter().any(|(_, _, t)| *t == "pedestrian"),
+        "pedestrians hand over"
+    );
     let mut moved_off = 0;
     for (id, tick, _) in &handed {
         assert!(*tick >= 20, "not before reactive_from_s");
@@ -255,7 +294,10 @@ fn logged_vehicles_and_pedestrians_hand_over_to_the_models_after_their_logged_pa
             }
         }
     }
-    assert!(moved_off > 0, "the models move agents their own way after the hand-over");
+    assert!(
+        moved_off > 0,
+        "the models move agents their own way after the hand-over"
+    );
 }
 
 #[test]
@@ -275,7 +317,14 @@ fn replayed_runs_are_deterministic_and_a_folder_batch_is_the_same_for_any_jobs_a
         let out = dir.path().join(name);
         let o = crossloop(
             &[
-                &["batch", folder, "--predictors", "none,cvm", "--seeds", "1,2"],
+                &[
+                    "batch",
+                    folder,
+                    "--predictors",
+                    "none,cvm",
+                    "--seeds",
+                    "1,2",
+                ],
                 extra,
                 &["--out", out.to_str().expect("utf8")],
             ]
@@ -285,7 +334,10 @@ fn replayed_runs_are_deterministic_and_a_folder_batch_is_the_same_for_any_jobs_a
         std::fs::read(out).expect("written")
     };
     let one = batch("one.jsonl", &["--jobs", "1"]);
-    assert_eq!(one.split(|b| *b == b'\n').filter(|l| !l.is_empty()).count(), 8);
+    assert_eq!(
+        one.split(|b| *b == b'\n').filter(|l| !l.is_empty()).count(),
+        8
+    );
     assert_eq!(one, batch("two.jsonl", &["--jobs", "2"]));
     let s0 = dir.path().join("s0.jsonl");
     let s1 = dir.path().join("s1.jsonl");
@@ -302,7 +354,10 @@ fn replayed_runs_are_deterministic_and_a_folder_batch_is_the_same_for_any_jobs_a
     assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     assert_eq!(std::fs::read(merged).expect("merged"), one);
     let text = String::from_utf8(one).expect("utf8");
-    assert!(text.contains("\"scenario_id\":\"0a1e6f0a"), "per-log replay summary");
+    assert!(
+        text.contains("\"scenario_id\":\"0a1e6f0a"),
+        "per-log replay summary"
+    );
 }
 
 #[test]
@@ -328,17 +383,22 @@ fn logs_with_too_few_pedestrians_near_the_av_are_skipped_and_reported() {
         .lines()
         .map(|l| serde_json::from_str(l).expect("json"))
         .collect();
-    let skipped: Vec<&serde_json::Value> =
-        records.iter().filter(|r| r["skipped"].is_string()).collect();
+    let skipped: Vec<&serde_json::Value> = records
+        .iter()
+        .filter(|r| r["skipped"].is_string())
+        .collect();
     // Both logs have 7 pedestrian tracks within 20 m of the AV's path.
     assert_eq!((records.len(), skipped.len()), (2, 2), "{text}");
-    assert!(
-        skipped
-            .iter()
-            .all(|r| r["skipped"].as_str().is_some_and(|s| s.contains("7 pedestrians")))
-    );
+    assert!(skipped.iter().all(|r| {
+        r["skipped"]
+            .as_str()
+            .is_some_and(|s| s.contains("7 pedestrians"))
+    }));
     let xml = std::fs::read_to_string(&junit).expect("junit");
-    assert!(xml.contains("skipped=\"2\"") && xml.contains("<skipped message="), "{xml}");
+    assert!(
+        xml.contains("skipped=\"2\"") && xml.contains("<skipped message="),
+        "{xml}"
+    );
     let kept = dir.path().join("kept.jsonl");
     let o = crossloop(&[
         "batch",
@@ -368,7 +428,10 @@ fn a_malformed_log_or_the_map_of_another_log_is_a_clear_error_naming_the_file() 
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success(), "{err}");
-    assert!(err.contains("scenario_bad.parquet") && err.contains("not a parquet file"), "{err}");
+    assert!(
+        err.contains("scenario_bad.parquet") && err.contains("not a parquet file"),
+        "{err}"
+    );
     assert!(!err.contains("panicked"), "{err}");
     let [pit_log, austin_log] = scenario_files();
     let o = crossloop(&[
@@ -379,7 +442,10 @@ fn a_malformed_log_or_the_map_of_another_log_is_a_clear_error_naming_the_file() 
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(!o.status.success());
-    assert!(err.contains("PIT_city_47896.json") && err.contains("map of log `7fab2350"), "{err}");
+    assert!(
+        err.contains("PIT_city_47896.json") && err.contains("map of log `7fab2350"),
+        "{err}"
+    );
     // A map named for the right log but another city.
     let renamed = dir
         .path()
@@ -392,9 +458,15 @@ fn a_malformed_log_or_the_map_of_another_log_is_a_clear_error_naming_the_file() 
         renamed.to_str().expect("utf8"),
     ]);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(err.contains("ATX_city_1.json") && err.contains("a map of city ATX"), "{err}");
+    assert!(
+        err.contains("ATX_city_1.json") && err.contains("a map of city ATX"),
+        "{err}"
+    );
     // Replay options on a scenario that replays nothing.
     let o = crossloop(&["run", "builtin:crossing_demo", "--ego", "log"]);
     let err = String::from_utf8_lossy(&o.stderr);
-    assert!(!o.status.success() && err.contains("for replayed logs"), "{err}");
+    assert!(
+        !o.status.success() && err.contains("for replayed logs"),
+        "{err}"
+    );
 }

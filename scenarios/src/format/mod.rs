@@ -1101,7 +1101,10 @@ impl Scenario {
                         "a synchronised start needs motion = \"scripted\" (its arrival must be exact)",
                     ));
                 }
-                if !matches!(t, TriggerEntry::Time { .. }) && self.ego.is_none() {
+                if !matches!(t, TriggerEntry::Time { .. })
+                    && self.ego.is_none()
+                    && self.replay.is_none()
+                {
                     return Err(bad(
                         field,
                         "this trigger watches the ego, and there is none",

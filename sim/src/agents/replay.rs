@@ -96,7 +96,11 @@ impl LoggedPath {
             return self.states.get(nearest as usize).copied();
         }
         let i = x.floor() as usize;
-        Some(lerp_state(&self.states[i], &self.states[i + 1], x - i as f64))
+        Some(lerp_state(
+            &self.states[i],
+            &self.states[i + 1],
+            x - i as f64,
+        ))
     }
 
     /// The first tick (of length `dt_s`) with states at its start and at its end.
@@ -154,8 +158,7 @@ pub fn move_replayed(
     for (mut pose, mut vel, replay, route) in &mut q {
         let Some(s) = replay.path.at(t) else { continue };
         let forward = DVec2::from_angle(s.heading_rad);
-        vel.accel_mps2 =
-            (s.velocity_mps.dot(forward) - vel.linear_mps.dot(forward)) / clock.dt_s;
+        vel.accel_mps2 = (s.velocity_mps.dot(forward) - vel.linear_mps.dot(forward)) / clock.dt_s;
         vel.linear_mps = s.velocity_mps;
         *pose = Pose {
             position: s.position,
@@ -191,11 +194,7 @@ pub fn hand_over(
             } => {
                 e.insert(PedestrianBehaviour {
                     leaves_at_end: !map.on_road(*destination),
-                    ..PedestrianBehaviour::new(
-                        vec![pose.position, *destination],
-                        *speed_mps,
-                        None,
-                    )
+                    ..PedestrianBehaviour::new(vec![pose.position, *destination], *speed_mps, None)
                 });
             }
             HandoverTo::Driver {
@@ -231,7 +230,11 @@ mod tests {
     fn logged_steps_are_exact_and_between_them_interpolated() {
         let p = LoggedPath::from_steps(
             0.1,
-            &[(3, state(1.0, 3.1)), (4, state(2.0, -3.1)), (6, state(4.0, -3.1))],
+            &[
+                (3, state(1.0, 3.1)),
+                (4, state(2.0, -3.1)),
+                (6, state(4.0, -3.1)),
+            ],
         )
         .expect("path");
         assert_eq!(p.states.len(), 4, "the gap at step 5 is filled");
@@ -247,7 +250,13 @@ mod tests {
         assert_eq!(p.spawn_tick(0.1), Some(3));
         assert_eq!(p.spawn_tick(0.05), Some(6));
         let single = LoggedPath::from_steps(0.1, &[(3, state(1.0, 0.0))]).expect("path");
-        assert_eq!(single.spawn_tick(0.1), None, "one state: nothing to move to");
-        assert!(LoggedPath::from_steps(0.1, &[(3, state(1.0, 0.0)), (3, state(1.0, 0.0))]).is_none());
+        assert_eq!(
+            single.spawn_tick(0.1),
+            None,
+            "one state: nothing to move to"
+        );
+        assert!(
+            LoggedPath::from_steps(0.1, &[(3, state(1.0, 0.0)), (3, state(1.0, 0.0))]).is_none()
+        );
     }
 }

@@ -60,22 +60,16 @@ impl RoadMap {
             last = Some(p);
             samples.push(self.lanes_at(p, h));
         }
-        let stays = |i: usize, id: i64| {
-            samples[i..]
-                .iter()
-                .take_while(|c| c.contains(&id))
-                .count()
-        };
+        let stays = |i: usize, id: i64| samples[i..].iter().take_while(|c| c.contains(&id)).count();
         let mut kept: Vec<i64> = Vec::new();
         for (i, cands) in samples.iter().enumerate() {
             if kept.last().is_some_and(|cur| cands.contains(cur)) {
                 continue;
             }
-            let best = cands.iter().enumerate().max_by(|(ra, a), (rb, b)| {
-                stays(i, **a)
-                    .cmp(&stays(i, **b))
-                    .then(rb.cmp(ra))
-            });
+            let best = cands
+                .iter()
+                .enumerate()
+                .max_by(|(ra, a), (rb, b)| stays(i, **a).cmp(&stays(i, **b)).then(rb.cmp(ra)));
             if let Some((_, id)) = best {
                 kept.push(*id);
             }
@@ -162,7 +156,10 @@ mod tests {
         assert_eq!(&route.lanes[..straight.lanes.len()], &straight.lanes[..]);
         let (s_end, lat) = route.path.project(states[60].0);
         assert!(lat.abs() < 0.5, "{lat}");
-        assert!(route.path.length() - s_end >= 20.0, "continued past the log");
+        assert!(
+            route.path.length() - s_end >= 20.0,
+            "continued past the log"
+        );
         assert!(route.path.points[0].distance(states[0].0) < 0.5);
         // Driving against the lane's direction before the junction matches nothing.
         let against: Vec<(DVec2, f64)> = states[..15]

@@ -108,8 +108,18 @@ impl TrackLog {
 
     /// Time steps from the first to the last state of any track.
     pub fn steps(&self) -> Option<(i64, i64)> {
-        let first = self.tracks.iter().filter_map(|t| t.states.first()).map(|s| s.timestep).min()?;
-        let last = self.tracks.iter().filter_map(|t| t.states.last()).map(|s| s.timestep).max()?;
+        let first = self
+            .tracks
+            .iter()
+            .filter_map(|t| t.states.first())
+            .map(|s| s.timestep)
+            .min()?;
+        let last = self
+            .tracks
+            .iter()
+            .filter_map(|t| t.states.last())
+            .map(|s| s.timestep)
+            .max()?;
         Some((first, last))
     }
 }

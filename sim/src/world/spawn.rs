@@ -6,10 +6,10 @@ use glam::DVec2;
 
 use crate::agents::junction::JunctionState;
 use crate::agents::lane_change::LaneChange;
-use crate::agents::replay::Replay;
 use crate::agents::pedestrian::{
     Hesitation, KerbWait, PedestrianBehaviour, SpeedChange, draw_startup_s,
 };
+use crate::agents::replay::Replay;
 use crate::agents::trigger::{ScriptedWalk, SpeedProfile, StartTrigger};
 use crate::agents::vehicle::{Controls, DriverMemory, IdmDriver};
 use crate::agents::{AgentGrid, GridEntry};
@@ -250,7 +250,11 @@ fn overlapping<'g>(grid: &'g AgentGrid, p: DVec2, h: f64, fp: &Footprint) -> Opt
 
 /// The position, unit direction, footprint and kind an agent spawns with at time `t_s`.
 fn spawn_pose(spec: &SpawnSpec, t_s: f64) -> (DVec2, DVec2, Footprint, AgentKind) {
-    let logged = |r: &Replay| r.path.at(t_s).map(|s| (s.position, DVec2::from_angle(s.heading_rad)));
+    let logged = |r: &Replay| {
+        r.path
+            .at(t_s)
+            .map(|s| (s.position, DVec2::from_angle(s.heading_rad)))
+    };
     match spec {
         SpawnSpec::Ego(e) => {
             let (p, t) = e
