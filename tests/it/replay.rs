@@ -470,3 +470,38 @@ fn a_malformed_log_or_the_map_of_another_log_is_a_clear_error_naming_the_file() 
         "{err}"
     );
 }
+
+#[test]
+fn a_child_running_out_in_real_traffic_is_hit_without_prediction_and_not_with_it() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("child.jsonl");
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/replay/pit_child.toml"
+    );
+    let o = crossloop(&[
+        "batch",
+        file,
+        "--predictors",
+        "none,cvm",
+        "--seeds",
+        "1",
+        "--out",
+        out.to_str().expect("utf8"),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let mut hits: BTreeMap<String, u64> = BTreeMap::new();
+    for line in std::fs::read_to_string(&out).expect("written").lines() {
+        let r: serde_json::Value = serde_json::from_str(line).expect("json");
+        assert!(
+            r["replay"]["tracks"].as_u64().is_some_and(|n| n > 100),
+            "{r}"
+        );
+        *hits
+            .entry(r["predictor"].as_str().expect("name").into())
+            .or_default() += r["safety"]["ego_pedestrian_collisions"]
+            .as_u64()
+            .expect("count");
+    }
+    assert!(hits["none"] > hits["cvm"], "{hits:?}");
+}
