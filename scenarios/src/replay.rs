@@ -555,22 +555,13 @@ mod tests {
 
     #[test]
     fn every_type_has_a_footprint_and_only_pedestrians_are_pedestrians() {
-        use ObjectType::*;
-        for t in [
-            Vehicle,
-            Pedestrian,
-            Motorcyclist,
-            Cyclist,
-            Bus,
-            Static,
-            Background,
-            Construction,
-            RiderlessBicycle,
-            Unknown,
-        ] {
+        for t in ObjectType::ALL {
             let fp = footprint(t);
             assert!(fp.length_m > 0.0 && fp.width_m > 0.0, "{t:?}");
-            assert_eq!(kind(t) == AgentKind::Pedestrian, t == Pedestrian);
+            assert_eq!(
+                kind(t) == AgentKind::Pedestrian,
+                t == ObjectType::Pedestrian
+            );
         }
     }
 }

@@ -35,3 +35,15 @@ pub fn scenario_files() -> [PathBuf; 2] {
         ),
     ]
 }
+
+/// Snapshot in the loop with the official main weights (fast engine).
+pub fn snapshot_choice() -> crossloop_scenarios::compare::PredictorChoice {
+    let m = crossloop_predictor::Snapshot::from_pth(
+        &shared("snapshot/weights/snapshot_main.pth"),
+        &burn::tensor::Device::flex(),
+    )
+    .expect("weights");
+    crossloop_scenarios::compare::PredictorChoice::Snapshot(std::sync::Arc::new(
+        crossloop_predictor::fast::FastSnapshot::from_model(&m),
+    ))
+}

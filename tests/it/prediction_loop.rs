@@ -2,29 +2,16 @@
 //! deterministic paired comparisons.
 
 use std::path::Path;
-use std::sync::Arc;
 
-use burn::tensor::Device;
-use crossloop_predictor::Snapshot;
-use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::Scenario;
 use crossloop_scenarios::compare::{PredictorChoice, compare, run_with_predictor};
 use crossloop_scenarios::runner::RunOutput;
 use crossloop_sim::components::AgentKind;
 
-use super::helpers::shared;
+use super::helpers::snapshot_choice;
 
 fn scenario(text: &str) -> Scenario {
     Scenario::parse(text, Path::new("loop.toml")).expect("valid scenario")
-}
-
-fn snapshot() -> PredictorChoice {
-    let m = Snapshot::from_pth(
-        &shared("snapshot/weights/snapshot_main.pth"),
-        &Device::flex(),
-    )
-    .expect("weights");
-    PredictorChoice::Snapshot(Arc::new(FastSnapshot::from_model(&m)))
 }
 
 /// First tick at which the ego brakes harder than 0.5 m/s².
@@ -62,7 +49,7 @@ fn constant_velocity_crossing_cvm_is_exact_snapshot_is_scored_alike_and_predicti
     let s = scenario(CONSTANT_CROSSING);
     let none = run_with_predictor(&s, 1, &PredictorChoice::None).expect("none");
     let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
-    let snap = run_with_predictor(&s, 1, &snapshot()).expect("snapshot");
+    let snap = run_with_predictor(&s, 1, &snapshot_choice()).expect("snapshot");
     let a = &cvm.report.accuracy;
     assert_eq!(a.predictor, "cvm");
     assert!(a.predictions > 30, "{a:?}");
@@ -129,7 +116,11 @@ fn a_pedestrian_darting_out_hits_the_non_predicting_ego_harder() {
 #[test]
 fn compare_is_deterministic_across_runs_and_jobs() {
     let s = crossloop_scenarios::library::load("crossing_demo").expect("builtin");
-    let choices = [PredictorChoice::None, PredictorChoice::Cvm, snapshot()];
+    let choices = [
+        PredictorChoice::None,
+        PredictorChoice::Cvm,
+        snapshot_choice(),
+    ];
     let seeds = [1, 2, 3];
     let one = serde_json::to_vec(&compare(&s, &choices, &seeds, 1).expect("jobs 1")).expect("json");
     let two = serde_json::to_vec(&compare(&s, &choices, &seeds, 2).expect("jobs 2")).expect("json");
@@ -154,7 +145,7 @@ fn the_oracle_predicts_the_realised_future_and_snapshot_stays_close_on_a_straigh
         a.ade.expect("complete") < 1e-9 && a.fde.expect("complete") < 1e-9,
         "{a:?}"
     );
-    let snap = run_with_predictor(&s, 1, &snapshot()).expect("snapshot");
+    let snap = run_with_predictor(&s, 1, &snapshot_choice()).expect("snapshot");
     let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
     let b = &snap.report.accuracy;
     // A straight walk at 1.39 m/s: the learned model is within a few decimetres over 6 s (its

@@ -4,11 +4,7 @@
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
-use std::sync::Arc;
 
-use burn::tensor::Device;
-use crossloop_predictor::Snapshot;
-use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::Scenario;
 use crossloop_scenarios::compare::{PredictorChoice, run_predicting};
 use crossloop_scenarios::replay::{self, ReplayReport};
@@ -18,7 +14,7 @@ use crossloop_sim::geometry::boxes_overlap;
 use crossloop_sim::tracks::av2::{self, ObjectType, Track, TrackLog};
 use glam::DVec2;
 
-use super::helpers::{austin_map, pit_map, scenario_files, shared};
+use super::helpers::{austin_map, pit_map, scenario_files, shared, snapshot_choice};
 
 fn crossloop(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_crossloop"))
@@ -178,18 +174,9 @@ fn a_replayed_log_puts_every_agent_at_its_logged_state_and_collides_where_the_da
     }
 }
 
-fn snapshot() -> PredictorChoice {
-    let m = Snapshot::from_pth(
-        &shared("snapshot/weights/snapshot_main.pth"),
-        &Device::flex(),
-    )
-    .expect("weights");
-    PredictorChoice::Snapshot(Arc::new(FastSnapshot::from_model(&m)))
-}
-
 #[test]
-fn the_planner_ego_drives_both_logs_to_the_end_with_none_cvm_and_snapshot() {
-    let snapshot = snapshot();
+fn the_planner_ego_drives_both_logs_to_the_end_with_none_cvm_and_snapshot_choice() {
+    let snapshot = snapshot_choice();
     for parquet in scenario_files() {
         let s = replayed(&parquet, &[]);
         let log = av2::load(&parquet).expect("log");

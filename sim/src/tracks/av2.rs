@@ -35,6 +35,20 @@ pub enum ObjectType {
 }
 
 impl ObjectType {
+    /// Every type, in the order above.
+    pub const ALL: [ObjectType; 10] = [
+        Self::Vehicle,
+        Self::Pedestrian,
+        Self::Motorcyclist,
+        Self::Cyclist,
+        Self::Bus,
+        Self::Static,
+        Self::Background,
+        Self::Construction,
+        Self::RiderlessBicycle,
+        Self::Unknown,
+    ];
+
     fn parse(s: &str) -> Option<Self> {
         Some(match s {
             "vehicle" => Self::Vehicle,
