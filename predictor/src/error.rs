@@ -39,6 +39,9 @@ pub enum PredictorError {
         /// Their names.
         names: Vec<String>,
     },
+    /// An external predictor could not be started, or went wrong (crashed, hung, malformed).
+    #[error("{0}")]
+    External(String),
     /// An input feature matrix is malformed.
     #[error("input: {0}")]
     Input(String),

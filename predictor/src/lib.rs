@@ -9,6 +9,7 @@ pub mod cvm;
 pub mod decode;
 pub mod error;
 pub mod eval;
+pub mod external;
 pub mod fast;
 pub mod features;
 pub mod model;

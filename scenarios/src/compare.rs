@@ -4,6 +4,7 @@
 use std::fmt::Write as _;
 use std::sync::Arc;
 
+use crossloop_predictor::external::{ExternalPredictor, ExternalSpec};
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_predictor::features::Selection;
 use crossloop_predictor::plugin::{
@@ -34,16 +35,19 @@ pub enum PredictorChoice {
     /// The realised future of the same seed: a first pass without prediction, re-run until the
     /// future it is given is the one its run realises.
     Oracle,
+    /// A predictor in another process (`exec:…`), started once per run.
+    External(Arc<ExternalSpec>),
 }
 
 impl PredictorChoice {
     /// Report name.
-    pub fn name(&self) -> &'static str {
+    pub fn name(&self) -> std::borrow::Cow<'static, str> {
         match self {
-            PredictorChoice::None => "none",
-            PredictorChoice::Cvm => "cvm",
-            PredictorChoice::Snapshot(_) => "snapshot",
-            PredictorChoice::Oracle => "oracle",
+            PredictorChoice::None => "none".into(),
+            PredictorChoice::Cvm => "cvm".into(),
+            PredictorChoice::Snapshot(_) => "snapshot".into(),
+            PredictorChoice::Oracle => "oracle".into(),
+            PredictorChoice::External(spec) => spec.label().into(),
         }
     }
 }
@@ -102,7 +106,7 @@ pub fn run_predicting(
     if matches!(choice, PredictorChoice::Oracle) {
         return run_oracle(scenario, seed, duration_s);
     }
-    let predictor = predictor_of(choice);
+    let predictor = predictor_of(choice, scenario)?;
     run_with(scenario, &opts, |app| {
         if let Some(p) = predictor {
             app.add_plugins(PredictorPlugin::new(p));
@@ -110,16 +114,35 @@ pub fn run_predicting(
     })
 }
 
-/// The predictor of `choice` (`None`: no prediction; the oracle is made by [`run_oracle`]).
-fn predictor_of(choice: &PredictorChoice) -> Option<Box<dyn TrajectoryPredictor>> {
-    match choice {
+/// The predictor of `choice` for a run of `scenario` (`None`: no prediction; the oracle is made
+/// by [`run_oracle`]); an external predictor's process is started here.
+fn predictor_of(
+    choice: &PredictorChoice,
+    scenario: &Scenario,
+) -> Result<Option<Box<dyn TrajectoryPredictor>>, ScenarioError> {
+    Ok(match choice {
         PredictorChoice::None | PredictorChoice::Oracle => None,
         PredictorChoice::Cvm => Some(Box::new(CvmPredictor)),
         PredictorChoice::Snapshot(m) => Some(Box::new(SnapshotPredictor::with_engine(
             m.clone(),
             Selection::Distance,
         ))),
-    }
+        PredictorChoice::External(spec) => {
+            let map = if scenario.map.starts_with("builtin:") {
+                scenario.map.clone()
+            } else {
+                crate::runner::map_path(scenario).display().to_string()
+            };
+            let peer =
+                ExternalPredictor::start(spec, &map).map_err(|e| ScenarioError::Invalid {
+                    path: scenario.source.clone(),
+                    line_col: None,
+                    field: "predictor".into(),
+                    message: e.to_string(),
+                })?;
+            Some(Box::new(peer))
+        }
+    })
 }
 
 /// Most runs with the oracle in the loop before its future is taken as it is.
@@ -227,7 +250,7 @@ pub fn run_planning_aware(
         duration_s,
         planner: planner_for(scenario, PlannerName::Predictive),
     };
-    let predictor = predictor_of(choice);
+    let predictor = predictor_of(choice, scenario)?;
     let second = run_with(scenario, &opts, |app| {
         app.insert_resource(probe);
         if let Some(p) = predictor {

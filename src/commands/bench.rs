@@ -28,6 +28,23 @@ pub enum BenchCommand {
     Loop(LoopArgs),
     /// Replayed AV2 logs in the closed loop: logs per minute on one core, per predictor.
     Replay(ReplayBenchArgs),
+    /// Cost of the external-predictor protocol per tick: a peer against the same predictor in
+    /// process.
+    Protocol(ProtocolArgs),
+}
+
+/// Arguments of `bench protocol`.
+#[derive(Args, Debug)]
+pub struct ProtocolArgs {
+    /// The peer (`exec:PROGRAM ARGS…`); it should predict as `cvm` does.
+    #[arg(long, default_value = "exec:python3 clients/python/cvm.py")]
+    pub peer: String,
+    /// Pedestrians in the crowd.
+    #[arg(long, default_value_t = 20)]
+    pub pedestrians: usize,
+    /// Simulated seconds per run.
+    #[arg(long, default_value_t = 20.0)]
+    pub seconds: f64,
 }
 
 /// Arguments of `bench replay`.
@@ -141,7 +158,34 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Predict(a) => predict(a),
         BenchCommand::Loop(a) => closed_loop(a),
         BenchCommand::Replay(a) => replay(a),
+        BenchCommand::Protocol(a) => protocol(a),
     }
+}
+
+/// Runs the crowd crossing with in-process constant velocity and with the peer; the difference
+/// per tick is what the protocol costs (messages, JSON both ways, the peer's own work).
+fn protocol(args: ProtocolArgs) -> anyhow::Result<()> {
+    use crossloop_scenarios::compare::{PredictorChoice, run_predicting};
+    let spec = crossloop_predictor::external::ExternalSpec::parse(
+        &args.peer,
+        std::time::Duration::from_secs_f64(crossloop_predictor::external::DEFAULT_TIMEOUT_S),
+    )?;
+    let text = crowd_scenario(args.pedestrians, args.seconds);
+    let scenario = crossloop_scenarios::Scenario::parse(&text, std::path::Path::new("bench-protocol"))?;
+    let ticks = (args.seconds / scenario.dt_s).round();
+    let time = |choice: &PredictorChoice| -> anyhow::Result<(f64, crossloop_scenarios::RunOutput)> {
+        let t0 = Instant::now();
+        let out = run_predicting(&scenario, 1, None, choice)?;
+        Ok((t0.elapsed().as_secs_f64() * 1e3 / ticks, out))
+    };
+    let (own, a) = time(&PredictorChoice::Cvm)?;
+    let (peer, b) = time(&PredictorChoice::External(std::sync::Arc::new(spec)))?;
+    let same = a.report.accuracy.ade == b.report.accuracy.ade && a.report.safety == b.report.safety;
+    print(&format!(
+        "{} pedestrians, {ticks} ticks: in process {own:.3} ms/tick, through the protocol {peer:.3} ms/tick: {:.3} ms per tick for the protocol and the peer (start-up included); same results: {same}\n",
+        args.pedestrians,
+        peer - own
+    ))
 }
 
 /// Times whole closed-loop runs of replayed logs (loading the parquet and map, matching the

@@ -2,11 +2,13 @@
 
 use std::path::PathBuf;
 use std::sync::Arc;
+use std::time::Duration;
 
 use anyhow::Context;
 use burn::tensor::Device;
 use clap::Args;
 use crossloop_predictor::Snapshot;
+use crossloop_predictor::external::{DEFAULT_TIMEOUT_S, ExternalSpec};
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::compare::{PredictorChoice, compare, table};
 use crossloop_sim::limits::{MAX_JOBS, MAX_SEEDS};
@@ -18,7 +20,8 @@ use crate::output::{Outputs, print, write_output};
 pub struct CompareArgs {
     /// Scenario file or `builtin:NAME`; default the built-in crossing demo.
     pub scenario: Option<String>,
-    /// Predictors, comma-separated: none, cvm, snapshot, oracle.
+    /// Predictors, comma-separated: none, cvm, snapshot, oracle, `exec:PROGRAM ARGS…` (a predictor
+    /// in another process: docs/protocol.md).
     #[arg(long, value_delimiter = ',', default_value = "none,cvm,snapshot")]
     pub predictors: Vec<String>,
     /// Seeds: `A..B` (inclusive) or a comma list.
@@ -37,6 +40,9 @@ pub struct CompareArgs {
     /// (e.g. noise_m=0.2,start_latency_s=0.3).
     #[arg(long)]
     pub perception: Option<String>,
+    /// Seconds an external predictor (`exec:…`) may take for one answer.
+    #[arg(long, default_value_t = DEFAULT_TIMEOUT_S)]
+    pub peer_timeout: f64,
     /// The AV2 map of a scenario parquet (default: the `log_map_archive_*.json` beside it).
     #[arg(long)]
     pub map: Option<PathBuf>,
@@ -84,6 +90,19 @@ pub fn check_jobs(jobs: usize) -> anyhow::Result<()> {
 
 /// Resolves predictor names, loading Snapshot weights once.
 pub fn choices(names: &[String], weights: Option<PathBuf>) -> anyhow::Result<Vec<PredictorChoice>> {
+    choices_with(names, weights, DEFAULT_TIMEOUT_S)
+}
+
+/// Like [`choices`]; an external predictor (`exec:…`) may take `peer_timeout_s` per answer.
+pub fn choices_with(
+    names: &[String],
+    weights: Option<PathBuf>,
+    peer_timeout_s: f64,
+) -> anyhow::Result<Vec<PredictorChoice>> {
+    anyhow::ensure!(
+        peer_timeout_s.is_finite() && (0.01..=3600.0).contains(&peer_timeout_s),
+        "--peer-timeout must be in [0.01, 3600] s"
+    );
     let mut engine: Option<Arc<FastSnapshot>> = None;
     names
         .iter()
@@ -100,8 +119,11 @@ pub fn choices(names: &[String], weights: Option<PathBuf>) -> anyhow::Result<Vec
                     }
                     PredictorChoice::Snapshot(engine.clone().context("Snapshot engine")?)
                 }
+                other if other.starts_with("exec:") => PredictorChoice::External(Arc::new(
+                    ExternalSpec::parse(other, Duration::from_secs_f64(peer_timeout_s))?,
+                )),
                 other => anyhow::bail!(
-                    "unknown predictor `{other}` (known: none, cvm, snapshot, oracle)"
+                    "unknown predictor `{other}` (known: none, cvm, snapshot, oracle, exec:PROGRAM ARGS…)"
                 ),
             })
         })
@@ -130,7 +152,7 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     }
     let cmp = compare(
         &scenario,
-        &choices(&a.predictors, a.weights)?,
+        &choices_with(&a.predictors, a.weights, a.peer_timeout)?,
         &seeds,
         a.jobs,
     )?;

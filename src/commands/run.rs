@@ -25,6 +25,9 @@ pub struct RunArgs {
     /// Replayed-log options.
     #[command(flatten)]
     pub replay: super::ReplayArgs,
+    /// Seconds an external predictor (`exec:…`) may take for one answer.
+    #[arg(long, default_value_t = crossloop_predictor::external::DEFAULT_TIMEOUT_S)]
+    pub peer_timeout: f64,
     /// Seed (overrides the scenario's).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -37,8 +40,9 @@ pub struct RunArgs {
     /// Write the per-tick log here (`.csv`, else JSON lines).
     #[arg(long)]
     pub log: Option<PathBuf>,
-    /// Predictor in the loop (none, cvm, snapshot, oracle) with the prediction-aware planner;
-    /// without it the baseline planner drives.
+    /// Predictor in the loop (none, cvm, snapshot, oracle, or `exec:PROGRAM ARGS…`, a predictor
+    /// in another process: docs/protocol.md) with the prediction-aware planner; without it the
+    /// baseline planner drives.
     #[arg(long)]
     pub predictor: Option<String>,
     /// Snapshot weights (default: the official main weights next to the checkout).
@@ -93,8 +97,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let out = match &predictor {
         None => run_with(&scenario, &opts, |_| {})?,
         Some(name) => {
-            let choice = super::compare::choices(std::slice::from_ref(name), args.weights.clone())?
-                .remove(0);
+            let choice = super::compare::choices_with(
+                std::slice::from_ref(name),
+                args.weights.clone(),
+                args.peer_timeout,
+            )?
+            .remove(0);
             run_predicting(
                 &scenario,
                 args.seed.unwrap_or(scenario.seed),

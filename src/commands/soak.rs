@@ -98,7 +98,7 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
             a.weights.clone(),
         )?);
     }
-    let names: Vec<&str> = predictors.iter().map(PredictorChoice::name).collect();
+    let names: Vec<String> = predictors.iter().map(|p| p.name().into_owned()).collect();
     print(&format!(
         "soak: {} variants on {} maps ({}), predictors {}, {} jobs\n",
         a.variants,
