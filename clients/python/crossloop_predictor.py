@@ -17,9 +17,9 @@ talks to it over stdin/stdout, one JSON object per line (docs/protocol.md):
 Standard library only. Write nothing else on stdout (use stderr for logs).
 """
 
-import array
 import base64
 import json
+import struct
 import sys
 
 PROTOCOL = "crossloop-predictor/1"
@@ -29,10 +29,9 @@ def encode(trajectories, binary):
     """The trajectories field of an answer: JSON numbers, or base64 of little-endian f64."""
     if not binary:
         return {"trajectories": [[[float(x), float(y)] for x, y in t] for t in trajectories]}
-    flat = array.array("d", (float(v) for t in trajectories for p in t for v in p))
-    if sys.byteorder != "little":
-        flat.byteswap()
-    return {"trajectories_b64": base64.b64encode(flat.tobytes()).decode("ascii")}
+    flat = [v for t in trajectories for p in t for v in p]
+    packed = struct.pack("<%dd" % len(flat), *flat)
+    return {"trajectories_b64": base64.b64encode(packed).decode("ascii")}
 
 
 def serve(predict, name, binary=True):

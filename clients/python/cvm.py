@@ -2,6 +2,8 @@
 (each step adds the last observed displacement), so both give the same runs.
 
     crossloop compare builtin:crossing_demo --predictors "cvm,exec:python3 clients/python/cvm.py"
+
+With ``--json`` the trajectories go back as JSON numbers instead of base64 f64 (same values).
 """
 
 import os
@@ -24,4 +26,4 @@ def predict(hello, tick, tracks, pedestrians):
 
 
 if __name__ == "__main__":
-    serve(predict, "python-cvm")
+    serve(predict, "python-cvm", binary="--json" not in sys.argv[1:])

@@ -104,18 +104,25 @@ enum Answer {
     Error { message: String },
 }
 
+/// The last lines the peer wrote on standard error, and whether it has closed it.
+#[derive(Default)]
+struct StderrTail {
+    lines: VecDeque<String>,
+    closed: bool,
+}
+
 /// A running peer.
 struct Peer {
     child: Child,
     stdin: Option<ChildStdin>,
     lines: Receiver<std::io::Result<String>>,
-    stderr: Arc<Mutex<VecDeque<String>>>,
+    stderr: Arc<Mutex<StderrTail>>,
 }
 
 /// A predictor in another process.
 pub struct ExternalPredictor {
     label: String,
-    name: String,
+    peer_name: String,
     timeout: Duration,
     peer: Mutex<Peer>,
 }
@@ -131,7 +138,11 @@ fn excerpt(s: &str) -> String {
 impl Peer {
     /// What the peer wrote on standard error last, for an error message.
     fn stderr_tail(&self) -> String {
-        let lines = self.stderr.lock().map(|l| l.clone()).unwrap_or_default();
+        let lines = self
+            .stderr
+            .lock()
+            .map(|t| t.lines.clone())
+            .unwrap_or_default();
         if lines.is_empty() {
             String::new()
         } else {
@@ -152,16 +163,24 @@ impl Peer {
             .map_err(|e| format!("cannot write to it ({e}): it has exited{}", self.exit()))
     }
 
-    /// How the peer ended, if it has.
+    /// How the peer ended, if it has (waiting briefly for it and for its last stderr lines).
     fn exit(&mut self) -> String {
         let deadline = Instant::now() + Duration::from_millis(500);
+        let mut status = None;
         while Instant::now() < deadline {
-            if let Ok(Some(status)) = self.child.try_wait() {
-                return format!(" with {status}{}", self.stderr_tail());
+            if status.is_none() {
+                status = self.child.try_wait().ok().flatten();
             }
-            std::thread::sleep(Duration::from_millis(10));
+            let closed = self.stderr.lock().is_ok_and(|t| t.closed);
+            if status.is_some() && closed {
+                break;
+            }
+            std::thread::sleep(Duration::from_millis(5));
         }
-        self.stderr_tail()
+        match status {
+            Some(status) => format!(" with {status}{}", self.stderr_tail()),
+            None => self.stderr_tail(),
+        }
     }
 
     fn receive(&mut self, timeout: Duration) -> Result<Answer, String> {
@@ -222,8 +241,14 @@ impl ExternalPredictor {
             .stderr(Stdio::piped())
             .spawn()
             .map_err(|e| fail(format!("cannot start `{}`: {e}", spec.argv[0])))?;
-        let stdout = child.stdout.take().ok_or_else(|| fail("no stdout".into()))?;
-        let stderr = child.stderr.take().ok_or_else(|| fail("no stderr".into()))?;
+        let stdout = child
+            .stdout
+            .take()
+            .ok_or_else(|| fail("no stdout".into()))?;
+        let stderr = child
+            .stderr
+            .take()
+            .ok_or_else(|| fail("no stderr".into()))?;
         let (tx, lines) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
             for line in BufReader::new(stdout).lines() {
@@ -233,16 +258,19 @@ impl ExternalPredictor {
                 }
             }
         });
-        let tail: Arc<Mutex<VecDeque<String>>> = Arc::default();
+        let tail: Arc<Mutex<StderrTail>> = Arc::default();
         let keep = tail.clone();
         std::thread::spawn(move || {
             for line in BufReader::new(stderr).lines().map_while(Result::ok) {
                 if let Ok(mut t) = keep.lock() {
-                    if t.len() == STDERR_LINES {
-                        t.pop_front();
+                    if t.lines.len() == STDERR_LINES {
+                        t.lines.pop_front();
                     }
-                    t.push_back(line);
+                    t.lines.push_back(line);
                 }
+            }
+            if let Ok(mut t) = keep.lock() {
+                t.closed = true;
             }
         });
         let mut peer = Peer {
@@ -259,7 +287,7 @@ impl ExternalPredictor {
             map,
         })
         .map_err(|m| fail(format!("hello: {m}")))?;
-        let name = match peer.receive(spec.timeout) {
+        let peer_name = match peer.receive(spec.timeout) {
             Ok(Answer::Hello { protocol, name }) if protocol == PROTOCOL => name,
             Ok(Answer::Hello { protocol, .. }) => {
                 return Err(fail(format!(
@@ -274,7 +302,7 @@ impl ExternalPredictor {
         };
         Ok(Self {
             label,
-            name,
+            peer_name,
             timeout: spec.timeout,
             peer: Mutex::new(peer),
         })
@@ -282,7 +310,7 @@ impl ExternalPredictor {
 
     /// The name the peer gave in its hello.
     pub fn peer_name(&self) -> &str {
-        &self.name
+        &self.peer_name
     }
 }
 
@@ -292,7 +320,8 @@ impl TrajectoryPredictor for ExternalPredictor {
     }
 
     fn predict(&self, scene: &Scene<'_>) -> Result<Vec<Vec<DVec2>>, PredictorError> {
-        let fail = |m: String| PredictorError::External(format!("tick {}: {m}", scene.tick));
+        // The run's fault names the tick and the predictor.
+        let fail = PredictorError::External;
         let mut peer = self
             .peer
             .lock()
@@ -383,7 +412,10 @@ mod tests {
         let text = base64::engine::general_purpose::STANDARD.encode(&bytes);
         let t = decode_b64(&text).expect("decodes");
         assert_eq!(t.len(), 2);
-        assert_eq!(t[1][PREDICTION_STEPS - 1], DVec2::new(points[238], points[239]));
+        assert_eq!(
+            t[1][PREDICTION_STEPS - 1],
+            DVec2::new(points[238], points[239])
+        );
         let short = base64::engine::general_purpose::STANDARD.encode(&bytes[..100]);
         assert!(decode_b64(&short).is_err());
         assert!(decode_b64("not base64!").is_err());
@@ -391,8 +423,8 @@ mod tests {
 
     #[test]
     fn a_program_that_does_not_exist_is_an_error_naming_it() {
-        let spec = ExternalSpec::parse("exec:/no/such/program", Duration::from_secs(1))
-            .expect("spec");
+        let spec =
+            ExternalSpec::parse("exec:/no/such/program", Duration::from_secs(1)).expect("spec");
         let err = ExternalPredictor::start(&spec, "builtin:x")
             .err()
             .expect("refused")

@@ -171,7 +171,8 @@ fn protocol(args: ProtocolArgs) -> anyhow::Result<()> {
         std::time::Duration::from_secs_f64(crossloop_predictor::external::DEFAULT_TIMEOUT_S),
     )?;
     let text = crowd_scenario(args.pedestrians, args.seconds);
-    let scenario = crossloop_scenarios::Scenario::parse(&text, std::path::Path::new("bench-protocol"))?;
+    let scenario =
+        crossloop_scenarios::Scenario::parse(&text, std::path::Path::new("bench-protocol"))?;
     let ticks = (args.seconds / scenario.dt_s).round();
     let time = |choice: &PredictorChoice| -> anyhow::Result<(f64, crossloop_scenarios::RunOutput)> {
         let t0 = Instant::now();

@@ -6,6 +6,7 @@ mod cli;
 mod cli_safety;
 mod closed_loop;
 mod determinism;
+mod external;
 mod fuzz_regressions;
 mod helpers;
 mod perception;

@@ -29,4 +29,4 @@ def predict(hello, tick, tracks, pedestrians):
     return cvm.predict(hello, tick, tracks, pedestrians)
 
 
-serve(predict, "faulty-" + MODE)
+serve(predict, "faulty-" + MODE, binary=False)
