@@ -348,7 +348,13 @@ pub fn table(cmp: &Comparison) -> String {
         }),
     ];
     let mut t = String::new();
-    let _ = write!(t, "{:<10}", "predictor");
+    let w = names
+        .iter()
+        .map(|n| n.chars().count())
+        .max()
+        .unwrap_or(0)
+        .max(10);
+    let _ = write!(t, "{:<w$}", "predictor");
     for (h, _) in &cols {
         let _ = write!(t, " {h:>10}");
     }
@@ -356,13 +362,13 @@ pub fn table(cmp: &Comparison) -> String {
     let base: Vec<_> = cmp.runs.iter().filter(|r| r.predictor == "none").collect();
     for n in &names {
         let runs: Vec<_> = cmp.runs.iter().filter(|r| r.predictor == *n).collect();
-        let _ = write!(t, "{n:<10}");
+        let _ = write!(t, "{n:<w$}");
         for (_, f) in &cols {
             let _ = write!(t, " {:>10}", cell(mean(runs.iter().map(|r| f(r)))));
         }
         t.push('\n');
         if *n != "none" && !base.is_empty() {
-            let _ = write!(t, "{:<10}", "  Δ none");
+            let _ = write!(t, "{:<w$}", "  Δ none");
             for (_, f) in &cols {
                 let d = mean(runs.iter().map(|r| {
                     let b = base.iter().find(|b| b.seed == r.seed)?;
