@@ -196,18 +196,12 @@ pub fn kind(t: ObjectType) -> AgentKind {
     }
 }
 
-fn type_name(t: ObjectType) -> String {
-    format!("{t:?}")
-        .chars()
-        .enumerate()
-        .flat_map(|(i, c)| {
-            let lower = c.to_ascii_lowercase();
-            (i > 0 && c.is_ascii_uppercase())
-                .then_some('_')
-                .into_iter()
-                .chain([lower])
-        })
-        .collect()
+/// The highest logged speed of a track (m/s).
+fn top_speed(t: &Track) -> f64 {
+    t.states
+        .iter()
+        .map(|s| s.velocity_mps.length())
+        .fold(0.0, f64::max)
 }
 
 /// A track's logged path, steps counted from the log's first step.
@@ -309,11 +303,6 @@ pub fn queue(
     })?;
     let av0 = av.states[0];
     let heading = DVec2::from_angle(av0.heading_rad);
-    let top_speed = av
-        .states
-        .iter()
-        .map(|s| s.velocity_mps.length())
-        .fold(0.0, f64::max);
     let ego_path = from_point(av0.position, &route.path);
     let sim = |source| ScenarioError::Sim {
         path: path.clone(),
@@ -322,7 +311,7 @@ pub fn queue(
     let mut ego = EgoSpec {
         path: ego_path,
         speed_mps: av0.velocity_mps.dot(heading).max(0.0),
-        target_speed_mps: entry.target_speed_kmh.map_or(top_speed, kmh_to_mps),
+        target_speed_mps: entry.target_speed_kmh.map_or(top_speed(av), kmh_to_mps),
         footprint: footprint(ObjectType::Vehicle),
         replay: None,
     };
@@ -347,7 +336,7 @@ pub fn queue(
         let spawn = logged.as_ref().and_then(|p| p.spawn_tick(dt));
         let mut record = ReplayedTrack {
             track: t.id.clone(),
-            object_type: type_name(t.object_type),
+            object_type: t.object_type.name().into(),
             id: None,
             steps: [
                 t.states.first().map_or(0, |s| s.timestep),
@@ -441,16 +430,11 @@ fn handover(
             let tick = (((t.states[i].timestep - first_step) as f64 * AV2_STEP_S) / dt - 1e-9)
                 .ceil()
                 .max(from_tick as f64) as u64;
-            let top = t
-                .states
-                .iter()
-                .map(|s| s.velocity_mps.length())
-                .fold(0.0, f64::max);
             Some(Handover {
                 tick,
                 to: HandoverTo::Driver {
                     path: from_point(t.states[i].position, &route.path),
-                    desired_speed_mps: top,
+                    desired_speed_mps: top_speed(t),
                 },
             })
         }
@@ -549,8 +533,8 @@ mod tests {
 
     #[test]
     fn type_names_are_av2_names() {
-        assert_eq!(type_name(ObjectType::RiderlessBicycle), "riderless_bicycle");
-        assert_eq!(type_name(ObjectType::Pedestrian), "pedestrian");
+        assert_eq!(ObjectType::RiderlessBicycle.name(), "riderless_bicycle");
+        assert_eq!(ObjectType::Pedestrian.name(), "pedestrian");
     }
 
     #[test]

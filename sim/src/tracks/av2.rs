@@ -49,20 +49,24 @@ impl ObjectType {
         Self::Unknown,
     ];
 
+    /// The file's name of the type (`riderless_bicycle`, …).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Vehicle => "vehicle",
+            Self::Pedestrian => "pedestrian",
+            Self::Motorcyclist => "motorcyclist",
+            Self::Cyclist => "cyclist",
+            Self::Bus => "bus",
+            Self::Static => "static",
+            Self::Background => "background",
+            Self::Construction => "construction",
+            Self::RiderlessBicycle => "riderless_bicycle",
+            Self::Unknown => "unknown",
+        }
+    }
+
     fn parse(s: &str) -> Option<Self> {
-        Some(match s {
-            "vehicle" => Self::Vehicle,
-            "pedestrian" => Self::Pedestrian,
-            "motorcyclist" => Self::Motorcyclist,
-            "cyclist" => Self::Cyclist,
-            "bus" => Self::Bus,
-            "static" => Self::Static,
-            "background" => Self::Background,
-            "construction" => Self::Construction,
-            "riderless_bicycle" => Self::RiderlessBicycle,
-            "unknown" => Self::Unknown,
-            _ => return None,
-        })
+        Self::ALL.into_iter().find(|t| t.name() == s)
     }
 }
 
