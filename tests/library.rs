@@ -15,7 +15,11 @@ use crossloop_scenarios::format::PredictorName;
 use crossloop_scenarios::library;
 use libtest_mimic::{Arguments, Failed, Trial};
 
-fn choice(p: PredictorName) -> Result<PredictorChoice, Failed> {
+fn choice(name: &str) -> Result<PredictorChoice, Failed> {
+    let p = PredictorName::ALL
+        .into_iter()
+        .find(|p| p.as_str() == name)
+        .ok_or_else(|| format!("a library file names predictor `{name}`"))?;
     Ok(match p {
         PredictorName::None => PredictorChoice::None,
         PredictorName::Cvm => PredictorChoice::Cvm,
@@ -36,7 +40,7 @@ fn run_file(file: &str) -> Result<(), Failed> {
     let total = jobs.len();
     let mut failed: Vec<String> = Vec::new();
     for job in &jobs {
-        let r: BatchRecord = batch::run_job(job, total, &choice(job.predictor)?);
+        let r: BatchRecord = batch::run_job(job, total, &choice(&job.predictor)?);
         if let Some(e) = &r.error {
             failed.push(format!("{}: {e}", job.id()));
         }

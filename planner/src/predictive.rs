@@ -10,21 +10,20 @@
 
 use std::collections::{BTreeMap, VecDeque};
 
-use bevy_ecs::prelude::*;
 use crossloop_sim::agents::crossing;
 use crossloop_sim::agents::route::envelope_over;
-use crossloop_sim::agents::vehicle::{IdmDriver, Obstacle, idm_accel, pure_pursuit};
+use crossloop_sim::agents::vehicle::{IdmDriver, Obstacle, idm_accel};
 use crossloop_sim::components::*;
 use crossloop_sim::geometry::boxes_overlap;
 use crossloop_sim::map::RoadMap;
-use crossloop_sim::world::Clock;
 
-use crate::baseline::EgoQuery;
 use crate::following::Following;
+use crate::interface::{Plan, Planner, PlannerError, PlanningScene, SeenAgent};
+use crate::probe::{PlanningProbe, ProbeChoice};
 use glam::DVec2;
 
 /// Settings of the prediction-aware planner.
-#[derive(Resource, Clone, Debug, PartialEq)]
+#[derive(Clone, Debug, PartialEq)]
 pub struct PredictivePlanner {
     /// Clearance kept between the ego's footprint and a predicted pedestrian centre (m).
     pub margin_m: f64,
@@ -176,17 +175,17 @@ fn conflicts(
 /// Every other vehicle that is not in-lane traffic, with its predicted footprint: in-lane
 /// traffic (inside the ego's corridor, heading within 45° of the route) is followed, not
 /// planned around. Without a fresh prediction a vehicle stands where it is seen now.
-fn crossing_vehicles<'a>(
+fn crossing_vehicles(
     route: &RoutePath,
     fp: &Footprint,
-    others: impl Iterator<Item = Other<'a>>,
-    future: impl Fn(&Other) -> Option<Vec<DVec2>>,
+    others: &[SeenAgent<'_>],
+    future: impl Fn(&SeenAgent) -> Option<Vec<DVec2>>,
 ) -> Vec<VehicleFuture> {
     others
-        .filter(|o| o.3.is_vehicle())
+        .iter()
+        .filter(|o| o.kind.is_vehicle())
         .filter_map(|o| {
-            let (h, f) = (o.2, o.5);
-            let now = h.latest()?;
+            let (now, f) = (&o.latest, o.footprint);
             let (s, lateral) = route.path.project(now.position);
             let (_, tangent) = route.path.sample(s);
             let in_lane = lateral.abs() <= 0.5 * (fp.width_m + f.width_m)
@@ -195,7 +194,7 @@ fn crossing_vehicles<'a>(
             if in_lane {
                 return None;
             }
-            let poses = match future(&o) {
+            let poses = match future(o) {
                 Some(positions) => {
                     let mut last = (now.position, now.heading_rad);
                     positions
@@ -225,8 +224,8 @@ fn crossing_vehicles<'a>(
 /// The ego's command queue (reaction latency) and recent predictions (prediction latency).
 #[derive(Default)]
 pub struct PlannerMemory {
-    pending: BTreeMap<Entity, VecDeque<f64>>,
-    recent: BTreeMap<Entity, VecDeque<(u64, Vec<DVec2>)>>,
+    pending: VecDeque<f64>,
+    recent: BTreeMap<AgentId, VecDeque<(u64, Vec<DVec2>)>>,
 }
 
 impl PlannerMemory {
@@ -235,7 +234,7 @@ impl PlannerMemory {
         &mut self,
         tick: u64,
         k: u64,
-        agents: impl Iterator<Item = (Entity, &'a Prediction)>,
+        agents: impl Iterator<Item = (AgentId, &'a Prediction)>,
     ) {
         for (e, p) in agents {
             if p.made_at_tick == tick && !p.positions.is_empty() {
@@ -256,7 +255,7 @@ impl PlannerMemory {
     /// The future of `e` from now at steps 1…60 under a prediction latency of `k` ticks: the
     /// prediction made k ticks ago from its step k + 1 on, held at its last point; `None` when
     /// there is none.
-    fn future(&self, e: Entity, p: &Prediction, tick: u64, k: u64) -> Option<Vec<DVec2>> {
+    fn future(&self, e: AgentId, p: &Prediction, tick: u64, k: u64) -> Option<Vec<DVec2>> {
         if k == 0 {
             return (p.made_at_tick == tick && !p.positions.is_empty())
                 .then(|| p.positions.clone());
@@ -271,30 +270,21 @@ impl PlannerMemory {
     }
 }
 
-/// An agent as the planner reads it: its entity, id, observations, kind, prediction, footprint.
-type Other<'a> = (
-    Entity,
-    &'a AgentId,
-    &'a ObservedHistory,
-    &'a AgentKind,
-    &'a Prediction,
-    &'a Footprint,
-);
-
 /// Each pedestrian's observed position now and its future at steps 1…60, as the planner sees
 /// them (standing where seen now without a prediction).
-fn pedestrian_futures<'a>(
-    others: impl Iterator<Item = Other<'a>>,
-    future: impl Fn(&Other) -> Option<Vec<DVec2>>,
+fn pedestrian_futures(
+    others: &[SeenAgent<'_>],
+    future: impl Fn(&SeenAgent) -> Option<Vec<DVec2>>,
 ) -> Vec<(DVec2, Vec<DVec2>)> {
     others
-        .filter(|o| *o.3 == AgentKind::Pedestrian)
-        .filter_map(|o| {
-            let now = o.2.latest()?.position;
-            Some((
+        .iter()
+        .filter(|o| o.kind == AgentKind::Pedestrian)
+        .map(|o| {
+            let now = o.latest.position;
+            (
                 now,
-                future(&o).unwrap_or_else(|| vec![now; PREDICTION_STEPS]),
-            ))
+                future(o).unwrap_or_else(|| vec![now; PREDICTION_STEPS]),
+            )
         })
         .collect()
 }
@@ -312,8 +302,13 @@ struct Situation<'a> {
 }
 
 /// The first-step acceleration of the most progressive profile with no predicted conflict
-/// (never beyond the largest deceleration), under the yield rule.
-fn choose(sit: &Situation, peds: &[(DVec2, Vec<DVec2>)], vehicles: &[VehicleFuture]) -> f64 {
+/// (never beyond the largest deceleration), under the yield rule, and that profile's speeds
+/// (`None` when every profile conflicts).
+fn choose(
+    sit: &Situation,
+    peds: &[(DVec2, Vec<DVec2>)],
+    vehicles: &[VehicleFuture],
+) -> (f64, Option<Vec<f64>>) {
     let Situation {
         cfg,
         map,
@@ -357,7 +352,7 @@ fn choose(sit: &Situation, peds: &[(DVec2, Vec<DVec2>)], vehicles: &[VehicleFutu
         candidates.retain(|p| matches!(p, Profile::StopAt(_) | Profile::Brake(_)));
         candidates.push(Profile::StopAt(stop));
     }
-    let mut best: Option<(f64, f64)> = None;
+    let mut best: Option<(f64, f64, Vec<(f64, f64)>)> = None;
     for p in candidates {
         let roll = rollout(p, (v, s0, a0), target, cfg);
         if conflicts(route, fp, &roll, peds, vehicles, cfg) {
@@ -369,118 +364,103 @@ fn choose(sit: &Situation, peds: &[(DVec2, Vec<DVec2>)], vehicles: &[VehicleFutu
             continue;
         }
         let first = (roll[0].0 - v) / DT;
-        if best.is_none_or(|(bp, _)| progress > bp + 1e-9) {
-            best = Some((progress, first));
+        if best.as_ref().is_none_or(|(bp, _, _)| progress > bp + 1e-9) {
+            best = Some((progress, first, roll));
         }
     }
-    best.map_or(-cfg.max_decel_mps2, |(_, a)| a)
+    best.map_or((-cfg.max_decel_mps2, None), |(_, a, roll)| {
+        (a, Some(roll.into_iter().map(|r| r.0).collect()))
+    })
 }
 
-/// Planning-aware prediction error: with this resource present (the realised positions of an
-/// identical earlier run), the planner also chooses its profile on the true futures each tick —
-/// without acting on it — and records both choices.
-#[derive(Resource, Clone, Debug, Default)]
-pub struct PlanningProbe {
-    /// True positions per agent and tick, from the earlier run.
-    pub truth: crossloop_sim::record::Positions,
-    /// Per tick: the profile's first acceleration chosen on the predictions, and on the truth.
-    pub choices: Vec<ProbeChoice>,
+/// The prediction-aware planner at work: its settings and what it remembers between ticks.
+pub struct Predictive {
+    cfg: PredictivePlanner,
+    memory: PlannerMemory,
 }
 
-/// One tick's two choices.
-#[derive(Clone, Copy, Debug, PartialEq, serde::Serialize, serde::Deserialize)]
-pub struct ProbeChoice {
-    /// Tick.
-    pub tick: u64,
-    /// First acceleration of the profile chosen on the predictions (m/s²).
-    pub predicted_mps2: f64,
-    /// First acceleration of the profile chosen on the true futures (m/s²).
-    pub true_mps2: f64,
-}
-
-impl PlanningProbe {
-    /// The probe for a run identical to the one `log` recorded.
-    pub fn from_log(log: &crossloop_sim::record::RunLog) -> Self {
+impl Predictive {
+    /// A planner with settings `cfg`.
+    pub fn new(cfg: PredictivePlanner) -> Self {
         Self {
-            truth: log.positions(),
-            choices: Vec::new(),
+            cfg,
+            memory: PlannerMemory::default(),
         }
     }
 
-    /// The true future of `id` seen at `tick`, steps 1…60.
-    fn future(&self, id: AgentId, tick: u64) -> Option<Vec<DVec2>> {
-        let track = self.truth.get(&id)?;
-        let from = *track.range(..tick).next_back()?.1;
-        Some(crossloop_sim::record::realised_future(
-            track,
-            tick,
-            PREDICTION_STEPS,
-            from,
-        ))
+    /// Ticks of prediction latency.
+    fn latency_ticks(&self, dt_s: f64) -> u64 {
+        (self.cfg.prediction_latency_s / dt_s).round() as u64
     }
-}
 
-/// Picks the profile and writes the ego command.
-#[allow(clippy::too_many_arguments)]
-pub fn plan(
-    cfg: Res<PredictivePlanner>,
-    clock: Res<Clock>,
-    map: Res<RoadMap>,
-    mut memory: Local<PlannerMemory>,
-    mut probe: Option<ResMut<PlanningProbe>>,
-    mut ego: Query<(Entity, EgoQuery), With<Ego>>,
-    others: Query<Other, Without<Ego>>,
-) {
-    let k = (cfg.prediction_latency_s / clock.dt_s).round() as u64;
-    if k > 0 {
-        memory.record(
-            clock.tick,
-            k,
-            others.iter().map(|(e, _, _, _, p, _)| (e, p)),
-        );
-    }
-    let memory = &mut *memory;
-    for (entity, (pose, bike, route, plan, fp, goal, mut cmd)) in &mut ego {
-        let future = |o: &Other| memory.future(o.0, o.4, clock.tick, k);
-        let peds = pedestrian_futures(others.iter(), future);
-        let crossing = crossing_vehicles(route, fp, others.iter(), future);
-        let (v, s0) = (bike.speed_mps, route.progress_m);
+    /// What a choice is made from at this tick.
+    fn situation<'a>(&'a self, scene: &'a PlanningScene<'_>) -> Situation<'a> {
+        let ego = &scene.ego;
+        let (route, plan, fp) = (ego.route, ego.plan, ego.footprint);
+        let (v, s0) = (ego.bicycle.speed_mps, route.progress_m);
         let front = s0 + 0.5 * fp.length_m;
-        let sit = Situation {
-            cfg: &cfg,
-            map: &map,
+        Situation {
+            cfg: &self.cfg,
+            map: scene.map,
             route,
             plan,
             fp,
-            state: (v, s0, cmd.accel_mps2),
-            target: goal.target_speed_mps.min(envelope_over(
+            state: (v, s0, ego.command.accel_mps2),
+            target: ego.target_speed_mps.min(envelope_over(
                 &plan.speed_envelope,
                 2.0 * route.progress_m - front,
                 front,
             )),
-        };
-        let mut accel = choose(&sit, &peds, &crossing);
-        if let Some(probe) = probe.as_deref_mut() {
-            let truth = |o: &Other| probe.future(*o.1, clock.tick);
-            let true_mps2 = choose(
-                &sit,
-                &pedestrian_futures(others.iter(), truth),
-                &crossing_vehicles(route, fp, others.iter(), truth),
-            );
-            probe.choices.push(ProbeChoice {
-                tick: clock.tick,
-                predicted_mps2: accel,
-                true_mps2,
-            });
         }
+    }
+
+    /// The profile chosen on the predictions as the planner sees them (latency applied).
+    fn choose_predicted(&self, scene: &PlanningScene<'_>) -> (f64, Option<Vec<f64>>) {
+        let k = self.latency_ticks(scene.dt_s);
+        let future = |o: &SeenAgent| {
+            o.prediction
+                .and_then(|p| self.memory.future(o.id, p, scene.tick, k))
+        };
+        let (route, fp) = (scene.ego.route, scene.ego.footprint);
+        choose(
+            &self.situation(scene),
+            &pedestrian_futures(scene.agents, future),
+            &crossing_vehicles(route, fp, scene.agents, future),
+        )
+    }
+}
+
+impl Planner for Predictive {
+    fn name(&self) -> &str {
+        "predictive"
+    }
+
+    fn plan(&mut self, scene: &PlanningScene<'_>) -> Result<Plan, PlannerError> {
+        let cfg = &self.cfg;
+        let k = self.latency_ticks(scene.dt_s);
+        if k > 0 {
+            self.memory.record(
+                scene.tick,
+                k,
+                scene
+                    .agents
+                    .iter()
+                    .filter_map(|o| o.prediction.map(|p| (o.id, p))),
+            );
+        }
+        let (mut accel, speeds) = self.choose_predicted(scene);
+        let ego = &scene.ego;
+        let (route, fp, bike) = (ego.route, ego.footprint, ego.bicycle);
+        let target = self.situation(scene).target;
         // Other vehicles and the route end: the baseline's following.
-        let vehicles = others
+        let vehicles = scene
+            .agents
             .iter()
-            .filter(|o| o.3.is_vehicle())
-            .filter_map(|(_, _, h, k, _, f)| h.latest().map(|s| Obstacle::observed(s, *f, *k)));
-        let (follow, bound) = cfg
-            .following
-            .obstacle_accel(route, fp, v, sit.target, vehicles);
+            .filter(|o| o.kind.is_vehicle())
+            .map(|o| Obstacle::observed(&o.latest, *o.footprint, o.kind));
+        let (follow, bound) =
+            cfg.following
+                .obstacle_accel(route, fp, bike.speed_mps, target, vehicles);
         if bound {
             accel = accel.min(follow);
         }
@@ -488,17 +468,42 @@ pub fn plan(
             -cfg.max_decel_mps2.min(bike.max_decel_mps2),
             bike.max_accel_mps2,
         );
-        let delay = (cfg.reaction_latency_s / clock.dt_s).round() as usize;
-        let queue = memory.pending.entry(entity).or_default();
-        let accel = jerk_limited(accel, queue.back().copied().unwrap_or(cmd.accel_mps2), &cfg);
+        let delay = (cfg.reaction_latency_s / scene.dt_s).round() as usize;
+        let queue = &mut self.memory.pending;
+        let accel = jerk_limited(
+            accel,
+            queue.back().copied().unwrap_or(ego.command.accel_mps2),
+            cfg,
+        );
         queue.push_back(accel);
         let applied = if queue.len() > delay {
             queue.pop_front().unwrap_or(accel)
         } else {
-            cmd.accel_mps2
+            ego.command.accel_mps2
         };
-        cmd.accel_mps2 = applied;
-        cmd.steer_rad = pure_pursuit(pose, bike, route);
+        Ok(Plan {
+            command: EgoCommand {
+                accel_mps2: applied,
+                steer_rad: ego.follow_route(),
+            },
+            speeds_mps: speeds,
+        })
+    }
+
+    fn probe(&self, scene: &PlanningScene<'_>, truth: &PlanningProbe) -> Option<ProbeChoice> {
+        let (predicted_mps2, _) = self.choose_predicted(scene);
+        let future = |o: &SeenAgent| truth.future(o.id, scene.tick);
+        let (route, fp) = (scene.ego.route, scene.ego.footprint);
+        let (true_mps2, _) = choose(
+            &self.situation(scene),
+            &pedestrian_futures(scene.agents, future),
+            &crossing_vehicles(route, fp, scene.agents, future),
+        );
+        Some(ProbeChoice {
+            tick: scene.tick,
+            predicted_mps2,
+            true_mps2,
+        })
     }
 }
 
@@ -518,8 +523,7 @@ mod tests {
 
     #[test]
     fn a_late_predictor_is_planned_on_from_the_step_that_is_now() {
-        let mut world = World::new();
-        let e = world.spawn_empty().id();
+        let e = AgentId(7);
         let mut memory = PlannerMemory::default();
         // Predictions made at ticks 10, 11, 12: x = x0 + k at step k.
         for t in 10..=12 {
@@ -542,7 +546,7 @@ mod tests {
         assert!(memory.recent.get(&e).is_some_and(|q| q.len() == 3));
         memory.record(13, 2, std::iter::empty());
         assert!(memory.recent.get(&e).is_some_and(|q| q.len() == 2));
-        assert_eq!(memory.future(world.spawn_empty().id(), &now, 12, 2), None);
+        assert_eq!(memory.future(AgentId(8), &now, 12, 2), None);
     }
 
     #[test]

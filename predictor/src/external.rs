@@ -4,14 +4,10 @@
 //! something malformed is an error of the run naming the tick and the message, never a silent
 //! fallback.
 
-use std::collections::VecDeque;
-use std::io::{BufRead, BufReader, Write};
-use std::process::{Child, ChildStdin, Command, Stdio};
-use std::sync::mpsc::{Receiver, RecvTimeoutError};
-use std::sync::{Arc, Mutex};
-use std::time::{Duration, Instant};
-
 use crossloop_sim::components::{AgentKind, HISTORY_LEN, PREDICTION_DT_S, PREDICTION_STEPS};
+use std::sync::Mutex;
+
+use crossloop_sim::peer::{Peer, PeerSpec};
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
@@ -20,42 +16,7 @@ use crate::plugin::{Scene, TrajectoryPredictor};
 
 /// Protocol name and version, sent and expected in the hello messages.
 pub const PROTOCOL: &str = "crossloop-predictor/1";
-/// Default time a peer may take for one answer (s).
-pub const DEFAULT_TIMEOUT_S: f64 = 10.0;
-/// Lines of the peer's standard error kept for error messages.
-const STDERR_LINES: usize = 10;
-/// Longest excerpt of a malformed answer quoted in an error (characters).
-const EXCERPT_CHARS: usize = 200;
-
-/// How to start an external predictor.
-#[derive(Clone, Debug, PartialEq)]
-pub struct ExternalSpec {
-    /// Program and arguments.
-    pub argv: Vec<String>,
-    /// Time the peer may take for one answer.
-    pub timeout: Duration,
-}
-
-impl ExternalSpec {
-    /// From `exec:PROGRAM ARGS…`, split like a POSIX shell would (quotes and backslashes, no
-    /// expansion).
-    pub fn parse(spec: &str, timeout: Duration) -> Result<Self, PredictorError> {
-        let bad = |m: &str| PredictorError::External(format!("`{spec}`: {m}"));
-        let command = spec
-            .strip_prefix("exec:")
-            .ok_or_else(|| bad("give exec:PROGRAM ARGS…"))?;
-        let argv = shlex::split(command).ok_or_else(|| bad("unbalanced quotes"))?;
-        if argv.is_empty() {
-            return Err(bad("no program"));
-        }
-        Ok(Self { argv, timeout })
-    }
-
-    /// The name used in reports: `exec:` and the command.
-    pub fn label(&self) -> String {
-        format!("exec:{}", self.argv.join(" "))
-    }
-}
+pub use crossloop_sim::peer::DEFAULT_TIMEOUT_S;
 
 /// A message to the peer.
 #[derive(Serialize)]
@@ -104,104 +65,11 @@ enum Answer {
     Error { message: String },
 }
 
-/// The last lines the peer wrote on standard error, and whether it has closed it.
-#[derive(Default)]
-struct StderrTail {
-    lines: VecDeque<String>,
-    closed: bool,
-}
-
-/// A running peer.
-struct Peer {
-    child: Child,
-    stdin: Option<ChildStdin>,
-    lines: Receiver<std::io::Result<String>>,
-    stderr: Arc<Mutex<StderrTail>>,
-}
-
 /// A predictor in another process.
 pub struct ExternalPredictor {
     label: String,
     peer_name: String,
-    timeout: Duration,
     peer: Mutex<Peer>,
-}
-
-fn excerpt(s: &str) -> String {
-    let mut e: String = s.chars().take(EXCERPT_CHARS).collect();
-    if e.len() < s.len() {
-        e.push('…');
-    }
-    e
-}
-
-impl Peer {
-    /// What the peer wrote on standard error last, for an error message.
-    fn stderr_tail(&self) -> String {
-        let lines = self
-            .stderr
-            .lock()
-            .map(|t| t.lines.clone())
-            .unwrap_or_default();
-        if lines.is_empty() {
-            String::new()
-        } else {
-            format!(
-                "; its stderr ends: {}",
-                lines.into_iter().collect::<Vec<_>>().join(" | ")
-            )
-        }
-    }
-
-    fn send(&mut self, request: &Request<'_>) -> Result<(), String> {
-        let mut line = serde_json::to_string(request).map_err(|e| e.to_string())?;
-        line.push('\n');
-        let stdin = self.stdin.as_mut().ok_or("its input is closed")?;
-        stdin
-            .write_all(line.as_bytes())
-            .and_then(|()| stdin.flush())
-            .map_err(|e| format!("cannot write to it ({e}): it has exited{}", self.exit()))
-    }
-
-    /// How the peer ended, if it has (waiting briefly for it and for its last stderr lines).
-    fn exit(&mut self) -> String {
-        let deadline = Instant::now() + Duration::from_millis(500);
-        let mut status = None;
-        while Instant::now() < deadline {
-            if status.is_none() {
-                status = self.child.try_wait().ok().flatten();
-            }
-            let closed = self.stderr.lock().is_ok_and(|t| t.closed);
-            if status.is_some() && closed {
-                break;
-            }
-            std::thread::sleep(Duration::from_millis(5));
-        }
-        match status {
-            Some(status) => format!(" with {status}{}", self.stderr_tail()),
-            None => self.stderr_tail(),
-        }
-    }
-
-    fn receive(&mut self, timeout: Duration) -> Result<Answer, String> {
-        let line = match self.lines.recv_timeout(timeout) {
-            Ok(Ok(line)) => line,
-            Ok(Err(e)) => return Err(format!("cannot read its answer: {e}")),
-            Err(RecvTimeoutError::Timeout) => {
-                let _ = self.child.kill();
-                return Err(format!(
-                    "no answer within {:.1} s (killed){}",
-                    timeout.as_secs_f64(),
-                    self.stderr_tail()
-                ));
-            }
-            Err(RecvTimeoutError::Disconnected) => {
-                return Err(format!("it exited before answering{}", self.exit()));
-            }
-        };
-        serde_json::from_str(&line)
-            .map_err(|e| format!("malformed answer `{}`: {e}", excerpt(line.trim_end())))
-    }
 }
 
 /// Trajectories from base64 of little-endian f64: pedestrian, step, x then y.
@@ -231,54 +99,10 @@ fn decode_b64(text: &str) -> Result<Vec<Vec<DVec2>>, String> {
 impl ExternalPredictor {
     /// Starts the peer of `spec` and exchanges hellos; `map` names the run's map (a path or
     /// `builtin:NAME`) for a peer that wants map features of its own.
-    pub fn start(spec: &ExternalSpec, map: &str) -> Result<Self, PredictorError> {
+    pub fn start(spec: &PeerSpec, map: &str) -> Result<Self, PredictorError> {
         let label = spec.label();
         let fail = |m: String| PredictorError::External(format!("`{label}`: {m}"));
-        let mut child = Command::new(&spec.argv[0])
-            .args(&spec.argv[1..])
-            .stdin(Stdio::piped())
-            .stdout(Stdio::piped())
-            .stderr(Stdio::piped())
-            .spawn()
-            .map_err(|e| fail(format!("cannot start `{}`: {e}", spec.argv[0])))?;
-        let stdout = child
-            .stdout
-            .take()
-            .ok_or_else(|| fail("no stdout".into()))?;
-        let stderr = child
-            .stderr
-            .take()
-            .ok_or_else(|| fail("no stderr".into()))?;
-        let (tx, lines) = std::sync::mpsc::channel();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
-                let end = line.is_err();
-                if tx.send(line).is_err() || end {
-                    break;
-                }
-            }
-        });
-        let tail: Arc<Mutex<StderrTail>> = Arc::default();
-        let keep = tail.clone();
-        std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                if let Ok(mut t) = keep.lock() {
-                    if t.lines.len() == STDERR_LINES {
-                        t.lines.pop_front();
-                    }
-                    t.lines.push_back(line);
-                }
-            }
-            if let Ok(mut t) = keep.lock() {
-                t.closed = true;
-            }
-        });
-        let mut peer = Peer {
-            stdin: child.stdin.take(),
-            child,
-            lines,
-            stderr: tail,
-        };
+        let mut peer = Peer::start(spec).map_err(fail)?;
         peer.send(&Request::Hello {
             protocol: PROTOCOL,
             dt_s: PREDICTION_DT_S,
@@ -287,7 +111,7 @@ impl ExternalPredictor {
             map,
         })
         .map_err(|m| fail(format!("hello: {m}")))?;
-        let peer_name = match peer.receive(spec.timeout) {
+        let peer_name = match peer.receive() {
             Ok(Answer::Hello { protocol, name }) if protocol == PROTOCOL => name,
             Ok(Answer::Hello { protocol, .. }) => {
                 return Err(fail(format!(
@@ -303,7 +127,6 @@ impl ExternalPredictor {
         Ok(Self {
             label,
             peer_name,
-            timeout: spec.timeout,
             peer: Mutex::new(peer),
         })
     }
@@ -344,7 +167,7 @@ impl TrajectoryPredictor for ExternalPredictor {
                 .collect(),
         };
         peer.send(&request).map_err(fail)?;
-        match peer.receive(self.timeout).map_err(fail)? {
+        match peer.receive().map_err(fail)? {
             Answer::Prediction {
                 tick,
                 trajectories,
@@ -370,37 +193,15 @@ impl TrajectoryPredictor for ExternalPredictor {
 
 impl Drop for ExternalPredictor {
     fn drop(&mut self) {
-        let Ok(peer) = self.peer.get_mut() else {
-            return;
-        };
-        let _ = peer.send(&Request::Bye);
-        peer.stdin = None;
-        let deadline = Instant::now() + Duration::from_secs(1);
-        while Instant::now() < deadline {
-            if matches!(peer.child.try_wait(), Ok(Some(_))) {
-                return;
-            }
-            std::thread::sleep(Duration::from_millis(5));
+        if let Ok(peer) = self.peer.get_mut() {
+            peer.close(&Request::Bye);
         }
-        let _ = peer.child.kill();
-        let _ = peer.child.wait();
     }
 }
 
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn commands_split_like_a_shell_and_bad_ones_are_refused() {
-        let t = Duration::from_secs(1);
-        let s = ExternalSpec::parse("exec:python3 'my dir/cvm.py' --fast", t).expect("spec");
-        assert_eq!(s.argv, ["python3", "my dir/cvm.py", "--fast"]);
-        assert_eq!(s.label(), "exec:python3 my dir/cvm.py --fast");
-        assert!(ExternalSpec::parse("exec:", t).is_err());
-        assert!(ExternalSpec::parse("exec:python3 'open", t).is_err());
-        assert!(ExternalSpec::parse("python3 cvm.py", t).is_err());
-    }
 
     #[test]
     fn binary_trajectories_decode_exactly_and_a_wrong_length_is_an_error() {
@@ -423,8 +224,8 @@ mod tests {
 
     #[test]
     fn a_program_that_does_not_exist_is_an_error_naming_it() {
-        let spec =
-            ExternalSpec::parse("exec:/no/such/program", Duration::from_secs(1)).expect("spec");
+        let spec = PeerSpec::parse("exec:/no/such/program", std::time::Duration::from_secs(1))
+            .expect("spec");
         let err = ExternalPredictor::start(&spec, "builtin:x")
             .err()
             .expect("refused")

@@ -10,11 +10,12 @@ use std::path::{Path, PathBuf};
 use crossloop_sim::metrics::SafetyMetrics;
 use serde::{Deserialize, Serialize};
 
-use crate::compare::{PredictorChoice, run_planning_aware, run_predicting};
+use crate::compare::{PredictorChoice, run_in_loop, run_planning_aware};
 use crate::format::{PredictorName, Scenario, ScenarioError};
 use crate::ncap::{self, Band};
 use crate::planning_aware::PlanningAware;
 use crate::runner::OracleCheck;
+use crate::runner::PlannerChoice;
 use crate::verdict::{self, Check, NcapCell};
 
 /// One run of a batch.
@@ -26,8 +27,8 @@ pub struct Job {
     pub file: String,
     /// The variant.
     pub scenario: std::sync::Arc<Scenario>,
-    /// Predictor in the loop.
-    pub predictor: PredictorName,
+    /// Predictor in the loop (a built-in, registered or `exec:` name).
+    pub predictor: String,
     /// Seed.
     pub seed: u64,
 }
@@ -39,7 +40,7 @@ impl Job {
             "{}::{}::{}::{}",
             self.file,
             self.scenario.variant_name(),
-            self.predictor.as_str(),
+            self.predictor,
             self.seed
         )
     }
@@ -73,6 +74,9 @@ pub struct BatchRecord {
     pub variant: String,
     /// Predictor.
     pub predictor: String,
+    /// The planner, when it replaced the scenario's (`--planner`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub planner: Option<String>,
     /// Seed.
     pub seed: u64,
     /// Whether it ran and every assertion held.
@@ -186,7 +190,7 @@ pub fn collect_files(paths: &[PathBuf]) -> Result<Vec<String>, ScenarioError> {
 /// order; `predictors` and `seeds` override the files' own.
 pub fn plan(
     files: &[(String, Scenario)],
-    predictors: Option<&[PredictorName]>,
+    predictors: Option<&[String]>,
     seeds: Option<&[u64]>,
 ) -> Result<Vec<Job>, ScenarioError> {
     let mut jobs = Vec::new();
@@ -197,7 +201,9 @@ pub fn plan(
                 .ego
                 .as_ref()
                 .and_then(|e| e.predictor)
-                .unwrap_or(PredictorName::None)];
+                .unwrap_or(PredictorName::None)
+                .as_str()
+                .to_string()];
             let own_seeds = variant.seed_list();
             for p in predictors.unwrap_or(&own) {
                 for seed in seeds.unwrap_or(&own_seeds) {
@@ -205,7 +211,7 @@ pub fn plan(
                         index: jobs.len(),
                         file: file.clone(),
                         scenario: variant.clone(),
-                        predictor: *p,
+                        predictor: p.clone(),
                         seed: *seed,
                     });
                 }
@@ -229,16 +235,18 @@ pub fn plan(
 
 /// Runs one job; a run that fails is a record with its error, not an abort.
 pub fn run_job(job: &Job, total: usize, choice: &PredictorChoice) -> BatchRecord {
-    run_job_with(job, total, choice, false)
+    run_job_with(job, total, choice, false, None)
 }
 
 /// Like [`run_job`]; with `planning_aware`, the record gets the planning-aware error
-/// ([`run_planning_aware`]).
+/// ([`run_planning_aware`]); `planner` replaces the scenario's planner (see
+/// [`crate::compare::loop_planner`]).
 pub fn run_job_with(
     job: &Job,
     total: usize,
     choice: &PredictorChoice,
     planning_aware: bool,
+    planner: Option<&PlannerChoice>,
 ) -> BatchRecord {
     let s = &job.scenario;
     let mut record = BatchRecord {
@@ -248,7 +256,8 @@ pub fn run_job_with(
         file: job.file.clone(),
         family: s.name.clone(),
         variant: s.variant.clone(),
-        predictor: job.predictor.as_str().into(),
+        predictor: job.predictor.clone(),
+        planner: planner.map(PlannerChoice::name),
         seed: job.seed,
         passed: false,
         error: None,
@@ -263,9 +272,9 @@ pub fn run_job_with(
         skipped: None,
     };
     let out = if planning_aware {
-        run_planning_aware(s, job.seed, None, choice)
+        run_planning_aware(s, job.seed, None, choice, planner)
     } else {
-        run_predicting(s, job.seed, None, choice)
+        run_in_loop(s, job.seed, None, choice, planner)
     };
     match out {
         Ok(out) => {

@@ -4,7 +4,8 @@
 use std::fmt::Write as _;
 use std::sync::Arc;
 
-use crossloop_predictor::external::{ExternalPredictor, ExternalSpec};
+use crossloop_predictor::PredictorError;
+use crossloop_predictor::external::ExternalPredictor;
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_predictor::features::Selection;
 use crossloop_predictor::plugin::{
@@ -12,12 +13,15 @@ use crossloop_predictor::plugin::{
 };
 use crossloop_sim::metrics::SafetyMetrics;
 use crossloop_sim::metrics::accuracy::AccuracyMetrics;
+use crossloop_sim::peer::PeerSpec;
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use crate::format::{PlannerName, Scenario, ScenarioError};
+use crate::runner::PlannerChoice;
 use crate::runner::{OracleCheck, RunOptions, RunOutput, planner_for, run_with};
-use crossloop_planner::predictive::PlanningProbe;
+use crossloop_planner::PlannerKind;
+use crossloop_planner::probe::PlanningProbe;
 use crossloop_sim::components::{AgentId, AgentKind};
 use crossloop_sim::record::{ReplayStarts, RunLog};
 use glam::DVec2;
@@ -36,7 +40,22 @@ pub enum PredictorChoice {
     /// future it is given is the one its run realises.
     Oracle,
     /// A predictor in another process (`exec:…`), started once per run.
-    External(Arc<ExternalSpec>),
+    External(Arc<PeerSpec>),
+    /// A predictor of the user's, made by its factory.
+    Custom(NamedPredictor),
+}
+
+/// Makes a fresh predictor for one run on the map named by the argument.
+pub type MakePredictor =
+    dyn Fn(&str) -> Result<Box<dyn TrajectoryPredictor>, PredictorError> + Send + Sync;
+
+/// A predictor registered by name: a factory called once per run.
+#[derive(Clone)]
+pub struct NamedPredictor {
+    /// The name it is chosen by (and reported under).
+    pub name: Arc<str>,
+    /// Makes one.
+    pub make: Arc<MakePredictor>,
 }
 
 impl PredictorChoice {
@@ -48,6 +67,7 @@ impl PredictorChoice {
             PredictorChoice::Snapshot(_) => "snapshot".into(),
             PredictorChoice::Oracle => "oracle".into(),
             PredictorChoice::External(spec) => spec.label().into(),
+            PredictorChoice::Custom(p) => p.name.to_string().into(),
         }
     }
 }
@@ -70,6 +90,9 @@ pub struct CompareRun {
 pub struct Comparison {
     /// Scenario name.
     pub scenario: String,
+    /// The planner of every run.
+    #[serde(default)]
+    pub planner: String,
     /// Runs in (predictor, seed) order.
     pub runs: Vec<CompareRun>,
 }
@@ -90,10 +113,30 @@ pub fn run_predicting(
     duration_s: Option<f64>,
     choice: &PredictorChoice,
 ) -> Result<RunOutput, ScenarioError> {
+    run_in_loop(scenario, seed, duration_s, choice, None)
+}
+
+/// The planner of a paired run: `planner`, else the one the scenario asks for (the
+/// prediction-aware one when it names none).
+pub fn loop_planner(scenario: &Scenario, planner: Option<&PlannerChoice>) -> PlannerKind {
+    planner.map_or_else(
+        || planner_for(scenario, PlannerName::Predictive),
+        |p| p.for_scenario(scenario),
+    )
+}
+
+/// Like [`run_predicting`], with `planner` driving the ego (see [`loop_planner`]).
+pub fn run_in_loop(
+    scenario: &Scenario,
+    seed: u64,
+    duration_s: Option<f64>,
+    choice: &PredictorChoice,
+    planner: Option<&PlannerChoice>,
+) -> Result<RunOutput, ScenarioError> {
     let opts = RunOptions {
         seed: Some(seed),
         duration_s,
-        planner: planner_for(scenario, PlannerName::Predictive),
+        planner: loop_planner(scenario, planner),
     };
     if !matches!(choice, PredictorChoice::None) && (scenario.dt_s - 0.1).abs() > 1e-9 {
         return Err(ScenarioError::Invalid {
@@ -104,7 +147,7 @@ pub fn run_predicting(
         });
     }
     if matches!(choice, PredictorChoice::Oracle) {
-        return run_oracle(scenario, seed, duration_s);
+        return run_oracle(scenario, &opts);
     }
     let predictor = predictor_of(choice, scenario)?;
     run_with(scenario, &opts, |app| {
@@ -128,20 +171,14 @@ fn predictor_of(
             Selection::Distance,
         ))),
         PredictorChoice::External(spec) => {
-            let map = if scenario.map.starts_with("builtin:") {
-                scenario.map.clone()
-            } else {
-                crate::runner::map_path(scenario).display().to_string()
-            };
-            let peer =
-                ExternalPredictor::start(spec, &map).map_err(|e| ScenarioError::Invalid {
-                    path: scenario.source.clone(),
-                    line_col: None,
-                    field: "predictor".into(),
-                    message: e.to_string(),
-                })?;
+            let peer = ExternalPredictor::start(spec, &crate::runner::map_name(scenario))
+                .map_err(|e| scenario.invalid("predictor", e.to_string()))?;
             Some(Box::new(peer))
         }
+        PredictorChoice::Custom(p) => Some(
+            (p.make)(&crate::runner::map_name(scenario))
+                .map_err(|e| scenario.invalid("predictor", e.to_string()))?,
+        ),
     })
 }
 
@@ -156,24 +193,15 @@ const ORACLE_TOLERANCE_M: f64 = 1e-3;
 /// until a run realises the future it was given (reacting pedestrians change theirs when the ego
 /// drives differently) or [`ORACLE_PASSES`] runs are done — then the run whose future was
 /// nearest the one given; the report says which.
-fn run_oracle(
-    scenario: &Scenario,
-    seed: u64,
-    duration_s: Option<f64>,
-) -> Result<RunOutput, ScenarioError> {
-    let opts = RunOptions {
-        seed: Some(seed),
-        duration_s,
-        planner: planner_for(scenario, PlannerName::Predictive),
-    };
-    let mut given = run_predicting(scenario, seed, duration_s, &PredictorChoice::None)?.log;
+fn run_oracle(scenario: &Scenario, opts: &RunOptions) -> Result<RunOutput, ScenarioError> {
+    let mut given = run_with(scenario, opts, |_| {})?.log;
     // Pedestrians start when they did in the first pass: a trigger that watches the ego would
     // otherwise fire later for an ego that slows down because it knows what comes.
     let starts = ReplayStarts::of(&given);
     let mut best: Option<(f64, RunOutput)> = None;
     for passes in 1..=ORACLE_PASSES {
         let oracle = OraclePredictor::from_log(&given);
-        let mut out = run_with(scenario, &opts, |app| {
+        let mut out = run_with(scenario, opts, |app| {
             app.insert_resource(starts.clone());
             app.add_plugins(PredictorPlugin::new(Box::new(oracle)));
         })?;
@@ -239,8 +267,9 @@ pub fn run_planning_aware(
     seed: u64,
     duration_s: Option<f64>,
     choice: &PredictorChoice,
+    planner: Option<&PlannerChoice>,
 ) -> Result<RunOutput, ScenarioError> {
-    let first = run_predicting(scenario, seed, duration_s, choice)?;
+    let first = run_in_loop(scenario, seed, duration_s, choice, planner)?;
     if matches!(choice, PredictorChoice::Oracle) {
         return Ok(first);
     }
@@ -248,7 +277,7 @@ pub fn run_planning_aware(
     let opts = RunOptions {
         seed: Some(seed),
         duration_s,
-        planner: planner_for(scenario, PlannerName::Predictive),
+        planner: loop_planner(scenario, planner),
     };
     let predictor = predictor_of(choice, scenario)?;
     let second = run_with(scenario, &opts, |app| {
@@ -275,6 +304,17 @@ pub fn compare(
     seeds: &[u64],
     jobs: usize,
 ) -> Result<Comparison, ScenarioError> {
+    compare_planned(scenario, choices, seeds, jobs, None)
+}
+
+/// Like [`compare`], with `planner` driving the ego in every run (see [`loop_planner`]).
+pub fn compare_planned(
+    scenario: &Scenario,
+    choices: &[PredictorChoice],
+    seeds: &[u64],
+    jobs: usize,
+    planner: Option<&PlannerChoice>,
+) -> Result<Comparison, ScenarioError> {
     let pairs: Vec<(&PredictorChoice, u64)> = choices
         .iter()
         .flat_map(|c| seeds.iter().map(move |s| (c, *s)))
@@ -292,7 +332,7 @@ pub fn compare(
         pairs
             .par_iter()
             .map(|(c, seed)| {
-                let out = run_with_predictor(scenario, *seed, c)?;
+                let out = run_in_loop(scenario, *seed, None, c, planner)?;
                 Ok(CompareRun {
                     predictor: c.name().into(),
                     seed: *seed,
@@ -304,6 +344,7 @@ pub fn compare(
     });
     Ok(Comparison {
         scenario: scenario.name.clone(),
+        planner: loop_planner(scenario, planner).name(),
         runs: runs?,
     })
 }

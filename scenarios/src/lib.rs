@@ -8,6 +8,7 @@ pub mod format;
 pub mod library;
 pub mod ncap;
 pub mod planning_aware;
+pub mod registry;
 pub mod replay;
 pub mod runner;
 pub mod soak;
@@ -15,4 +16,5 @@ pub mod study;
 pub mod verdict;
 
 pub use format::{Scenario, ScenarioError};
-pub use runner::{RunOptions, RunOutput, RunReport, run};
+pub use registry::Registry;
+pub use runner::{PlannerChoice, RunOptions, RunOutput, RunReport, run};

@@ -3,7 +3,7 @@
 //! accuracy does not track what the planner does with it), and the worst ticks tied to the safety
 //! events that followed them.
 
-use crossloop_planner::predictive::ProbeChoice;
+use crossloop_planner::probe::ProbeChoice;
 use crossloop_sim::metrics::comfort::HARD_BRAKE_MPS2;
 use crossloop_sim::record::RunLog;
 use serde::{Deserialize, Serialize};

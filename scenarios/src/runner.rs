@@ -5,7 +5,7 @@ use std::path::PathBuf;
 use crate::planning_aware::PlanningAware;
 use crate::replay::ReplayReport;
 use bevy_app::App;
-use crossloop_planner::predictive::PlanningProbe;
+use crossloop_planner::probe::PlanningProbe;
 use crossloop_planner::{
     BaselinePlanner, Following, PlannerKind, PlannerPlugin, PredictivePlanner,
 };
@@ -153,6 +153,15 @@ pub fn load_map_at(
         builtin::load(map).map_err(sim_err)
     } else {
         av2::load(&resolve_map_path(map, base_dir)).map_err(sim_err)
+    }
+}
+
+/// The scenario's map as a peer process is told it: `builtin:NAME` or the map file's path.
+pub fn map_name(scenario: &Scenario) -> String {
+    if scenario.map.starts_with("builtin:") {
+        scenario.map.clone()
+    } else {
+        map_path(scenario).display().to_string()
     }
 }
 
@@ -489,9 +498,18 @@ pub fn preflight(scenario: &Scenario, map: &RoadMap, seed: u64) -> Result<(), Sc
 
 /// The planner a scenario asks for (`default` when it names none), with its settings.
 pub fn planner_for(scenario: &Scenario, default: PlannerName) -> PlannerKind {
-    let ego = scenario.ego.as_ref();
-    let p = ego.map(|e| e.planner_params).unwrap_or_default();
-    match ego.and_then(|e| e.planner).unwrap_or(default) {
+    let named = scenario.ego.as_ref().and_then(|e| e.planner);
+    builtin_planner(scenario, named.unwrap_or(default))
+}
+
+/// Built-in planner `name` with the scenario's `planner_params`.
+pub fn builtin_planner(scenario: &Scenario, name: PlannerName) -> PlannerKind {
+    let p = scenario
+        .ego
+        .as_ref()
+        .map(|e| e.planner_params)
+        .unwrap_or_default();
+    match name {
         PlannerName::Baseline => {
             let d = Following::default();
             PlannerKind::Baseline(BaselinePlanner {
@@ -515,6 +533,33 @@ pub fn planner_for(scenario: &Scenario, default: PlannerName) -> PlannerKind {
             })
         }
         PlannerName::Cruise => PlannerKind::Cruise,
+    }
+}
+
+/// A planner chosen for the runs of one or many scenarios (`--planner`).
+#[derive(Clone, Debug, PartialEq)]
+pub enum PlannerChoice {
+    /// A built-in planner, with each scenario's `planner_params`.
+    Builtin(PlannerName),
+    /// This planner as it is (an external or registered one).
+    Given(PlannerKind),
+}
+
+impl PlannerChoice {
+    /// The planner for a run of `scenario`.
+    pub fn for_scenario(&self, scenario: &Scenario) -> PlannerKind {
+        match self {
+            PlannerChoice::Builtin(name) => builtin_planner(scenario, *name),
+            PlannerChoice::Given(kind) => kind.clone(),
+        }
+    }
+
+    /// Report name.
+    pub fn name(&self) -> String {
+        match self {
+            PlannerChoice::Builtin(name) => name.as_str().into(),
+            PlannerChoice::Given(kind) => kind.name(),
+        }
     }
 }
 
@@ -552,9 +597,11 @@ pub fn build(
         sim.app.insert_resource(Replayed(r));
     }
     sim.app.insert_resource(sensor_model(scenario));
-    sim.app.add_plugins(PlannerPlugin {
-        planner: opts.planner.clone(),
-    });
+    let planner = opts
+        .planner
+        .instantiate(&map_name(scenario))
+        .map_err(|e| scenario.invalid("planner", e.to_string()))?;
+    sim.app.add_plugins(PlannerPlugin::new(planner));
     extend(&mut sim.app);
     Ok(sim)
 }

@@ -11,6 +11,7 @@ pub mod geometry;
 pub mod limits;
 pub mod map;
 pub mod metrics;
+pub mod peer;
 pub mod perception;
 pub mod physics;
 pub mod profile;

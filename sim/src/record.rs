@@ -145,6 +145,22 @@ pub struct RunLog {
     /// When each triggered pedestrian started, in the order they started.
     #[serde(default)]
     pub starts: Vec<TriggerStart>,
+    /// Name of the ego's planner (empty without one).
+    #[serde(default, skip_serializing_if = "String::is_empty")]
+    pub planner: String,
+    /// The speed profiles the planner reported, in tick order (planners that report none leave
+    /// this empty).
+    #[serde(default, skip_serializing_if = "Vec::is_empty")]
+    pub plans: Vec<PlanRecord>,
+}
+
+/// The speed profile a planner chose at one tick.
+#[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
+pub struct PlanRecord {
+    /// Tick at which it was planned.
+    pub tick: u64,
+    /// Planned speed at (k+1)·0.1 s from the tick, k = 0…59 (m/s).
+    pub speeds_mps: Vec<f64>,
 }
 
 /// A pedestrian's start trigger firing.

@@ -12,10 +12,9 @@ use std::sync::Mutex;
 
 use anyhow::Context;
 use clap::Args;
-use crossloop_scenarios::Scenario;
 use crossloop_scenarios::batch::{self, BatchRecord, Job};
 use crossloop_scenarios::compare::PredictorChoice;
-use crossloop_scenarios::format::PredictorName;
+use crossloop_scenarios::{PlannerChoice, Scenario};
 use indicatif::{ProgressBar, ProgressStyle};
 use rayon::prelude::*;
 
@@ -27,10 +26,17 @@ pub struct BatchArgs {
     /// Scenario files, folders (every `*.toml` below, sorted) or `builtin:NAME`.
     #[arg(required = true)]
     pub paths: Vec<PathBuf>,
-    /// Predictors, comma-separated (none, cvm, snapshot, oracle); default each file's
-    /// `ego.predictor` (none when absent).
+    /// Predictors, comma-separated (none, cvm, snapshot, oracle, a registered name,
+    /// `exec:PROGRAM ARGS…`); default each file's `ego.predictor` (none when absent).
     #[arg(long, value_delimiter = ',')]
     pub predictors: Option<Vec<String>>,
+    /// The planner of every run (baseline, predictive, cruise, a registered name,
+    /// `exec:PROGRAM ARGS…`); default each file's, else predictive.
+    #[arg(long)]
+    pub planner: Option<String>,
+    /// Seconds an external predictor or planner (`exec:…`) may take for one answer.
+    #[arg(long, default_value_t = crossloop_sim::peer::DEFAULT_TIMEOUT_S)]
+    pub peer_timeout: f64,
     /// Seeds (`A..B` or a comma list) instead of each file's `seed` / `seeds`.
     #[arg(long)]
     pub seeds: Option<String>,
@@ -102,13 +108,6 @@ fn sweep_override(s: &str) -> anyhow::Result<(String, toml::Value)> {
     Ok((key.trim().to_string(), value))
 }
 
-fn predictor_name(s: &str) -> anyhow::Result<PredictorName> {
-    PredictorName::ALL
-        .into_iter()
-        .find(|p| p.as_str() == s)
-        .with_context(|| format!("unknown predictor `{s}` (known: none, cvm, snapshot, oracle)"))
-}
-
 /// Everything checked before the first run.
 pub struct Prepared {
     /// The jobs to run.
@@ -116,7 +115,9 @@ pub struct Prepared {
     /// Jobs in the whole batch.
     pub total: usize,
     /// The predictors, prepared once.
-    pub choices: BTreeMap<PredictorName, PredictorChoice>,
+    pub choices: BTreeMap<String, PredictorChoice>,
+    /// The planner replacing the files' own (`--planner`).
+    pub planner: Option<PlannerChoice>,
     kept: Vec<BatchRecord>,
 }
 
@@ -129,15 +130,8 @@ pub fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
         .as_deref()
         .map(super::compare::parse_seeds)
         .transpose()?;
-    let predictors = a
-        .predictors
-        .as_ref()
-        .map(|ps| {
-            ps.iter()
-                .map(|p| predictor_name(p))
-                .collect::<anyhow::Result<Vec<_>>>()
-        })
-        .transpose()?;
+    let predictors = a.predictors.clone();
+    let planner = super::planner_choice(a.planner.as_deref(), a.peer_timeout)?;
     let files = batch::collect_files(&a.paths)?;
     anyhow::ensure!(
         !files.is_empty(),
@@ -189,11 +183,15 @@ pub fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
             }
         }
     }
-    let names: BTreeSet<PredictorName> = all.iter().map(|j| j.predictor).collect();
-    let name_list: Vec<String> = names.iter().map(|p| p.as_str().to_string()).collect();
-    let choices: BTreeMap<PredictorName, PredictorChoice> = names
+    let names: BTreeSet<String> = all.iter().map(|j| j.predictor.clone()).collect();
+    let name_list: Vec<String> = names.iter().cloned().collect();
+    let choices: BTreeMap<String, PredictorChoice> = names
         .into_iter()
-        .zip(super::compare::choices(&name_list, a.weights.clone())?)
+        .zip(super::compare::choices_with(
+            &name_list,
+            a.weights.clone(),
+            a.peer_timeout,
+        )?)
         .collect();
     let mut jobs: Vec<Job> = all
         .into_iter()
@@ -217,6 +215,7 @@ pub fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
         jobs,
         total,
         choices,
+        planner,
         kept,
     })
 }
@@ -266,7 +265,7 @@ fn run_all(a: &BatchArgs, p: Prepared) -> anyhow::Result<ExitCode> {
                     .choices
                     .get(&job.predictor)
                     .context("predictor prepared")?;
-                let record = batch::run_job(job, p.total, choice);
+                let record = batch::run_job_with(job, p.total, choice, false, p.planner.as_ref());
                 let line = serde_json::to_string(&record)? + "\n";
                 let mut f = stream.lock().map_err(|_| anyhow::anyhow!("output lock"))?;
                 f.write_all(line.as_bytes())

@@ -166,10 +166,11 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
 /// per tick is what the protocol costs (messages, JSON both ways, the peer's own work).
 fn protocol(args: ProtocolArgs) -> anyhow::Result<()> {
     use crossloop_scenarios::compare::{PredictorChoice, run_predicting};
-    let spec = crossloop_predictor::external::ExternalSpec::parse(
+    let spec = crossloop_sim::peer::PeerSpec::parse(
         &args.peer,
-        std::time::Duration::from_secs_f64(crossloop_predictor::external::DEFAULT_TIMEOUT_S),
-    )?;
+        std::time::Duration::from_secs_f64(crossloop_sim::peer::DEFAULT_TIMEOUT_S),
+    )
+    .map_err(anyhow::Error::msg)?;
     let text = crowd_scenario(args.pedestrians, args.seconds);
     let scenario =
         crossloop_scenarios::Scenario::parse(&text, std::path::Path::new("bench-protocol"))?;

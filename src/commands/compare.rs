@@ -8,10 +8,11 @@ use anyhow::Context;
 use burn::tensor::Device;
 use clap::Args;
 use crossloop_predictor::Snapshot;
-use crossloop_predictor::external::{DEFAULT_TIMEOUT_S, ExternalSpec};
+use crossloop_predictor::external::DEFAULT_TIMEOUT_S;
 use crossloop_predictor::fast::FastSnapshot;
-use crossloop_scenarios::compare::{PredictorChoice, compare, table};
+use crossloop_scenarios::compare::{PredictorChoice, compare_planned, table};
 use crossloop_sim::limits::{MAX_JOBS, MAX_SEEDS};
+use crossloop_sim::peer::PeerSpec;
 
 use crate::output::{Outputs, print, write_output};
 
@@ -20,8 +21,8 @@ use crate::output::{Outputs, print, write_output};
 pub struct CompareArgs {
     /// Scenario file or `builtin:NAME`; default the built-in crossing demo.
     pub scenario: Option<String>,
-    /// Predictors, comma-separated: none, cvm, snapshot, oracle, `exec:PROGRAM ARGS…` (a predictor
-    /// in another process: docs/protocol.md).
+    /// Predictors, comma-separated: none, cvm, snapshot, oracle, a registered name,
+    /// `exec:PROGRAM ARGS…` (a predictor in another process: docs/protocol.md).
     #[arg(long, value_delimiter = ',', default_value = "none,cvm,snapshot")]
     pub predictors: Vec<String>,
     /// Seeds: `A..B` (inclusive) or a comma list.
@@ -40,7 +41,12 @@ pub struct CompareArgs {
     /// (e.g. noise_m=0.2,start_latency_s=0.3).
     #[arg(long)]
     pub perception: Option<String>,
-    /// Seconds an external predictor (`exec:…`) may take for one answer.
+    /// The planner of every run: baseline, predictive, cruise, a registered name, or
+    /// `exec:PROGRAM ARGS…` (a planner in another process: docs/protocol.md); default the
+    /// scenario's, else predictive.
+    #[arg(long)]
+    pub planner: Option<String>,
+    /// Seconds an external predictor or planner (`exec:…`) may take for one answer.
     #[arg(long, default_value_t = DEFAULT_TIMEOUT_S)]
     pub peer_timeout: f64,
     /// The AV2 map of a scenario parquet (default: the `log_map_archive_*.json` beside it).
@@ -88,6 +94,15 @@ pub fn check_jobs(jobs: usize) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Checks `--peer-timeout`: 0.01…3600 s.
+pub fn check_peer_timeout(peer_timeout_s: f64) -> anyhow::Result<()> {
+    anyhow::ensure!(
+        peer_timeout_s.is_finite() && (0.01..=3600.0).contains(&peer_timeout_s),
+        "--peer-timeout must be in [0.01, 3600] s"
+    );
+    Ok(())
+}
+
 /// Resolves predictor names, loading Snapshot weights once.
 pub fn choices(names: &[String], weights: Option<PathBuf>) -> anyhow::Result<Vec<PredictorChoice>> {
     choices_with(names, weights, DEFAULT_TIMEOUT_S)
@@ -99,10 +114,7 @@ pub fn choices_with(
     weights: Option<PathBuf>,
     peer_timeout_s: f64,
 ) -> anyhow::Result<Vec<PredictorChoice>> {
-    anyhow::ensure!(
-        peer_timeout_s.is_finite() && (0.01..=3600.0).contains(&peer_timeout_s),
-        "--peer-timeout must be in [0.01, 3600] s"
-    );
+    check_peer_timeout(peer_timeout_s)?;
     let mut engine: Option<Arc<FastSnapshot>> = None;
     names
         .iter()
@@ -120,11 +132,22 @@ pub fn choices_with(
                     PredictorChoice::Snapshot(engine.clone().context("Snapshot engine")?)
                 }
                 other if other.starts_with("exec:") => PredictorChoice::External(Arc::new(
-                    ExternalSpec::parse(other, Duration::from_secs_f64(peer_timeout_s))?,
+                    PeerSpec::parse(other, Duration::from_secs_f64(peer_timeout_s))
+                        .map_err(anyhow::Error::msg)?,
                 )),
-                other => anyhow::bail!(
-                    "unknown predictor `{other}` (known: none, cvm, snapshot, oracle, exec:PROGRAM ARGS…)"
-                ),
+                other => match super::registry().find_predictor(other) {
+                    Some(choice) => choice,
+                    None => {
+                        let known: Vec<&str> = ["none", "cvm", "snapshot", "oracle"]
+                            .into_iter()
+                            .chain(super::registry().predictor_names())
+                            .collect();
+                        anyhow::bail!(
+                            "unknown predictor `{other}` (known: {}, exec:PROGRAM ARGS…)",
+                            known.join(", ")
+                        )
+                    }
+                },
             })
         })
         .collect()
@@ -150,11 +173,13 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
     if let Some(out) = &a.out {
         outputs.claim(out)?;
     }
-    let cmp = compare(
+    let planner = super::planner_choice(a.planner.as_deref(), a.peer_timeout)?;
+    let cmp = compare_planned(
         &scenario,
         &choices_with(&a.predictors, a.weights, a.peer_timeout)?,
         &seeds,
         a.jobs,
+        planner.as_ref(),
     )?;
     if let Some(out) = a.out {
         write_output(&out, &serde_json::to_vec_pretty(&cmp)?)?;

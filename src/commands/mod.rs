@@ -13,8 +13,37 @@ pub mod soak;
 pub mod study;
 
 use std::path::{Path, PathBuf};
+use std::sync::OnceLock;
+use std::time::Duration;
 
-use crossloop_scenarios::Scenario;
+use crossloop_scenarios::{PlannerChoice, Registry, Scenario};
+
+/// The planners and predictors known by name in this process.
+static REGISTRY: OnceLock<Registry> = OnceLock::new();
+
+/// Sets the registry the commands use (the first call wins).
+pub fn set_registry(registry: Registry) {
+    let _ = REGISTRY.set(registry);
+}
+
+/// The registry the commands use.
+pub fn registry() -> &'static Registry {
+    REGISTRY.get_or_init(Registry::new)
+}
+
+/// The `--planner` choice, if given: built-in, `exec:…` (answering within `peer_timeout_s`) or
+/// registered.
+pub fn planner_choice(
+    name: Option<&str>,
+    peer_timeout_s: f64,
+) -> anyhow::Result<Option<PlannerChoice>> {
+    let Some(name) = name else { return Ok(None) };
+    compare::check_peer_timeout(peer_timeout_s)?;
+    Ok(Some(registry().planner_choice(
+        name,
+        Duration::from_secs_f64(peer_timeout_s),
+    )?))
+}
 
 /// The files a run of `scenario` reads: the scenario file, its map file (not built-ins) and the
 /// weights, if given.

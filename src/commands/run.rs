@@ -6,7 +6,7 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use clap::Args;
-use crossloop_scenarios::compare::run_predicting;
+use crossloop_scenarios::compare::run_in_loop;
 use crossloop_scenarios::format::PlannerName;
 use crossloop_scenarios::runner::{RunOptions, RunReport, planner_for, run_with};
 use crossloop_sim::record::RunLog;
@@ -25,7 +25,12 @@ pub struct RunArgs {
     /// Replayed-log options.
     #[command(flatten)]
     pub replay: super::ReplayArgs,
-    /// Seconds an external predictor (`exec:…`) may take for one answer.
+    /// The planner: baseline, predictive, cruise, a registered name, or `exec:PROGRAM ARGS…` (a
+    /// planner in another process: docs/protocol.md); default the scenario's, else baseline
+    /// without a predictor and predictive with one.
+    #[arg(long)]
+    pub planner: Option<String>,
+    /// Seconds an external predictor or planner (`exec:…`) may take for one answer.
     #[arg(long, default_value_t = crossloop_predictor::external::DEFAULT_TIMEOUT_S)]
     pub peer_timeout: f64,
     /// Seed (overrides the scenario's).
@@ -85,10 +90,14 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     for p in args.out.iter().chain(&args.log) {
         outputs.claim(p)?;
     }
+    let planner = super::planner_choice(args.planner.as_deref(), args.peer_timeout)?;
     let opts = RunOptions {
         seed: args.seed,
         duration_s: args.duration,
-        planner: planner_for(&scenario, PlannerName::Baseline),
+        planner: planner.as_ref().map_or_else(
+            || planner_for(&scenario, PlannerName::Baseline),
+            |p| p.for_scenario(&scenario),
+        ),
     };
     let predictor = args.predictor.clone().or_else(|| {
         let e = scenario.ego.as_ref()?;
@@ -103,11 +112,12 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
                 args.peer_timeout,
             )?
             .remove(0);
-            run_predicting(
+            run_in_loop(
                 &scenario,
                 args.seed.unwrap_or(scenario.seed),
                 args.duration,
                 &choice,
+                planner.as_ref(),
             )?
         }
     };

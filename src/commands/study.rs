@@ -54,6 +54,13 @@ pub struct StudyArgs {
     /// Also measure the planning-aware prediction error (each run is made twice).
     #[arg(long)]
     pub planning_aware: bool,
+    /// The planner of every run (baseline, predictive, cruise, a registered name,
+    /// `exec:PROGRAM ARGS…`); default each file's, else predictive.
+    #[arg(long)]
+    pub planner: Option<String>,
+    /// Seconds an external predictor or planner (`exec:…`) may take for one answer.
+    #[arg(long, default_value_t = crossloop_sim::peer::DEFAULT_TIMEOUT_S)]
+    pub peer_timeout: f64,
 }
 
 /// The study's records in job order; ego speeds from the variants.
@@ -81,6 +88,8 @@ fn run_jobs(a: &StudyArgs) -> anyhow::Result<study::Study> {
         replay: a.replay.clone(),
         resume: false,
         weights: a.weights.clone(),
+        planner: a.planner.clone(),
+        peer_timeout: a.peer_timeout,
     })?;
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.jobs)
@@ -100,8 +109,13 @@ fn run_jobs(a: &StudyArgs) -> anyhow::Result<study::Study> {
                     .choices
                     .get(&job.predictor)
                     .context("predictor prepared")?;
-                let record: BatchRecord =
-                    batch::run_job_with(job, plan.total, choice, a.planning_aware);
+                let record: BatchRecord = batch::run_job_with(
+                    job,
+                    plan.total,
+                    choice,
+                    a.planning_aware,
+                    plan.planner.as_ref(),
+                );
                 bar.inc(1);
                 Ok(StudyRun {
                     ego_speed_kmh: job.scenario.ego.as_ref().map(|e| e.speed_kmh),
@@ -134,6 +148,9 @@ fn command_line(a: &StudyArgs) -> String {
     }
     if a.planning_aware {
         c += " --planning-aware";
+    }
+    if let Some(p) = &a.planner {
+        c += &format!(" --planner \"{p}\"");
     }
     c
 }
@@ -215,6 +232,8 @@ pub fn default_suite() -> anyhow::Result<()> {
         replay: super::ReplayArgs::default(),
         weights: None,
         planning_aware: false,
+        planner: None,
+        peer_timeout: crossloop_sim::peer::DEFAULT_TIMEOUT_S,
     };
     run(a)?;
     print(

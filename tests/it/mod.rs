@@ -10,6 +10,7 @@ mod external;
 mod fuzz_regressions;
 mod helpers;
 mod perception;
+mod plugins;
 mod prediction_loop;
 mod properties;
 mod reliability;

@@ -172,6 +172,24 @@ pub enum PredictorName {
     Oracle,
 }
 
+impl PlannerName {
+    /// Every name.
+    pub const ALL: [PlannerName; 3] = [
+        PlannerName::Baseline,
+        PlannerName::Predictive,
+        PlannerName::Cruise,
+    ];
+
+    /// The name as written.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            PlannerName::Baseline => "baseline",
+            PlannerName::Predictive => "predictive",
+            PlannerName::Cruise => "cruise",
+        }
+    }
+}
+
 impl PredictorName {
     /// Every name, in report order.
     pub const ALL: [PredictorName; 4] = [
