@@ -39,7 +39,7 @@ impl Planner for BaselinePlanner {
             .agents
             .iter()
             .filter(|o| o.latest.position.distance_squared(ego.pose.position) <= reach * reach)
-            .map(|o| Obstacle::observed(&o.latest, *o.footprint, o.kind));
+            .map(|o| Obstacle::observed(o.latest, *o.footprint, o.kind));
         let (accel, _) = f.obstacle_accel(ego.route, fp, bike.speed_mps, cruise_speed(ego), seen);
         Ok(Plan::new(
             accel.clamp(-bike.max_decel_mps2, bike.max_accel_mps2),

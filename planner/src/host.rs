@@ -90,20 +90,24 @@ pub fn drive(
     if fault.get().is_some() {
         return;
     }
-    let mut agents: Vec<SeenAgent> = others
-        .iter()
-        .filter_map(|(id, kind, footprint, history, prediction)| {
-            Some(SeenAgent {
-                id: *id,
-                kind: *kind,
-                footprint,
-                latest: *history.latest()?,
-                history,
-                prediction,
-            })
-        })
-        .collect();
-    agents.sort_by_key(|a| a.id);
+    let mut agents: Vec<SeenAgent> = Vec::with_capacity(others.iter().len());
+    agents.extend(
+        others
+            .iter()
+            .filter_map(|(id, kind, footprint, history, prediction)| {
+                Some(SeenAgent {
+                    id: *id,
+                    kind: *kind,
+                    footprint,
+                    latest: history.latest()?,
+                    history,
+                    prediction,
+                })
+            }),
+    );
+    if !agents.is_sorted_by_key(|a| a.id) {
+        agents.sort_unstable_by_key(|a| a.id);
+    }
     let planner = &mut active.0;
     for (id, pose, bicycle, route, plan, footprint, goal, mut cmd) in &mut egos {
         let scene = PlanningScene {

@@ -80,7 +80,7 @@ pub struct SeenAgent<'a> {
     /// Footprint.
     pub footprint: &'a Footprint,
     /// The newest observation.
-    pub latest: ObservedState,
+    pub latest: &'a ObservedState,
     /// Observed states, oldest first (never the truth).
     pub history: &'a ObservedHistory,
     /// The predictor's latest output for it, if any.

@@ -76,13 +76,16 @@ enum Profile {
     Creep,
 }
 
+/// Speed and arc length at each 0.1 s step of a profile.
+type Rollout = Vec<(f64, f64)>;
+
 /// Speed and arc length at each 0.1 s step of a profile (60 steps).
 fn rollout(
     profile: Profile,
     (v0, s0, a0): (f64, f64, f64),
     target: f64,
     cfg: &PredictivePlanner,
-) -> Vec<(f64, f64)> {
+) -> Rollout {
     let idm = IdmDriver {
         desired_speed_mps: target,
         ..IdmDriver::default()
@@ -185,7 +188,7 @@ fn crossing_vehicles(
         .iter()
         .filter(|o| o.kind.is_vehicle())
         .filter_map(|o| {
-            let (now, f) = (&o.latest, o.footprint);
+            let (now, f) = (o.latest, o.footprint);
             let (s, lateral) = route.path.project(now.position);
             let (_, tangent) = route.path.sample(s);
             let in_lane = lateral.abs() <= 0.5 * (fp.width_m + f.width_m)
@@ -352,7 +355,8 @@ fn choose(
         candidates.retain(|p| matches!(p, Profile::StopAt(_) | Profile::Brake(_)));
         candidates.push(Profile::StopAt(stop));
     }
-    let mut best: Option<(f64, f64, Vec<(f64, f64)>)> = None;
+    // (progress at the horizon, first acceleration, the rollout)
+    let mut best: Option<(f64, f64, Rollout)> = None;
     for p in candidates {
         let roll = rollout(p, (v, s0, a0), target, cfg);
         if conflicts(route, fp, &roll, peds, vehicles, cfg) {
@@ -457,7 +461,7 @@ impl Planner for Predictive {
             .agents
             .iter()
             .filter(|o| o.kind.is_vehicle())
-            .map(|o| Obstacle::observed(&o.latest, *o.footprint, o.kind));
+            .map(|o| Obstacle::observed(o.latest, *o.footprint, o.kind));
         let (follow, bound) =
             cfg.following
                 .obstacle_accel(route, fp, bike.speed_mps, target, vehicles);

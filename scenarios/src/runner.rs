@@ -67,6 +67,9 @@ pub struct RunReport {
     pub scenario: String,
     /// Map source (`builtin:NAME` or a path).
     pub map: String,
+    /// The ego's planner.
+    #[serde(default)]
+    pub planner: String,
     /// Seed used.
     pub seed: u64,
     /// Tick length (s).
@@ -698,6 +701,7 @@ fn report(
     RunReport {
         scenario: scenario.name.clone(),
         map: map.to_string(),
+        planner: log.planner.clone(),
         seed,
         dt_s: log.dt_s,
         ticks,

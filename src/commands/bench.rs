@@ -45,6 +45,13 @@ pub struct ProtocolArgs {
     /// Simulated seconds per run.
     #[arg(long, default_value_t = 20.0)]
     pub seconds: f64,
+    /// Also time a planner peer (`exec:PROGRAM ARGS…`) against `--planner`, its in-process
+    /// twin (e.g. the `cautious` of `cargo run --example custom_planner -- bench protocol …`).
+    #[arg(long, requires = "planner")]
+    pub planner_peer: Option<String>,
+    /// The in-process planner the planner peer is timed against.
+    #[arg(long, requires = "planner_peer")]
+    pub planner: Option<String>,
 }
 
 /// Arguments of `bench replay`.
@@ -165,7 +172,8 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
 /// Runs the crowd crossing with in-process constant velocity and with the peer; the difference
 /// per tick is what the protocol costs (messages, JSON both ways, the peer's own work).
 fn protocol(args: ProtocolArgs) -> anyhow::Result<()> {
-    use crossloop_scenarios::compare::{PredictorChoice, run_predicting};
+    use crossloop_scenarios::PlannerChoice;
+    use crossloop_scenarios::compare::{PredictorChoice, run_in_loop};
     let spec = crossloop_sim::peer::PeerSpec::parse(
         &args.peer,
         std::time::Duration::from_secs_f64(crossloop_sim::peer::DEFAULT_TIMEOUT_S),
@@ -175,17 +183,32 @@ fn protocol(args: ProtocolArgs) -> anyhow::Result<()> {
     let scenario =
         crossloop_scenarios::Scenario::parse(&text, std::path::Path::new("bench-protocol"))?;
     let ticks = (args.seconds / scenario.dt_s).round();
-    let time = |choice: &PredictorChoice| -> anyhow::Result<(f64, crossloop_scenarios::RunOutput)> {
+    let time = |choice: &PredictorChoice,
+                planner: Option<&PlannerChoice>|
+     -> anyhow::Result<(f64, crossloop_scenarios::RunOutput)> {
         let t0 = Instant::now();
-        let out = run_predicting(&scenario, 1, None, choice)?;
+        let out = run_in_loop(&scenario, 1, None, choice, planner)?;
         Ok((t0.elapsed().as_secs_f64() * 1e3 / ticks, out))
     };
-    let (own, a) = time(&PredictorChoice::Cvm)?;
-    let (peer, b) = time(&PredictorChoice::External(std::sync::Arc::new(spec)))?;
+    let (own, a) = time(&PredictorChoice::Cvm, None)?;
+    let (peer, b) = time(&PredictorChoice::External(std::sync::Arc::new(spec)), None)?;
     let same = a.report.accuracy.ade == b.report.accuracy.ade && a.report.safety == b.report.safety;
     print(&format!(
-        "{} pedestrians, {ticks} ticks: in process {own:.3} ms/tick, through the protocol {peer:.3} ms/tick: {:.3} ms per tick for the protocol and the peer (start-up included); same results: {same}\n",
+        "predictor: {} pedestrians, {ticks} ticks: in process {own:.3} ms/tick, through the protocol {peer:.3} ms/tick: {:.3} ms per tick for the protocol and the peer (start-up included); same results: {same}\n",
         args.pedestrians,
+        peer - own
+    ))?;
+    let (Some(twin), Some(peer_spec)) = (&args.planner, &args.planner_peer) else {
+        return Ok(());
+    };
+    let choose =
+        |name: &str| super::planner_choice(Some(name), crossloop_sim::peer::DEFAULT_TIMEOUT_S);
+    let (twin, peer_planner) = (choose(twin.as_str())?, choose(peer_spec.as_str())?);
+    let (own, a) = time(&PredictorChoice::Cvm, twin.as_ref())?;
+    let (peer, b) = time(&PredictorChoice::Cvm, peer_planner.as_ref())?;
+    let same = a.report.safety == b.report.safety && a.log.ticks == b.log.ticks;
+    print(&format!(
+        "planner (cvm in process): in process {own:.3} ms/tick, through the protocol {peer:.3} ms/tick: {:.3} ms per tick for the protocol and the peer (start-up included); same runs: {same}\n",
         peer - own
     ))
 }

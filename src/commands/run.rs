@@ -152,11 +152,13 @@ pub fn summary(r: &RunReport) -> String {
     let mut t = String::new();
     let _ = writeln!(
         t,
-        "scenario {}  map {}  seed {}  {:.1} s",
+        "scenario {}  map {}  seed {}  {:.1} s  planner {}  predictor {}",
         r.scenario,
         r.map,
         r.seed,
-        r.ticks as f64 * r.dt_s
+        r.ticks as f64 * r.dt_s,
+        r.planner,
+        r.accuracy.predictor
     );
     let rows = [
         (
