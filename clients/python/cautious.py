@@ -7,6 +7,9 @@ the Rust `Cautious` of examples/shared/cautious.rs, so both give the same runs:
         --planner cautious --predictors cvm
     cargo run --release --example custom_planner -- compare builtin:crossing_demo \
         --planner "exec:python3 clients/python/cautious.py" --predictors cvm
+
+With ``--json`` histories and predictions come as JSON numbers instead of base64 f64 (same
+values).
 """
 
 import math
@@ -56,4 +59,4 @@ def plan(hello, tick, ego, route, agents):
 
 
 if __name__ == "__main__":
-    serve(plan, "python-cautious")
+    serve(plan, "python-cautious", binary="--json" not in sys.argv[1:])

@@ -75,17 +75,61 @@ struct AgentMessage {
     position: [f64; 2],
     heading_rad: f64,
     velocity_mps: [f64; 2],
-    history: Vec<[f64; 2]>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    history: Option<Vec<[f64; 2]>>,
     /// This tick's prediction (60 points), if there is one.
-    prediction: Option<Vec<[f64; 2]>>,
+    #[serde(skip_serializing_if = "Skip::skip")]
+    prediction: Skip<Vec<[f64; 2]>>,
+    /// `history` as base64 of little-endian f64 (x, y per point), for a peer that asked for it.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    history_b64: Option<String>,
+    /// `prediction` likewise (`null` when there is none).
+    #[serde(skip_serializing_if = "Skip::skip")]
+    prediction_b64: Skip<String>,
+}
+
+/// A field that is left out (`Omit`), or written as a value or `null`.
+enum Skip<T> {
+    Omit,
+    Value(Option<T>),
+}
+
+impl<T> Skip<T> {
+    fn skip(&self) -> bool {
+        matches!(self, Skip::Omit)
+    }
+}
+
+impl<T: Serialize> Serialize for Skip<T> {
+    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
+        match self {
+            Skip::Omit | Skip::Value(None) => s.serialize_none(),
+            Skip::Value(Some(v)) => v.serialize(s),
+        }
+    }
+}
+
+/// Points as base64 of little-endian f64, x then y.
+fn b64(points: impl Iterator<Item = glam::DVec2>) -> String {
+    use base64::Engine as _;
+    let bytes: Vec<u8> = points
+        .flat_map(|p| [p.x.to_le_bytes(), p.y.to_le_bytes()])
+        .flatten()
+        .collect();
+    base64::engine::general_purpose::STANDARD.encode(bytes)
 }
 
 /// A message from the peer.
 #[derive(Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 enum Answer {
-    /// The peer's hello.
-    Hello { protocol: String, name: String },
+    /// The peer's hello; `binary`: send histories and predictions as base64 f64.
+    Hello {
+        protocol: String,
+        name: String,
+        #[serde(default)]
+        binary: bool,
+    },
     /// One tick's command; without `steer_rad` the ego follows its route.
     Command {
         tick: u64,
@@ -102,6 +146,8 @@ pub struct ExternalPlanner {
     label: String,
     peer_name: String,
     peer: Mutex<Peer>,
+    /// Whether the peer asked for base64 histories and predictions.
+    binary: bool,
     /// (points, length) of the route last sent.
     sent_route: Option<(usize, f64)>,
 }
@@ -119,8 +165,12 @@ impl ExternalPlanner {
             map,
         })
         .map_err(|m| fail(format!("hello: {m}")))?;
-        let peer_name = match peer.receive() {
-            Ok(Answer::Hello { protocol, name }) if protocol == PROTOCOL => name,
+        let (peer_name, binary) = match peer.receive() {
+            Ok(Answer::Hello {
+                protocol,
+                name,
+                binary,
+            }) if protocol == PROTOCOL => (name, binary),
             Ok(Answer::Hello { protocol, .. }) => {
                 return Err(fail(format!(
                     "speaks `{protocol}`, crossloop speaks `{PROTOCOL}`"
@@ -136,6 +186,7 @@ impl ExternalPlanner {
             label,
             peer_name,
             peer: Mutex::new(peer),
+            binary,
             sent_route: None,
         })
     }
@@ -186,18 +237,31 @@ impl Planner for ExternalPlanner {
             agents: scene
                 .agents
                 .iter()
-                .map(|a| AgentMessage {
-                    id: a.id.0,
-                    kind: a.kind,
-                    length_m: a.footprint.length_m,
-                    width_m: a.footprint.width_m,
-                    position: xy(a.latest.position),
-                    heading_rad: a.latest.heading_rad,
-                    velocity_mps: xy(a.latest.velocity_mps),
-                    history: a.history.states.iter().map(|s| xy(s.position)).collect(),
-                    prediction: a
-                        .fresh_prediction(scene.tick)
-                        .map(|p| p.iter().copied().map(xy).collect()),
+                .map(|a| {
+                    let history = a.history.states.iter().map(|s| s.position);
+                    let prediction = a.fresh_prediction(scene.tick);
+                    let mut m = AgentMessage {
+                        id: a.id.0,
+                        kind: a.kind,
+                        length_m: a.footprint.length_m,
+                        width_m: a.footprint.width_m,
+                        position: xy(a.latest.position),
+                        heading_rad: a.latest.heading_rad,
+                        velocity_mps: xy(a.latest.velocity_mps),
+                        history: None,
+                        prediction: Skip::Omit,
+                        history_b64: None,
+                        prediction_b64: Skip::Omit,
+                    };
+                    if self.binary {
+                        m.history_b64 = Some(b64(history));
+                        m.prediction_b64 = Skip::Value(prediction.map(|p| b64(p.iter().copied())));
+                    } else {
+                        m.history = Some(history.map(xy).collect());
+                        m.prediction =
+                            Skip::Value(prediction.map(|p| p.iter().copied().map(xy).collect()));
+                    }
+                    m
                 })
                 .collect(),
         };

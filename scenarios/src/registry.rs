@@ -138,3 +138,57 @@ impl Registry {
         self.predictors.keys().map(String::as_str)
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crossloop_planner::CruisePlanner;
+    use crossloop_predictor::plugin::CvmPredictor;
+
+    fn cvm(_: &str) -> Result<Box<dyn TrajectoryPredictor>, PredictorError> {
+        Ok(Box::new(CvmPredictor))
+    }
+
+    #[test]
+    fn built_in_names_bad_names_and_twice_registered_names_are_refused() {
+        let t = Duration::from_secs(1);
+        assert!(Registry::new().predictor("cvm", cvm).is_err());
+        assert!(Registry::new().predictor("my model", cvm).is_err());
+        assert!(Registry::new().predictor("exec:x", cvm).is_err());
+        assert!(
+            Registry::new()
+                .planner("predictive", || Ok(Box::new(CruisePlanner)))
+                .is_err()
+        );
+        let r = Registry::new()
+            .predictor("mine", cvm)
+            .and_then(|r| r.planner("calm", || Ok(Box::new(CruisePlanner))))
+            .expect("registers");
+        assert!(r.clone().predictor("mine", cvm).is_err());
+        assert!(matches!(
+            r.find_predictor("mine"),
+            Some(PredictorChoice::Custom(p)) if &*p.name == "mine"
+        ));
+        assert!(r.find_predictor("cvm").is_none());
+        assert_eq!(
+            r.planner_choice("baseline", t).expect("built in"),
+            PlannerChoice::Builtin(PlannerName::Baseline)
+        );
+        assert_eq!(
+            r.planner_choice("calm", t).expect("registered").name(),
+            "calm"
+        );
+        assert!(matches!(
+            r.planner_choice("exec:python3 p.py", t),
+            Ok(PlannerChoice::Given(PlannerKind::External(s))) if s.argv == ["python3", "p.py"]
+        ));
+        let err = r
+            .planner_choice("calmer", t)
+            .expect_err("unknown")
+            .to_string();
+        assert!(
+            err.contains("known: baseline, predictive, cruise, calm, exec:"),
+            "{err}"
+        );
+    }
+}

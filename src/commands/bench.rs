@@ -43,7 +43,7 @@ pub struct ProtocolArgs {
     #[arg(long, default_value_t = 20)]
     pub pedestrians: usize,
     /// Simulated seconds per run.
-    #[arg(long, default_value_t = 20.0)]
+    #[arg(long, default_value_t = 60.0)]
     pub seconds: f64,
     /// Also time a planner peer (`exec:PROGRAM ARGS…`) against `--planner`, its in-process
     /// twin (e.g. the `cautious` of `cargo run --example custom_planner -- bench protocol …`).

@@ -93,12 +93,15 @@ fn the_python_planner_gives_the_runs_of_its_rust_twin() {
         serde_json::from_slice(&std::fs::read(&out).expect("written")).expect("json")
     };
     let rust = compare("cautious", "rust.json");
-    let python = compare(PY_CAUTIOUS, "python.json");
     assert_eq!(rust["planner"], "cautious");
-    assert_eq!(python["planner"], PY_CAUTIOUS);
     let runs = rust["runs"].as_array().expect("runs");
     assert_eq!(runs.len(), 6);
-    close(&rust["runs"], &python["runs"], "runs");
+    // Binary histories and predictions (the client's default), and JSON numbers.
+    for peer in [PY_CAUTIOUS.to_string(), format!("{PY_CAUTIOUS} --json")] {
+        let python = compare(&peer, "python.json");
+        assert_eq!(python["planner"], peer.as_str());
+        close(&rust["runs"], &python["runs"], &peer);
+    }
     // The twin is a planner of its own: it does not drive like the built-in one.
     let builtin = {
         let out = dir.path().join("builtin.json");
@@ -304,6 +307,10 @@ fn a_host_app_running_the_tick_from_its_own_schedule_gives_the_run_log_of_simula
         let reference =
             run_in_loop(&scenario, scenario.seed, None, &PredictorChoice::Cvm, None).expect("runs");
         assert!(!reference.log.ticks.is_empty() && !reference.log.predictions.is_empty());
+        // The prediction-aware planner records the profile it chose, every tick.
+        assert_eq!(reference.log.planner, "predictive");
+        assert_eq!(reference.log.plans.len(), reference.log.ticks.len());
+        assert!(reference.log.plans.iter().all(|p| p.speeds_mps.len() == 60));
         let want = serde_json::to_vec(&reference.log).expect("json");
         let got = std::fs::read(&log).expect("written");
         assert!(

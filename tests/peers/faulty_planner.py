@@ -1,4 +1,5 @@
-"""A planner peer that goes wrong on purpose at tick FROM (argv[2]): crash, hang, garbage, nan."""
+"""A planner peer that goes wrong on purpose at tick FROM (argv[2]): crash, hang, garbage, nan,
+short (a 5-step speed profile)."""
 
 import os
 import sys
@@ -26,6 +27,8 @@ def plan(hello, tick, ego, route, agents):
             time.sleep(3600)
         if MODE == "nan":
             return {"accel_mps2": float("nan")}
+        if MODE == "short":
+            return {"accel_mps2": 0.0, "speeds_mps": [1.0] * 5}
     return cautious.plan(hello, tick, ego, route, agents)
 
 
