@@ -123,13 +123,8 @@ fn b64(points: impl Iterator<Item = glam::DVec2>) -> String {
 #[derive(Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 enum Answer {
-    /// The peer's hello; `binary`: send histories and predictions as base64 f64.
-    Hello {
-        protocol: String,
-        name: String,
-        #[serde(default)]
-        binary: bool,
-    },
+    /// A second hello (out of place).
+    Hello {},
     /// One tick's command; without `steer_rad` the ego follows its route.
     Command {
         tick: u64,
@@ -158,30 +153,18 @@ impl ExternalPlanner {
         let label = spec.label();
         let fail = |m: String| PlannerError(format!("`{label}`: {m}"));
         let mut peer = Peer::start(spec).map_err(fail)?;
-        peer.send(&Request::Hello {
-            protocol: PROTOCOL,
-            dt_s: PREDICTION_DT_S,
-            steps: PREDICTION_STEPS,
-            map,
-        })
-        .map_err(|m| fail(format!("hello: {m}")))?;
-        let (peer_name, binary) = match peer.receive() {
-            Ok(Answer::Hello {
-                protocol,
-                name,
-                binary,
-            }) if protocol == PROTOCOL => (name, binary),
-            Ok(Answer::Hello { protocol, .. }) => {
-                return Err(fail(format!(
-                    "speaks `{protocol}`, crossloop speaks `{PROTOCOL}`"
-                )));
-            }
-            Ok(Answer::Error { message }) => return Err(fail(format!("hello: {message}"))),
-            Ok(Answer::Command { .. }) => {
-                return Err(fail("answered the hello with a command".into()));
-            }
-            Err(m) => return Err(fail(format!("hello: {m}"))),
-        };
+        let hello = peer
+            .handshake(
+                &Request::Hello {
+                    protocol: PROTOCOL,
+                    dt_s: PREDICTION_DT_S,
+                    steps: PREDICTION_STEPS,
+                    map,
+                },
+                PROTOCOL,
+            )
+            .map_err(fail)?;
+        let (peer_name, binary) = (hello.name, hello.binary);
         Ok(Self {
             label,
             peer_name,

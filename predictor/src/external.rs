@@ -52,8 +52,8 @@ struct TrackMessage {
 #[derive(Deserialize)]
 #[serde(tag = "type", rename_all = "snake_case")]
 enum Answer {
-    /// The peer's hello.
-    Hello { protocol: String, name: String },
+    /// A second hello (out of place).
+    Hello {},
     /// One tick's answer: a trajectory per pedestrian asked for, in order, as JSON numbers or
     /// as base64 of little-endian f64 (pedestrian, step, x / y), one of the two.
     Prediction {
@@ -103,27 +103,19 @@ impl ExternalPredictor {
         let label = spec.label();
         let fail = |m: String| PredictorError::External(format!("`{label}`: {m}"));
         let mut peer = Peer::start(spec).map_err(fail)?;
-        peer.send(&Request::Hello {
-            protocol: PROTOCOL,
-            dt_s: PREDICTION_DT_S,
-            steps: PREDICTION_STEPS,
-            history: HISTORY_LEN,
-            map,
-        })
-        .map_err(|m| fail(format!("hello: {m}")))?;
-        let peer_name = match peer.receive() {
-            Ok(Answer::Hello { protocol, name }) if protocol == PROTOCOL => name,
-            Ok(Answer::Hello { protocol, .. }) => {
-                return Err(fail(format!(
-                    "speaks `{protocol}`, crossloop speaks `{PROTOCOL}`"
-                )));
-            }
-            Ok(Answer::Error { message }) => return Err(fail(format!("hello: {message}"))),
-            Ok(Answer::Prediction { .. }) => {
-                return Err(fail("answered the hello with a prediction".into()));
-            }
-            Err(m) => return Err(fail(format!("hello: {m}"))),
-        };
+        let hello = peer
+            .handshake(
+                &Request::Hello {
+                    protocol: PROTOCOL,
+                    dt_s: PREDICTION_DT_S,
+                    steps: PREDICTION_STEPS,
+                    history: HISTORY_LEN,
+                    map,
+                },
+                PROTOCOL,
+            )
+            .map_err(fail)?;
+        let peer_name = hello.name;
         Ok(Self {
             label,
             peer_name,

@@ -10,8 +10,8 @@ use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
-use serde::Serialize;
 use serde::de::DeserializeOwned;
+use serde::{Deserialize, Serialize};
 
 /// Default time a peer may take for one answer (s).
 pub const DEFAULT_TIMEOUT_S: f64 = 10.0;
@@ -48,6 +48,16 @@ impl PeerSpec {
     pub fn label(&self) -> String {
         format!("exec:{}", self.argv.join(" "))
     }
+}
+
+/// What the peer said in its hello.
+#[derive(Clone, Debug, Deserialize)]
+pub struct PeerHello {
+    /// The name it gives itself.
+    pub name: String,
+    /// Whether it asks for binary (base64 f64) arrays where the protocol offers them.
+    #[serde(default)]
+    pub binary: bool,
 }
 
 /// The last lines the peer wrote on standard error, and whether it has closed it.
@@ -186,6 +196,33 @@ impl Peer {
         };
         serde_json::from_str(&line)
             .map_err(|e| format!("malformed answer `{}`: {e}", excerpt(line.trim_end())))
+    }
+
+    /// Sends `hello` and reads the peer's: `{"type": "hello", "protocol": …, "name": …}` in
+    /// `protocol`, or an error saying why not (its refusal, another protocol, another message).
+    pub fn handshake(
+        &mut self,
+        hello: &impl Serialize,
+        protocol: &str,
+    ) -> Result<PeerHello, String> {
+        use serde_json::Value;
+        self.send(hello).map_err(|m| format!("hello: {m}"))?;
+        let v: Value = self.receive().map_err(|m| format!("hello: {m}"))?;
+        let text = |key: &str| v.get(key).and_then(Value::as_str).unwrap_or_default();
+        match text("type") {
+            "hello" if text("protocol") == protocol => serde_json::from_value(v.clone())
+                .map_err(|e| format!("hello: malformed answer: {e}")),
+            "hello" => Err(format!(
+                "speaks `{}`, crossloop speaks `{protocol}`",
+                text("protocol")
+            )),
+            "error" => Err(format!("hello: {}", text("message"))),
+            "" => Err(format!(
+                "hello: malformed answer `{}`: no type",
+                excerpt(&v.to_string())
+            )),
+            other => Err(format!("answered the hello with a {other}")),
+        }
     }
 
     /// Sends `bye`, closes the peer's input and waits up to a second for it to exit (then kills

@@ -2,7 +2,6 @@
 //! the built-in results exactly, and a peer that crashes, hangs or answers garbage stops the run
 //! with a clear error and no half-written output. Needs `python3` on the PATH.
 
-use std::path::Path;
 use std::process::Command;
 
 const CVM_PEER: &str = "exec:python3 clients/python/cvm.py";
@@ -64,31 +63,8 @@ fn the_python_constant_velocity_peer_gives_the_built_in_runs_exactly() {
     }
 }
 
-/// Runs the crossing demo with a faulty peer; returns stderr, checking that the run failed and
-/// wrote no report.
 fn faulty(mode: &str, extra: &[&str]) -> String {
-    let dir = tempfile::tempdir().expect("tmp");
-    let out = dir.path().join("run.json");
-    let peer = format!("exec:python3 tests/peers/faulty.py {mode} 12");
-    let o = crossloop(
-        &[
-            &[
-                "run",
-                "builtin:crossing_demo",
-                "--predictor",
-                &peer,
-                "--out",
-                out.to_str().expect("utf8"),
-            ],
-            extra,
-        ]
-        .concat(),
-    );
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!o.status.success(), "{mode}: {err}");
-    assert!(!err.contains("panicked"), "{mode}: {err}");
-    assert!(!Path::new(&out).exists(), "{mode}: no half-written report");
-    err
+    super::helpers::faulty_run("--predictor", "faulty.py", mode, extra)
 }
 
 #[test]

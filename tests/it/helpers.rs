@@ -47,3 +47,24 @@ pub fn snapshot_choice() -> crossloop_scenarios::compare::PredictorChoice {
         crossloop_predictor::fast::FastSnapshot::from_model(&m),
     ))
 }
+
+/// Runs the crossing demo with a faulty peer (`flag` `--predictor` or `--planner`, the peer
+/// `exec:python3 tests/peers/SCRIPT MODE 12`); returns stderr, checking that the run failed
+/// without a panic and wrote no report.
+pub fn faulty_run(flag: &str, script: &str, mode: &str, extra: &[&str]) -> String {
+    let dir = tempfile::tempdir().expect("tmp");
+    let out = dir.path().join("run.json");
+    let peer = format!("exec:python3 tests/peers/{script} {mode} 12");
+    let o = std::process::Command::new(env!("CARGO_BIN_EXE_crossloop"))
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .args(["run", "builtin:crossing_demo", flag, &peer, "--out"])
+        .arg(&out)
+        .args(extra)
+        .output()
+        .expect("runs");
+    let err = String::from_utf8_lossy(&o.stderr).into_owned();
+    assert!(!o.status.success(), "{mode}: {err}");
+    assert!(!err.contains("panicked"), "{mode}: {err}");
+    assert!(!out.exists(), "{mode}: no half-written report");
+    err
+}

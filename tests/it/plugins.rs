@@ -125,32 +125,8 @@ fn the_python_planner_gives_the_runs_of_its_rust_twin() {
     assert_ne!(builtin["runs"], rust["runs"]);
 }
 
-/// Runs the crossing demo with a faulty planner peer; returns stderr, checking that the run
-/// failed without a panic and wrote no report.
 fn faulty(mode: &str, extra: &[&str]) -> String {
-    let dir = tempfile::tempdir().expect("tmp");
-    let out = dir.path().join("run.json");
-    let peer = format!("exec:python3 tests/peers/faulty_planner.py {mode} 12");
-    let o = run(
-        Path::new(env!("CARGO_BIN_EXE_crossloop")),
-        &[
-            &[
-                "run",
-                "builtin:crossing_demo",
-                "--planner",
-                &peer,
-                "--out",
-                out.to_str().expect("utf8"),
-            ],
-            extra,
-        ]
-        .concat(),
-    );
-    let err = String::from_utf8_lossy(&o.stderr).into_owned();
-    assert!(!o.status.success(), "{mode}: {err}");
-    assert!(!err.contains("panicked"), "{mode}: {err}");
-    assert!(!out.exists(), "{mode}: no half-written report");
-    err
+    super::helpers::faulty_run("--planner", "faulty_planner.py", mode, extra)
 }
 
 #[test]
