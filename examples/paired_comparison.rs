@@ -30,10 +30,20 @@ fn cell(v: Option<f64>) -> String {
     v.map_or_else(|| "—".into(), |v| format!("{v:.2}"))
 }
 
+/// Ego collisions, hard brakes, min TTC, min distance, time to goal.
+const COLUMNS: [&str; 5] = ["hit", "brake", "TTC s", "dist m", "goal s"];
+
+fn header() -> String {
+    format!(
+        "{:>5} {:>5} {:>7} {:>7} {:>7}",
+        COLUMNS[0], COLUMNS[1], COLUMNS[2], COLUMNS[3], COLUMNS[4]
+    )
+}
+
 fn row(r: &CompareRun) -> String {
     let s = &r.safety;
     format!(
-        "{:>3} {:>5} {:>7} {:>7} {:>7}",
+        "{:>5} {:>5} {:>7} {:>7} {:>7}",
         s.ego_collisions,
         s.hard_brakes,
         cell(s.min_ttc_s),
@@ -61,11 +71,10 @@ fn run() -> Result<(), String> {
     let (a, b) = (run(&theirs)?, run(&mine)?);
     println!("{} with cvm, {} seeds", scenario.name, seeds.len());
     println!(
-        "{:>5} | {:<31} | {:<31} | Δ min TTC (s)",
-        "seed",
-        "predictive: hit brk  TTC    dist   goal",
-        "cautious:   hit brk  TTC    dist   goal"
+        "{:>5} | {:<35} | {:<35} |",
+        "", "predictive (built-in)", "cautious (yours)"
     );
+    println!("{:>5} | {} | {} | Δ min TTC s", "seed", header(), header());
     let mut deltas = Vec::new();
     for (x, y) in a.runs.iter().zip(&b.runs) {
         let d = y
@@ -74,13 +83,7 @@ fn run() -> Result<(), String> {
             .zip(x.safety.min_ttc_s)
             .map(|(y, x)| y - x);
         deltas.extend(d);
-        println!(
-            "{:>5} |             {} |             {} | {}",
-            x.seed,
-            row(x),
-            row(y),
-            cell(d)
-        );
+        println!("{:>5} | {} | {} | {:>11}", x.seed, row(x), row(y), cell(d));
     }
     let hits = |c: &[CompareRun]| c.iter().filter(|r| r.safety.ego_collisions > 0).count();
     println!(

@@ -654,9 +654,11 @@ pub fn run_with(
     }
     let sensor = sim.world().resource::<SensorModel>().clone();
     let mut report = report(scenario, &source, &crossings, seed, ticks, &log);
+    // A planner without a probe (`Planner::probe`) records no choices: nothing measured.
     report.planning_aware = sim
         .world_mut()
         .remove_resource::<PlanningProbe>()
+        .filter(|p| !p.choices.is_empty())
         .map(|p| crate::planning_aware::summarise(&p.choices, &log));
     report.replay = sim.world_mut().remove_resource::<Replayed>().map(|r| {
         let mut r = r.0;

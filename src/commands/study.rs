@@ -125,8 +125,17 @@ fn run_jobs(a: &StudyArgs) -> anyhow::Result<study::Study> {
             .collect()
     });
     bar.finish_and_clear();
+    let runs = runs?;
+    if a.planning_aware
+        && runs.iter().all(|r| r.record.planning_aware.is_none())
+        && runs.iter().any(|r| r.record.error.is_none())
+    {
+        crate::output::note(
+            "the planner offers no planning probe (Planner::probe): the planning-aware error is not measured",
+        );
+    }
     let seeds = super::compare::parse_seeds(&a.seeds)?;
-    Ok(study::analyse(runs?, &a.predictors, &seeds))
+    Ok(study::analyse(runs, &a.predictors, &seeds))
 }
 
 /// The command line that reproduces a study.
