@@ -77,36 +77,15 @@ struct AgentMessage {
     velocity_mps: [f64; 2],
     #[serde(skip_serializing_if = "Option::is_none")]
     history: Option<Vec<[f64; 2]>>,
-    /// This tick's prediction (60 points), if there is one.
-    #[serde(skip_serializing_if = "Skip::skip")]
-    prediction: Skip<Vec<[f64; 2]>>,
+    /// This tick's prediction (60 points) or `null`; left out (`None`) in binary mode.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    prediction: Option<Option<Vec<[f64; 2]>>>,
     /// `history` as base64 of little-endian f64 (x, y per point), for a peer that asked for it.
     #[serde(skip_serializing_if = "Option::is_none")]
     history_b64: Option<String>,
-    /// `prediction` likewise (`null` when there is none).
-    #[serde(skip_serializing_if = "Skip::skip")]
-    prediction_b64: Skip<String>,
-}
-
-/// A field that is left out (`Omit`), or written as a value or `null`.
-enum Skip<T> {
-    Omit,
-    Value(Option<T>),
-}
-
-impl<T> Skip<T> {
-    fn skip(&self) -> bool {
-        matches!(self, Skip::Omit)
-    }
-}
-
-impl<T: Serialize> Serialize for Skip<T> {
-    fn serialize<S: serde::Serializer>(&self, s: S) -> Result<S::Ok, S::Error> {
-        match self {
-            Skip::Omit | Skip::Value(None) => s.serialize_none(),
-            Skip::Value(Some(v)) => v.serialize(s),
-        }
-    }
+    /// `prediction` likewise (`null` when there is none); left out in JSON mode.
+    #[serde(skip_serializing_if = "Option::is_none")]
+    prediction_b64: Option<Option<String>>,
 }
 
 /// Points as base64 of little-endian f64, x then y.
@@ -232,17 +211,17 @@ impl Planner for ExternalPlanner {
                         heading_rad: a.latest.heading_rad,
                         velocity_mps: xy(a.latest.velocity_mps),
                         history: None,
-                        prediction: Skip::Omit,
+                        prediction: None,
                         history_b64: None,
-                        prediction_b64: Skip::Omit,
+                        prediction_b64: None,
                     };
                     if self.binary {
                         m.history_b64 = Some(b64(history));
-                        m.prediction_b64 = Skip::Value(prediction.map(|p| b64(p.iter().copied())));
+                        m.prediction_b64 = Some(prediction.map(|p| b64(p.iter().copied())));
                     } else {
                         m.history = Some(history.map(xy).collect());
                         m.prediction =
-                            Skip::Value(prediction.map(|p| p.iter().copied().map(xy).collect()));
+                            Some(prediction.map(|p| p.iter().copied().map(xy).collect()));
                     }
                     m
                 })

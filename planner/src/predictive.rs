@@ -381,6 +381,8 @@ fn choose(
 pub struct Predictive {
     cfg: PredictivePlanner,
     memory: PlannerMemory,
+    /// The tick of the last plan and the first acceleration it chose on the predictions.
+    chosen: Option<(u64, f64)>,
 }
 
 impl Predictive {
@@ -389,6 +391,7 @@ impl Predictive {
         Self {
             cfg,
             memory: PlannerMemory::default(),
+            chosen: None,
         }
     }
 
@@ -419,7 +422,11 @@ impl Predictive {
     }
 
     /// The profile chosen on the predictions as the planner sees them (latency applied).
-    fn choose_predicted(&self, scene: &PlanningScene<'_>) -> (f64, Option<Vec<f64>>) {
+    fn choose_predicted(
+        &self,
+        scene: &PlanningScene<'_>,
+        sit: &Situation,
+    ) -> (f64, Option<Vec<f64>>) {
         let k = self.latency_ticks(scene.dt_s);
         let future = |o: &SeenAgent| {
             o.prediction
@@ -427,7 +434,7 @@ impl Predictive {
         };
         let (route, fp) = (scene.ego.route, scene.ego.footprint);
         choose(
-            &self.situation(scene),
+            sit,
             &pedestrian_futures(scene.agents, future),
             &crossing_vehicles(route, fp, scene.agents, future),
         )
@@ -440,7 +447,6 @@ impl Planner for Predictive {
     }
 
     fn plan(&mut self, scene: &PlanningScene<'_>) -> Result<Plan, PlannerError> {
-        let cfg = &self.cfg;
         let k = self.latency_ticks(scene.dt_s);
         if k > 0 {
             self.memory.record(
@@ -452,10 +458,13 @@ impl Planner for Predictive {
                     .filter_map(|o| o.prediction.map(|p| (o.id, p))),
             );
         }
-        let (mut accel, speeds) = self.choose_predicted(scene);
+        let sit = self.situation(scene);
+        let target = sit.target;
+        let (mut accel, speeds) = self.choose_predicted(scene, &sit);
+        self.chosen = Some((scene.tick, accel));
+        let cfg = &self.cfg;
         let ego = &scene.ego;
         let (route, fp, bike) = (ego.route, ego.footprint, ego.bicycle);
-        let target = self.situation(scene).target;
         // Other vehicles and the route end: the baseline's following.
         let vehicles = scene
             .agents
@@ -495,7 +504,10 @@ impl Planner for Predictive {
     }
 
     fn probe(&self, scene: &PlanningScene<'_>, truth: &PlanningProbe) -> Option<ProbeChoice> {
-        let (predicted_mps2, _) = self.choose_predicted(scene);
+        let (tick, predicted_mps2) = self.chosen?;
+        if tick != scene.tick {
+            return None;
+        }
         let future = |o: &SeenAgent| truth.future(o.id, scene.tick);
         let (route, fp) = (scene.ego.route, scene.ego.footprint);
         let (true_mps2, _) = choose(
