@@ -37,6 +37,11 @@ enum Command {
     /// Open-loop evaluation of a predictor.
     #[command(subcommand)]
     Eval(commands::eval::EvalCommand),
+    /// Training windows from simulated traffic or AV2 logs.
+    #[command(subcommand)]
+    Dataset(commands::dataset::DatasetCommand),
+    /// Train Snapshot weights on dataset files.
+    Train(commands::train::TrainArgs),
     /// Inspect or convert Snapshot weights.
     #[command(subcommand)]
     Model(commands::model::ModelCommand),
@@ -67,6 +72,8 @@ pub fn main_with(registry: Registry) -> ExitCode {
         Some(Command::Map(c)) => commands::map::run(c),
         Some(Command::Render(a)) => commands::render::run(a),
         Some(Command::Eval(c)) => commands::eval::run(c),
+        Some(Command::Dataset(c)) => commands::dataset::run(c),
+        Some(Command::Train(a)) => commands::train::run(a),
         Some(Command::Model(c)) => commands::model::run(c),
         Some(Command::Bench(c)) => commands::bench::run(c),
         Some(Command::Soak(a)) => commands::soak::run(a),

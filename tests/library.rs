@@ -7,7 +7,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 
 use burn::tensor::Device;
-use crossloop_predictor::Snapshot;
+use crossloop_predictor::default_weights;
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::batch::{self, BatchRecord};
 use crossloop_scenarios::compare::PredictorChoice;
@@ -25,10 +25,8 @@ fn choice(name: &str) -> Result<PredictorChoice, Failed> {
         PredictorName::Cvm => PredictorChoice::Cvm,
         PredictorName::Oracle => PredictorChoice::Oracle,
         PredictorName::Snapshot => {
-            let w = PathBuf::from(env!("CARGO_MANIFEST_DIR"))
-                .join("../shared/snapshot/weights/snapshot_main.pth");
-            let model = Snapshot::load(&w, &Device::flex()).map_err(|e| e.to_string())?;
-            PredictorChoice::Snapshot(Arc::new(FastSnapshot::from_model(&model)))
+            let (model, id) = default_weights::load(&Device::flex()).map_err(|e| e.to_string())?;
+            PredictorChoice::Snapshot(Arc::new(FastSnapshot::from_model(&model).with_id(id)))
         }
     })
 }

@@ -83,6 +83,38 @@ impl SnapshotInput {
         Ok(n)
     }
 
+    /// The batch as tensors on `device`: social (N, 8, 21), map (N, 100, 6) and their key
+    /// padding masks (N, 8), (N, 100) (true = ignore; map vector 0 is never masked).
+    pub fn tensors(
+        &self,
+        device: &Device,
+    ) -> Result<(Tensor<3>, Tensor<3>, Tensor<2, Bool>, Tensor<2, Bool>), PredictorError> {
+        let n = self.validate()?;
+        let social_mask: Vec<bool> = self
+            .social
+            .chunks(SOCIAL_COLS)
+            .map(|r| r[0] == 0.0)
+            .collect();
+        let map_mask: Vec<bool> = self
+            .map
+            .chunks(MAP_COLS)
+            .enumerate()
+            .map(|(i, r)| i % MAP_ROWS != 0 && r[0] == 0.0)
+            .collect();
+        Ok((
+            Tensor::<3>::from_data(
+                TensorData::new(self.social.clone(), [n, SOCIAL_ROWS, SOCIAL_COLS]),
+                device,
+            ),
+            Tensor::<3>::from_data(
+                TensorData::new(self.map.clone(), [n, MAP_ROWS, MAP_COLS]),
+                device,
+            ),
+            Tensor::<2, Bool>::from_data(TensorData::new(social_mask, [n, SOCIAL_ROWS]), device),
+            Tensor::<2, Bool>::from_data(TensorData::new(map_mask, [n, MAP_ROWS]), device),
+        ))
+    }
+
     /// Appends one sample.
     pub fn push(
         &mut self,
@@ -283,9 +315,64 @@ impl Decoder {
     }
 
     fn forward(&self, x: Tensor<4>) -> Tensor<4> {
-        let x = self.conv2.forward(self.conv1.forward(self.up0.forward(x)));
-        let x = self.conv5.forward(self.conv4.forward(self.up3.forward(x)));
-        self.conv7.forward(self.conv6.forward(x))
+        (0..Self::BLOCKS).fold(x, |x, k| self.block(k, x))
+    }
+
+    const BLOCKS: usize = 8;
+
+    /// Block `k`'s convolution alone (before its batch norm).
+    fn conv(&self, k: usize, x: Tensor<4>) -> Tensor<4> {
+        match k {
+            0 => self.up0.conv.forward(x),
+            1 => self.conv1.conv.forward(x),
+            2 => self.conv2.conv.forward(x),
+            3 => self.up3.conv.forward(x),
+            4 => self.conv4.conv.forward(x),
+            5 => self.conv5.conv.forward(x),
+            6 => self.conv6.conv.forward(x),
+            _ => self.conv7.conv.forward(x),
+        }
+    }
+
+    /// Block `k`'s batch norm.
+    fn norm(&self, k: usize) -> &BatchNorm {
+        match k {
+            0 => &self.up0.norm,
+            1 => &self.conv1.norm,
+            2 => &self.conv2.norm,
+            3 => &self.up3.norm,
+            4 => &self.conv4.norm,
+            5 => &self.conv5.norm,
+            6 => &self.conv6.norm,
+            _ => &self.conv7.norm,
+        }
+    }
+
+    /// Block `k`'s batch norm, to change.
+    fn norm_mut(&mut self, k: usize) -> &mut BatchNorm {
+        match k {
+            0 => &mut self.up0.norm,
+            1 => &mut self.conv1.norm,
+            2 => &mut self.conv2.norm,
+            3 => &mut self.up3.norm,
+            4 => &mut self.conv4.norm,
+            5 => &mut self.conv5.norm,
+            6 => &mut self.conv6.norm,
+            _ => &mut self.conv7.norm,
+        }
+    }
+
+    fn block(&self, k: usize, x: Tensor<4>) -> Tensor<4> {
+        match k {
+            0 => self.up0.forward(x),
+            1 => self.conv1.forward(x),
+            2 => self.conv2.forward(x),
+            3 => self.up3.forward(x),
+            4 => self.conv4.forward(x),
+            5 => self.conv5.forward(x),
+            6 => self.conv6.forward(x),
+            _ => self.conv7.forward(x),
+        }
     }
 }
 
@@ -368,29 +455,7 @@ impl Snapshot {
         if n == 0 {
             return Ok(SnapshotOutput { raw: Vec::new() });
         }
-        let social_mask: Vec<bool> = input
-            .social
-            .chunks(SOCIAL_COLS)
-            .map(|r| r[0] == 0.0)
-            .collect();
-        let map_mask: Vec<bool> = input
-            .map
-            .chunks(MAP_COLS)
-            .enumerate()
-            .map(|(i, r)| i % MAP_ROWS != 0 && r[0] == 0.0)
-            .collect();
-        let social = Tensor::<3>::from_data(
-            TensorData::new(input.social.clone(), [n, SOCIAL_ROWS, SOCIAL_COLS]),
-            device,
-        );
-        let map = Tensor::<3>::from_data(
-            TensorData::new(input.map.clone(), [n, MAP_ROWS, MAP_COLS]),
-            device,
-        );
-        let social_mask =
-            Tensor::<2, Bool>::from_data(TensorData::new(social_mask, [n, SOCIAL_ROWS]), device);
-        let map_mask =
-            Tensor::<2, Bool>::from_data(TensorData::new(map_mask, [n, MAP_ROWS]), device);
+        let (social, map, social_mask, map_mask) = input.tensors(device)?;
         let out = SnapshotOutput {
             raw: self
                 .forward_tensors(social, map, social_mask, map_mask)
@@ -412,6 +477,23 @@ impl Snapshot {
         social_mask: Tensor<2, Bool>,
         map_mask: Tensor<2, Bool>,
     ) -> Tensor<3> {
+        let fused = self.fused(social, map, social_mask, map_mask);
+        let decoded = self.scenario_decoder.forward(fused);
+        let [n, _, h, w] = decoded.dims();
+        let out = self.decoder_post.forward(decoded.reshape([n, h, w]));
+        let heading = tanh(out.clone().narrow(2, 0, 1));
+        let speed = relu(out.narrow(2, 1, 1));
+        Tensor::cat(vec![heading, speed], 2)
+    }
+
+    /// The encoders' outputs stacked as the decoder's input (N, 2, 8, 8).
+    fn fused(
+        &self,
+        social: Tensor<3>,
+        map: Tensor<3>,
+        social_mask: Tensor<2, Bool>,
+        map_mask: Tensor<2, Bool>,
+    ) -> Tensor<4> {
         let se = &self.scenario_encoder;
         let s_embed = se.embed(social);
         let scenario = se.post(
@@ -421,13 +503,80 @@ impl Snapshot {
         let me = &self.map_encoder;
         let m_embed = me.embed(map);
         let map_out = me.post(me.attention.forward(s_embed, m_embed, map_mask));
-        let fused = Tensor::cat(vec![map_out, scenario], 1);
-        let decoded = self.scenario_decoder.forward(fused);
-        let [n, _, h, w] = decoded.dims();
-        let out = self.decoder_post.forward(decoded.reshape([n, h, w]));
-        let heading = tanh(out.clone().narrow(2, 0, 1));
-        let speed = relu(out.narrow(2, 1, 1));
-        Tensor::cat(vec![heading, speed], 2)
+        Tensor::cat(vec![map_out, scenario], 1)
+    }
+
+    /// Sets each decoder batch norm's running statistics to the population statistics of its
+    /// input over the samples of `input` ("precise BN"): block by block, each block seeing the
+    /// earlier ones normalised with their new statistics. Needs an inference (non-autodiff)
+    /// device; the batch statistics of training steps never reach the inference statistics
+    /// otherwise, whatever the number of threads that trained.
+    pub fn recalibrate_batch_norm(
+        &mut self,
+        input: &SnapshotInput,
+        device: &Device,
+    ) -> Result<(), PredictorError> {
+        let n = input.validate()?;
+        if n < 2 {
+            return Err(PredictorError::Input(
+                "batch-norm statistics need at least 2 samples".into(),
+            ));
+        }
+        let (social, map, social_mask, map_mask) = input.tensors(device)?;
+        let chunk = 256;
+        let mut xs: Vec<Tensor<4>> = (0..n)
+            .step_by(chunk)
+            .map(|a| {
+                let m = chunk.min(n - a);
+                self.fused(
+                    social.clone().narrow(0, a, m),
+                    map.clone().narrow(0, a, m),
+                    social_mask.clone().narrow(0, a, m),
+                    map_mask.clone().narrow(0, a, m),
+                )
+            })
+            .collect();
+        for k in 0..Decoder::BLOCKS {
+            let ys: Vec<Tensor<4>> = xs
+                .iter()
+                .map(|x| self.scenario_decoder.conv(k, x.clone()))
+                .collect();
+            let [_, c, h, w] = ys[0].dims();
+            let mut sum = Tensor::<1>::zeros([c], device);
+            let mut sq = Tensor::<1>::zeros([c], device);
+            for y in &ys {
+                let [m, ..] = y.dims();
+                let flat = y.clone().swap_dims(0, 1).reshape([c, m * h * w]);
+                sum = sum + flat.clone().sum_dim(1).reshape([c]);
+                sq = sq + flat.powi_scalar(2).sum_dim(1).reshape([c]);
+            }
+            let count = (n * h * w) as f64;
+            let mean = sum / count;
+            // Unbiased, as torch's running_var.
+            let var =
+                (sq / count - mean.clone().powi_scalar(2)).clamp_min(0.0) * (count / (count - 1.0));
+            let norm = self.scenario_decoder.norm_mut(k);
+            norm.running_mean = RunningState::new(mean);
+            norm.running_var = RunningState::new(var);
+            xs = xs
+                .into_iter()
+                .map(|x| self.scenario_decoder.block(k, x))
+                .collect();
+        }
+        Ok(())
+    }
+
+    /// Copies the decoder's batch-norm running statistics of `other` (on any device) into this
+    /// model's device.
+    pub fn copy_batch_norm_statistics(&mut self, other: &Snapshot) {
+        for k in 0..Decoder::BLOCKS {
+            let device = self.scenario_decoder.norm_mut(k).gamma.val().device();
+            let src = other.scenario_decoder.norm(k);
+            let (mean, var) = (src.running_mean.value(), src.running_var.value());
+            let dst = self.scenario_decoder.norm_mut(k);
+            dst.running_mean = RunningState::new(Tensor::from_data(mean.into_data(), &device));
+            dst.running_var = RunningState::new(Tensor::from_data(var.into_data(), &device));
+        }
     }
 }
 
@@ -661,13 +810,25 @@ impl Snapshot {
 
     /// Loads weights saved by [`Snapshot::save_burnpack`]; every tensor must be finite.
     pub fn load_burnpack(path: &std::path::Path, device: &Device) -> Result<Self, PredictorError> {
-        use burn::store::{BurnpackStore, ModuleSnapshot};
         crate::weights::check_input_file(path, crate::weights::MAX_WEIGHT_FILE_BYTES)?;
-        let err = |message: String| PredictorError::WeightFile {
+        let bytes = std::fs::read(path).map_err(|e| PredictorError::WeightFile {
             path: path.to_path_buf(),
+            message: e.to_string(),
+        })?;
+        Self::from_burnpack_bytes(bytes, path, device)
+    }
+
+    /// Weights from burnpack bytes (`origin` names them in errors); every tensor must be finite.
+    pub fn from_burnpack_bytes(
+        bytes: Vec<u8>,
+        origin: &std::path::Path,
+        device: &Device,
+    ) -> Result<Self, PredictorError> {
+        use burn::store::{BurnpackStore, ModuleSnapshot};
+        let err = |message: String| PredictorError::WeightFile {
+            path: origin.to_path_buf(),
             message,
         };
-        let bytes = std::fs::read(path).map_err(|e| err(e.to_string()))?;
         let mut model = Self::new(device);
         let mut store = BurnpackStore::from_bytes(Some(burn::tensor::Bytes::from_bytes_vec(bytes)));
         let result = model
@@ -675,13 +836,13 @@ impl Snapshot {
             .map_err(|e| err(e.to_string()))?;
         if !result.missing.is_empty() {
             return Err(PredictorError::MissingTensor {
-                path: path.to_path_buf(),
+                path: origin.to_path_buf(),
                 tensor: format!("{:?}", result.missing),
             });
         }
         if let Some(name) = model.first_non_finite() {
             return Err(PredictorError::BadTensor {
-                path: path.to_path_buf(),
+                path: origin.to_path_buf(),
                 tensor: name,
                 message: "contains NaN or infinity".into(),
             });

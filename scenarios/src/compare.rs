@@ -150,11 +150,15 @@ pub fn run_in_loop(
         return run_oracle(scenario, &opts);
     }
     let predictor = predictor_of(choice, scenario)?;
-    run_with(scenario, &opts, |app| {
+    let mut out = run_with(scenario, &opts, |app| {
         if let Some(p) = predictor {
             app.add_plugins(PredictorPlugin::new(p));
         }
-    })
+    })?;
+    if let PredictorChoice::Snapshot(engine) = choice {
+        out.report.weights = engine.id().cloned();
+    }
+    Ok(out)
 }
 
 /// The predictor of `choice` for a run of `scenario` (`None`: no prediction; the oracle is made

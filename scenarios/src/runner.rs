@@ -72,6 +72,9 @@ pub struct RunReport {
     pub planner: String,
     /// Seed used.
     pub seed: u64,
+    /// The Snapshot weights in the loop (name + SHA-256), when Snapshot predicted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<crossloop_predictor::default_weights::WeightsId>,
     /// Tick length (s).
     pub dt_s: f64,
     /// Ticks run.
@@ -705,6 +708,7 @@ fn report(
         map: map.to_string(),
         planner: log.planner.clone(),
         seed,
+        weights: None,
         dt_s: log.dt_s,
         ticks,
         safety: SafetyMetrics::compute(log, crossings),

@@ -428,7 +428,6 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
 
 fn predict(args: PredictArgs) -> anyhow::Result<()> {
     use burn::tensor::Device;
-    use crossloop_predictor::Snapshot;
     use crossloop_predictor::model::{MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS, SnapshotInput};
     anyhow::ensure!(
         (1..=MAX_BATCH).contains(&args.batch) && (1..=MAX_JOBS).contains(&args.threads),
@@ -442,8 +441,8 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
         .num_threads(args.threads)
         .build_global()?;
     let device = Device::flex();
-    let weights = super::model::resolve_weights(args.weights.clone(), false)?;
-    let model = Snapshot::load(&weights, &device)?;
+    let (model, id) = super::model::load_weights(args.weights.as_deref())?;
+    print(&format!("weights: {id}\n"))?;
     let fast = crossloop_predictor::fast::FastSnapshot::from_model(&model);
     // Synthetic but realistic inputs: a walking focal, three neighbours, a full map matrix.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
@@ -526,8 +525,6 @@ fn crowd_scenario(n: usize, seconds: f64) -> String {
 }
 
 fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
-    use burn::tensor::Device;
-    use crossloop_predictor::Snapshot;
     use crossloop_predictor::features::Selection;
     use crossloop_predictor::plugin::{PredictorPlugin, SnapshotPredictor};
     use crossloop_scenarios::runner::{RunOptions, build};
@@ -535,8 +532,8 @@ fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
     rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build_global()?;
-    let weights = super::model::resolve_weights(args.weights.clone(), false)?;
-    let model = Snapshot::load(&weights, &Device::flex())?;
+    let (model, id) = super::model::load_weights(args.weights.as_deref())?;
+    print(&format!("weights: {id}\n"))?;
     print(&format!(
         "{:>5} {:>10} {:>12}   per-tick split (ms): network / features / planning / physics / rest\n",
         "peds", "sim s/s", "ms/tick"

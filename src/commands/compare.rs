@@ -5,9 +5,7 @@ use std::sync::Arc;
 use std::time::Duration;
 
 use anyhow::Context;
-use burn::tensor::Device;
 use clap::Args;
-use crossloop_predictor::Snapshot;
 use crossloop_predictor::external::DEFAULT_TIMEOUT_S;
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_scenarios::compare::{PredictorChoice, compare_planned, table};
@@ -125,9 +123,9 @@ pub fn choices_with(
                 "oracle" => PredictorChoice::Oracle,
                 "snapshot" => {
                     if engine.is_none() {
-                        let w = super::model::resolve_weights(weights.clone(), false)?;
-                        let model = Snapshot::load(&w, &Device::flex())?;
-                        engine = Some(Arc::new(FastSnapshot::from_model(&model)));
+                        let (model, id) = super::model::load_weights(weights.as_deref())?;
+                        crate::output::note(&format!("snapshot weights: {id}"));
+                        engine = Some(Arc::new(FastSnapshot::from_model(&model).with_id(id)));
                     }
                     PredictorChoice::Snapshot(engine.clone().context("Snapshot engine")?)
                 }

@@ -5,7 +5,6 @@ use std::path::PathBuf;
 use anyhow::Context;
 use burn::tensor::Device;
 use clap::{Args, Subcommand, ValueEnum};
-use crossloop_predictor::Snapshot;
 use crossloop_predictor::eval::{Predictor, evaluate};
 use crossloop_predictor::features::windows::{Mode, benchmark_samples};
 use crossloop_predictor::features::{MapVectors, Selection};
@@ -48,6 +47,24 @@ pub enum ModeArg {
     Causal,
 }
 
+impl From<ModeArg> for Mode {
+    fn from(m: ModeArg) -> Self {
+        match m {
+            ModeArg::Official => Mode::Official,
+            ModeArg::Causal => Mode::Causal,
+        }
+    }
+}
+
+impl From<SelectionArg> for Selection {
+    fn from(s: SelectionArg) -> Self {
+        match s {
+            SelectionArg::Distance => Selection::Distance,
+            SelectionArg::Risk => Selection::Risk,
+        }
+    }
+}
+
 /// Arguments of `eval av2`.
 #[derive(Args, Debug)]
 pub struct Av2Args {
@@ -57,7 +74,7 @@ pub struct Av2Args {
     /// `log_map_archive_*.json`.
     #[arg(long)]
     pub map: PathBuf,
-    /// Weights (`.pth` or burnpack); default: the official file for the selection.
+    /// Weights (`.pth` or burnpack); default: `CROSSLOOP_WEIGHTS`, else the embedded weights.
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Predictor.
@@ -94,22 +111,23 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
     let road = av2::load(&a.map)?;
     tracks::av2::check_map(&a.scenario, &log, &a.map, &road)?;
     let map = MapVectors::from_map(&road);
-    let mode = match a.mode {
-        ModeArg::Official => Mode::Official,
-        ModeArg::Causal => Mode::Causal,
-    };
-    let selection = match a.selection {
-        SelectionArg::Distance => Selection::Distance,
-        SelectionArg::Risk => Selection::Risk,
-    };
+    let mode = Mode::from(a.mode);
+    let selection = Selection::from(a.selection);
     let samples = benchmark_samples(&log, mode);
     let device = Device::flex();
     let model;
+    let mut weights_id = None;
     let predictor = match a.predictor {
         PredictorName::Cvm => Predictor::Cvm,
         PredictorName::Snapshot => {
-            let w = super::model::resolve_weights(a.weights.clone(), selection == Selection::Risk)?;
-            model = Snapshot::load(&w, &device)?;
+            let (m, id) = super::model::load_weights(a.weights.as_deref())?;
+            if selection == Selection::Risk && a.weights.is_none() {
+                crate::output::note(
+                    "the weights were trained with distance ordering; --selection risk wants weights trained for it (the official snapshot_risk.pth)",
+                );
+            }
+            model = m;
+            weights_id = Some(id);
             Predictor::Snapshot(&model, &device)
         }
     };
@@ -137,7 +155,13 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
         mode,
         a.obs_steps
     );
+    if let Some(id) = &weights_id {
+        text += &format!("weights: {id}\n");
+    }
     let mut json = serde_json::to_value(&report)?;
+    if let Some(id) = &weights_id {
+        json["weights"] = serde_json::to_value(id)?;
+    }
     if a.robustness {
         let mut curve = Vec::new();
         for k in 2..=10 {

@@ -3,6 +3,7 @@
 pub mod batch;
 pub mod bench;
 pub mod compare;
+pub mod dataset;
 pub mod eval;
 pub mod map;
 pub mod model;
@@ -11,6 +12,7 @@ pub mod run;
 pub mod schema;
 pub mod soak;
 pub mod study;
+pub mod train;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;

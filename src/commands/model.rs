@@ -7,20 +7,21 @@ use burn::module::Module;
 use burn::tensor::Device;
 use clap::Subcommand;
 use crossloop_predictor::Snapshot;
+use crossloop_predictor::default_weights::{self, WeightsId};
 use crossloop_predictor::model::is_unused_leftover;
 use crossloop_predictor::weights::StateDict;
 
 use crate::output::{Outputs, print, write_output};
 
-/// Where the official weights sit next to a checkout (tests and defaults read them there).
-pub const OFFICIAL_WEIGHTS_DIR: &str = "../shared/snapshot/weights";
+/// Environment variable naming a weight file used when `--weights` is not given.
+pub const WEIGHTS_ENV: &str = "CROSSLOOP_WEIGHTS";
 
 /// Model subcommands.
 #[derive(Subcommand, Debug)]
 pub enum ModelCommand {
-    /// Print the layers and parameter counts (of a weight file, if given).
+    /// Print the layers, the weights in use and their parameter counts.
     Info {
-        /// `.pth` state dict or burnpack file.
+        /// `.pth` state dict or burnpack file (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
         #[arg(long)]
         weights: Option<PathBuf>,
     },
@@ -35,28 +36,25 @@ pub enum ModelCommand {
     },
 }
 
-/// The weights to use: the given file, else the official file for the selection next to the
-/// checkout.
-pub fn resolve_weights(weights: Option<PathBuf>, risk: bool) -> anyhow::Result<PathBuf> {
-    if let Some(w) = weights {
-        return Ok(w);
+/// The weights to use: `--weights`, else the file named by `CROSSLOOP_WEIGHTS`, else the
+/// embedded default; with their identity (name + SHA-256), which the caller reports.
+pub fn load_weights(given: Option<&Path>) -> anyhow::Result<(Snapshot, WeightsId)> {
+    let device = Device::flex();
+    let from_env = std::env::var_os(WEIGHTS_ENV)
+        .filter(|v| !v.is_empty())
+        .map(PathBuf::from);
+    match given.map(Path::to_path_buf).or(from_env.clone()) {
+        Some(path) => {
+            let how = if given.is_some() {
+                "--weights"
+            } else {
+                WEIGHTS_ENV
+            };
+            default_weights::load_file(&path, &device)
+                .with_context(|| format!("loading the weights of {how}"))
+        }
+        None => Ok(default_weights::load(&device)?),
     }
-    let name = if risk {
-        "snapshot_risk.pth"
-    } else {
-        "snapshot_main.pth"
-    };
-    // Beside the working directory's checkout, else beside the checkout this binary was built from.
-    let here = Path::new(OFFICIAL_WEIGHTS_DIR).join(name);
-    let built = Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join(OFFICIAL_WEIGHTS_DIR)
-        .join(name);
-    [here.clone(), built].into_iter().find(|p| p.is_file()).with_context(|| {
-        format!(
-            "no --weights given and {} does not exist; pass --weights FILE (an official Snapshot .pth or a burnpack file)",
-            here.display()
-        )
-    })
 }
 
 const LAYERS: &str = "\
@@ -73,10 +71,8 @@ pub fn run(cmd: ModelCommand) -> anyhow::Result<()> {
     match cmd {
         ModelCommand::Info { weights } => {
             let mut text = LAYERS.to_string();
-            let model = match &weights {
-                Some(w) => Snapshot::load(w, &device)?,
-                None => Snapshot::new(&device),
-            };
+            let (model, id) = load_weights(weights.as_deref())?;
+            text += &format!("weights: {id}\n");
             text += &format!(
                 "burn parameter count: {} (includes BatchNorm running statistics)\n",
                 model.num_params()

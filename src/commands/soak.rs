@@ -92,12 +92,10 @@ pub fn run(a: SoakArgs) -> anyhow::Result<()> {
         PredictorChoice::Cvm,
         PredictorChoice::Oracle,
     ];
-    if a.weights.is_some() || super::model::resolve_weights(None, false).is_ok() {
-        predictors.extend(super::compare::choices(
-            &["snapshot".to_string()],
-            a.weights.clone(),
-        )?);
-    }
+    predictors.extend(super::compare::choices(
+        &["snapshot".to_string()],
+        a.weights.clone(),
+    )?);
     let names: Vec<String> = predictors.iter().map(|p| p.name().into_owned()).collect();
     print(&format!(
         "soak: {} variants on {} maps ({}), predictors {}, {} jobs\n",

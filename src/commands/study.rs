@@ -214,23 +214,15 @@ pub fn run(a: StudyArgs) -> anyhow::Result<()> {
 }
 
 /// The main job on built-in defaults: a reduced study over the prediction library (seeds 1…4),
-/// cvm, snapshot (when the weights are found) and oracle against none, with the command of the
-/// full study underneath.
+/// cvm, snapshot (`CROSSLOOP_WEIGHTS`, else the embedded weights) and oracle against none, with
+/// the command of the full study underneath.
 pub fn default_suite() -> anyhow::Result<()> {
-    let have_weights = super::model::resolve_weights(None, false).is_ok();
-    let mut predictors = vec!["none", "cvm"];
-    if have_weights {
-        predictors.push("snapshot");
-    } else {
-        crate::output::note(&format!(
-            "no Snapshot weights at {}; studying none, cvm and oracle only",
-            super::model::OFFICIAL_WEIGHTS_DIR
-        ));
-    }
-    predictors.push("oracle");
     let a = StudyArgs {
         paths: Vec::new(),
-        predictors: predictors.into_iter().map(String::from).collect(),
+        predictors: ["none", "cvm", "snapshot", "oracle"]
+            .into_iter()
+            .map(String::from)
+            .collect(),
         seeds: "1..4".into(),
         jobs: std::thread::available_parallelism()
             .map_or(1, |n| n.get().min(crossloop_sim::limits::MAX_JOBS)),

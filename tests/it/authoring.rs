@@ -2,6 +2,7 @@
 //! map), malformed files (file:line:col, exit 2), obstacles, batch, shards + merge, resume, and
 //! the library in JUnit.
 
+use super::helpers::require_shared;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -147,6 +148,7 @@ fn a_synchronised_pedestrian_meets_the_ego_front_at_the_impact_position_on_a_bui
 
 #[test]
 fn a_synchronised_pedestrian_meets_the_ego_front_on_the_pittsburgh_map() {
+    require_shared!();
     let map = pit_map();
     let text = format!(
         r#"
@@ -575,6 +577,7 @@ fn the_library_runs_with_cvm_every_family_passes_and_the_junit_is_valid() {
 /// map) and avoided with CVM in the loop, and the urban family passes.
 #[test]
 fn ncap_and_urban_families_run_on_the_pittsburgh_map_by_lane_and_crosswalk_id() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let map = pit_map();
     let ego = |planner: &str| {

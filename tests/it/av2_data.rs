@@ -1,5 +1,6 @@
 //! Real AV2 maps and scenario parquet files from ../shared.
 
+use super::helpers::require_shared;
 use crossloop_sim::map::{LaneType, av2};
 use crossloop_sim::tracks;
 use glam::DVec2;
@@ -8,6 +9,7 @@ use super::helpers::{austin_map, pit_map, scenario_files};
 
 #[test]
 fn both_real_maps_load_with_their_elements() {
+    require_shared!();
     let pit = av2::load(&pit_map()).expect("PIT map");
     assert_eq!(
         (
@@ -32,6 +34,7 @@ fn both_real_maps_load_with_their_elements() {
 
 #[test]
 fn a_route_across_pittsburgh_is_found() {
+    require_shared!();
     let map = av2::load(&pit_map()).expect("PIT map");
     // Pick the two vehicle lanes farthest apart that are connected by the lane graph.
     let lanes: Vec<_> = map
@@ -79,6 +82,7 @@ fn a_route_across_pittsburgh_is_found() {
 
 #[test]
 fn malformed_map_file_names_file_and_element() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let path = dir.path().join("broken.json");
     let text = std::fs::read_to_string(austin_map()).expect("read");
@@ -105,6 +109,7 @@ fn malformed_map_file_names_file_and_element() {
 
 #[test]
 fn both_scenario_parquet_files_load() {
+    require_shared!();
     let [pit, austin] = scenario_files();
     let log = tracks::av2::load(&pit).expect("pit parquet");
     assert_eq!(log.tracks.len(), 103);
@@ -127,6 +132,7 @@ fn both_scenario_parquet_files_load() {
 
 #[test]
 fn a_non_parquet_file_is_a_clear_error() {
+    require_shared!();
     let err = tracks::av2::load(&austin_map())
         .expect_err("json is not parquet")
         .to_string();

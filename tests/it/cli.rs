@@ -1,5 +1,6 @@
 //! The `crossloop` command line: output contracts and error messages.
 
+use super::helpers::require_shared;
 use std::process::Command;
 
 use serde_json::Value;
@@ -19,6 +20,7 @@ fn json(path: &std::path::Path) -> Value {
 
 #[test]
 fn eval_av2_writes_summary_and_samples() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("eval.json");
     let [scenario, _] = scenario_files();

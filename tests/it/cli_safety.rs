@@ -1,6 +1,7 @@
 //! The command line as a careless user meets it: outputs never destroy inputs, absurd arguments
 //! are refused at once, closed pipes and full disks are errors and never panics.
 
+use super::helpers::require_shared;
 use std::fs;
 use std::path::Path;
 use std::process::{Command, Stdio};
@@ -40,6 +41,7 @@ fn s(p: &Path) -> &str {
 
 #[test]
 fn an_output_that_names_an_input_or_another_output_is_refused_and_nothing_is_lost() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let scen = dir.path().join("s.toml");
     fs::write(&scen, SCENARIO).expect("write");
@@ -127,6 +129,7 @@ fn outputs_go_through_devices_links_and_keep_modes() {
 
 #[test]
 fn model_convert_writes_exactly_the_path_it_names() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("weights");
     let o = crossloop(&[
@@ -223,6 +226,7 @@ fn eval_fails_with(scenario: &Path, map: &Path, out: &Path, expect: &str) {
 
 #[test]
 fn eval_refuses_the_map_of_another_log() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("e.json");
     let [pit, _] = scenario_files();

@@ -10,6 +10,43 @@ pub fn shared(rel: &str) -> PathBuf {
         .join(rel)
 }
 
+/// Environment variable under which a missing `../shared` fails the tests that need it (CI sets
+/// it in `.ci/run`); without it they are skipped with a notice.
+pub const REQUIRE_SHARED: &str = "CROSSLOOP_REQUIRE_SHARED";
+
+/// Whether `../shared` (official weights, golden outputs, AV2 data) is here. When it is not, the
+/// test `test` is skipped with a notice written to the terminal (past the test harness's output
+/// capture), or fails when `CROSSLOOP_REQUIRE_SHARED=1`.
+pub fn shared_present(test: &str) -> bool {
+    use std::io::Write;
+    let root = shared("");
+    if root.join("snapshot/weights").is_dir() && root.join("av2").is_dir() {
+        return true;
+    }
+    assert!(
+        std::env::var_os(REQUIRE_SHARED).is_none_or(|v| v != "1"),
+        "{test}: {} is missing and {REQUIRE_SHARED}=1: this run must not skip the tests that need it",
+        root.display()
+    );
+    let _ = writeln!(
+        std::io::stderr(),
+        "SKIPPED {test}: needs ../shared (official weights, golden outputs, AV2 data), absent at {}",
+        root.display()
+    );
+    false
+}
+
+/// Returns from the calling test, skipping it visibly, when `../shared` is absent (see
+/// [`shared_present`]).
+macro_rules! require_shared {
+    () => {
+        if !$crate::it::helpers::shared_present(concat!(module_path!(), " line ", line!())) {
+            return;
+        }
+    };
+}
+pub(crate) use require_shared;
+
 /// The Pittsburgh map of the 7fab2350 log.
 pub fn pit_map() -> PathBuf {
     shared(

@@ -1,6 +1,7 @@
 //! Prediction in the loop: closed-loop accuracy, earlier braking, fewer or softer collisions, and
 //! deterministic paired comparisons.
 
+use super::helpers::require_shared;
 use std::path::Path;
 
 use crossloop_scenarios::Scenario;
@@ -46,6 +47,7 @@ speed_kmh = 5.0
 #[test]
 fn constant_velocity_crossing_cvm_is_exact_snapshot_is_scored_alike_and_prediction_brakes_earlier()
 {
+    require_shared!();
     let s = scenario(CONSTANT_CROSSING);
     let none = run_with_predictor(&s, 1, &PredictorChoice::None).expect("none");
     let cvm = run_with_predictor(&s, 1, &PredictorChoice::Cvm).expect("cvm");
@@ -115,6 +117,7 @@ fn a_pedestrian_darting_out_hits_the_non_predicting_ego_harder() {
 
 #[test]
 fn compare_is_deterministic_across_runs_and_jobs() {
+    require_shared!();
     let s = crossloop_scenarios::library::load("crossing_demo").expect("builtin");
     let choices = [
         PredictorChoice::None,
@@ -135,6 +138,7 @@ fn compare_is_deterministic_across_runs_and_jobs() {
 
 #[test]
 fn the_oracle_predicts_the_realised_future_and_snapshot_stays_close_on_a_straight_walk() {
+    require_shared!();
     let s = scenario(CONSTANT_CROSSING);
     let oracle = run_with_predictor(&s, 1, &PredictorChoice::Oracle).expect("oracle");
     let a = &oracle.report.accuracy;

@@ -1,5 +1,6 @@
 //! Reliability: every failure is visible, absurd inputs are refused, contacts cannot tunnel.
 
+use super::helpers::require_shared;
 use std::path::Path;
 
 use crossloop_predictor::PredictorError;
@@ -202,6 +203,7 @@ attentive = false
 
 #[test]
 fn a_fast_car_cannot_tunnel_through_a_pedestrian_between_ticks() {
+    require_shared!();
     // Where the car is at each tick at dt 0.5 s (6.9 m per tick), then a pedestrian standing
     // half-way between two tick positions: the boxes never overlap at a tick.
     let alone = run(&scenario(FAST_CAR), &RunOptions::default()).expect("run");

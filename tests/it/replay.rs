@@ -1,6 +1,7 @@
 //! Real AV2 logs in the closed loop (../shared): replay fidelity, the data's own overlaps, the
 //! planner ego with none / cvm / snapshot, hand-overs, determinism, folder batches and errors.
 
+use super::helpers::require_shared;
 use std::collections::{BTreeMap, BTreeSet};
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -90,6 +91,7 @@ fn data_overlaps(
 
 #[test]
 fn a_replayed_log_puts_every_agent_at_its_logged_state_and_collides_where_the_data_overlaps() {
+    require_shared!();
     for parquet in scenario_files() {
         let s = replayed(&parquet, &[("ego", "log".into())]);
         let out = run(&s, &RunOptions::default()).expect("runs");
@@ -176,6 +178,7 @@ fn a_replayed_log_puts_every_agent_at_its_logged_state_and_collides_where_the_da
 
 #[test]
 fn the_planner_ego_drives_both_logs_to_the_end_with_none_cvm_and_snapshot_choice() {
+    require_shared!();
     let snapshot = snapshot_choice();
     for parquet in scenario_files() {
         let s = replayed(&parquet, &[]);
@@ -233,6 +236,7 @@ fn the_planner_ego_drives_both_logs_to_the_end_with_none_cvm_and_snapshot_choice
 
 #[test]
 fn logged_vehicles_and_pedestrians_hand_over_to_the_models_after_their_logged_part() {
+    require_shared!();
     let parquet = scenario_files()[0].clone();
     let log = av2::load(&parquet).expect("log");
     let (first, _) = log.steps().expect("steps");
@@ -289,6 +293,7 @@ fn logged_vehicles_and_pedestrians_hand_over_to_the_models_after_their_logged_pa
 
 #[test]
 fn replayed_runs_are_deterministic_and_a_folder_batch_is_the_same_for_any_jobs_and_shards() {
+    require_shared!();
     let parquet = scenario_files()[1].clone();
     let s = replayed(&parquet, &[("agents", "reactive-vehicles".into())]);
     let a = run_predicting(&s, 3, None, &PredictorChoice::Cvm).expect("runs");
@@ -349,6 +354,7 @@ fn replayed_runs_are_deterministic_and_a_folder_batch_is_the_same_for_any_jobs_a
 
 #[test]
 fn logs_with_too_few_pedestrians_near_the_av_are_skipped_and_reported() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("skip.jsonl");
     let junit = dir.path().join("skip.xml");
@@ -404,6 +410,7 @@ fn logs_with_too_few_pedestrians_near_the_av_are_skipped_and_reported() {
 
 #[test]
 fn a_malformed_log_or_the_map_of_another_log_is_a_clear_error_naming_the_file() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let bad: PathBuf = dir.path().join("scenario_bad.parquet");
     std::fs::write(&bad, b"PAR1 this is not parquet").expect("write");

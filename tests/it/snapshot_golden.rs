@@ -1,6 +1,7 @@
 //! Feature and open-loop parity against the official pipeline's outputs on the real AV2 log
 //! (../shared/snapshot/golden/7fab2350-….json), recomputed from the parquet and the map.
 
+use super::helpers::require_shared;
 use std::collections::BTreeMap;
 
 use burn::tensor::Device;
@@ -117,6 +118,7 @@ fn benchmark_windows_and_feature_matrices_match_the_official_pipeline() {
 
 #[test]
 fn open_loop_ade_fde_match_per_sample_and_in_summary() {
+    require_shared!();
     let f = fixture();
     let device = Device::flex();
     let gs = f.golden["samples"].as_array().expect("samples");
@@ -200,6 +202,7 @@ fn open_loop_ade_fde_match_per_sample_and_in_summary() {
 
 #[test]
 fn fewer_observations_change_the_prediction_but_keep_it_finite() {
+    require_shared!();
     let f = fixture();
     let device = Device::flex();
     let model = Snapshot::from_pth(&shared("snapshot/weights/snapshot_main.pth"), &device)

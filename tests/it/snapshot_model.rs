@@ -1,5 +1,6 @@
 //! Model parity against the official PyTorch outputs in ../shared/snapshot/golden/model_cases.json.
 
+use super::helpers::require_shared;
 use burn::tensor::Device;
 use crossloop_predictor::fast::FastSnapshot;
 use crossloop_predictor::model::{
@@ -35,6 +36,7 @@ fn matrix(v: &Value, rows: usize, cols: usize) -> Vec<f32> {
 
 #[test]
 fn every_golden_case_matches_for_every_weight_file() {
+    require_shared!();
     let golden: Value = serde_json::from_str(
         &std::fs::read_to_string(shared("snapshot/golden/model_cases.json")).expect("golden"),
     )
@@ -103,6 +105,7 @@ fn worst_errors(cases: &[Value], key: &str, out: &SnapshotOutput) -> (f64, f64) 
 
 #[test]
 fn corrupt_and_missing_weight_files_are_errors_naming_the_file() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let bad = dir.path().join("garbage.pth");
     std::fs::write(&bad, b"definitely not a zip or pickle").expect("write");
@@ -127,6 +130,7 @@ fn corrupt_and_missing_weight_files_are_errors_naming_the_file() {
 
 #[test]
 fn burnpack_round_trip_gives_identical_outputs() {
+    require_shared!();
     let device = Device::flex();
     let model = Snapshot::from_pth(&shared("snapshot/weights/snapshot_main.pth"), &device)
         .expect("weights");
@@ -150,6 +154,7 @@ fn burnpack_round_trip_gives_identical_outputs() {
 
 #[test]
 fn non_finite_or_ragged_inputs_are_errors_in_both_engines() {
+    require_shared!();
     let device = Device::flex();
     let model = Snapshot::from_pth(&shared("snapshot/weights/snapshot_main.pth"), &device)
         .expect("weights");

@@ -1,6 +1,7 @@
 //! `crossloop study`: determinism across `--jobs`, the oracle's consistency, and that the
 //! prediction library tells constant velocity from the oracle.
 
+use super::helpers::require_shared;
 use std::process::Command;
 
 use serde_json::Value;
@@ -113,6 +114,7 @@ fn study_is_identical_across_jobs_its_oracle_is_consistent_and_it_separates_cvm_
 
 #[test]
 fn two_prediction_families_on_the_pittsburgh_map_separate_cvm_from_the_oracle() {
+    require_shared!();
     // Needs ../shared/av2 beside the checkout (the scenario files name the map there).
     let dir = tempfile::tempdir().expect("tmp");
     let av2 = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/av2");

@@ -2,6 +2,7 @@
 //! intersections, yielding at crossings, pedestrian gap acceptance, footprints kept apart,
 //! agents leaving the world. Every property is asserted from the run log.
 
+use super::helpers::require_shared;
 use std::path::Path;
 
 use crossloop_scenarios::Scenario;
@@ -187,6 +188,7 @@ fn an_oncoming_car_in_its_own_lane_is_never_a_leader_on_the_builtin_road() {
 
 #[test]
 fn an_oncoming_car_in_its_own_lane_is_never_a_leader_on_the_pittsburgh_map() {
+    require_shared!();
     let map = av2::load(&pit_map()).expect("PIT map");
     let lanes: Vec<_> = map
         .lanes

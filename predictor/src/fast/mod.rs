@@ -22,6 +22,7 @@ use rayon::prelude::*;
 use attention::{Enc, Lin};
 use conv::{Layer, Scratch};
 
+use crate::default_weights::WeightsId;
 use crate::error::PredictorError;
 use crate::model::{
     MAP_COLS, MAP_ROWS, OUT_STEPS, SOCIAL_COLS, SOCIAL_ROWS, Snapshot, SnapshotInput,
@@ -58,9 +59,21 @@ pub struct FastSnapshot {
     /// ConvT, Conv × 2, ConvT, Conv × 4.
     decoder: Vec<Layer>,
     post: Lin,
+    id: Option<WeightsId>,
 }
 
 impl FastSnapshot {
+    /// Names the weights (reported by the runs that use this engine).
+    pub fn with_id(mut self, id: WeightsId) -> Self {
+        self.id = Some(id);
+        self
+    }
+
+    /// The weights' identity, when given.
+    pub fn id(&self) -> Option<&WeightsId> {
+        self.id.as_ref()
+    }
+
     /// Reads the weights of a loaded burn model.
     pub fn from_model(m: &Snapshot) -> Self {
         let d = &m.scenario_decoder;
@@ -95,6 +108,7 @@ impl FastSnapshot {
             map: Enc::from(&m.map_encoder),
             decoder,
             post: Lin::from(&m.decoder_post),
+            id: None,
         }
     }
 

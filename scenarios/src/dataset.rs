@@ -1,0 +1,373 @@
+//! Training windows from simulated traffic: seeded, procedurally drawn scenario variants on the
+//! built-in maps (crossings at crosswalks and mid-block, walking along sidewalks, waiting at
+//! kerbs, hesitating and turning back, stop-and-go, groups, pedestrians reacting to vehicles),
+//! run headless and cut into the AV2 benchmark windows of every pedestrian.
+//!
+//! Only the built-in maps are used: the windows (and weights trained on them) derive from
+//! nothing but this project's code.
+
+use crossloop_predictor::features::windows::{Mode, benchmark_samples};
+use crossloop_predictor::features::{MapVectors, Selection};
+use crossloop_predictor::train::dataset::Window;
+use crossloop_sim::tracks::run::track_log;
+use glam::DVec2;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
+use rand_distr::{Distribution, Normal};
+
+use crate::builder::ScenarioBuilder;
+use crate::format::{
+    AfterHesitation, EgoEntry, HesitateEntry, KerbWaitEntry, Motion, PedestrianEntry, Position,
+    Scenario, ScenarioError, Side, SpeedChangeEntry, TriggerEntry, VehicleEntry,
+};
+use crate::runner::{self, RunOptions};
+
+/// Walking speed of the drawn pedestrians: normal, mean and standard deviation (m/s), clamped to
+/// 0.5…2.5 m/s. See `predictor/MODEL_CARD.md` for the calibration against AV2 tracks.
+pub const WALK_SPEED_MPS: (f64, f64) = (1.5, 0.35);
+/// Share of pedestrians that stand (waiting, talking) before they walk, most of them for the
+/// whole run.
+pub const STANDING_SHARE: f64 = 0.45;
+/// Attempts at drawing a runnable variant (a drawn spawn may overlap another agent).
+const ATTEMPTS: u64 = 8;
+
+/// A straight stretch of sidewalk.
+#[derive(Clone, Copy)]
+struct Sidewalk {
+    a: DVec2,
+    b: DVec2,
+    /// The sidewalk across the road from this one, as a lateral offset (m) to its line.
+    across: f64,
+}
+
+/// Where things can go on a built-in map.
+struct Layout {
+    map: &'static str,
+    sidewalks: Vec<Sidewalk>,
+    /// Lane-following trips (start, goal) for the ego and other vehicles.
+    trips: Vec<(DVec2, DVec2)>,
+    crosswalks: Vec<i64>,
+}
+
+fn v(x: f64, y: f64) -> DVec2 {
+    DVec2::new(x, y)
+}
+
+fn layouts() -> Vec<Layout> {
+    let straight = |len: f64, south: f64, north: f64, lanes: &[(f64, bool)]| {
+        (
+            vec![
+                Sidewalk {
+                    a: v(5.0, south),
+                    b: v(len - 5.0, south),
+                    across: north - south,
+                },
+                Sidewalk {
+                    a: v(5.0, north),
+                    b: v(len - 5.0, north),
+                    across: south - north,
+                },
+            ],
+            lanes
+                .iter()
+                .map(|&(y, east)| {
+                    if east {
+                        (v(10.0, y), v(len - 10.0, y))
+                    } else {
+                        (v(len - 10.0, y), v(10.0, y))
+                    }
+                })
+                .collect::<Vec<_>>(),
+        )
+    };
+    let (s1, t1) = straight(200.0, -7.5, 7.5, &[(-1.75, true), (1.75, false)]);
+    let (s2, t2) = straight(
+        400.0,
+        -11.0,
+        7.5,
+        &[(-1.75, true), (-5.25, true), (1.75, false)],
+    );
+    let mut s3 = Vec::new();
+    for (lo, hi) in [(-65.0, -8.0), (8.0, 65.0)] {
+        for side in [-7.5, 7.5] {
+            s3.push(Sidewalk {
+                a: v(lo, side),
+                b: v(hi, side),
+                across: -2.0 * side,
+            });
+            s3.push(Sidewalk {
+                a: v(side, lo),
+                b: v(side, hi),
+                across: -2.0 * side,
+            });
+        }
+    }
+    let arms = [
+        v(-60.0, -1.75),
+        v(60.0, 1.75),
+        v(1.75, -60.0),
+        v(-1.75, 60.0),
+    ];
+    let exits = [
+        v(60.0, -1.75),
+        v(-60.0, 1.75),
+        v(1.75, 60.0),
+        v(-1.75, -60.0),
+        v(-1.75, -60.0),
+        v(1.75, 60.0),
+    ];
+    let t3 = arms
+        .iter()
+        .flat_map(|a| {
+            exits
+                .iter()
+                .filter(move |b| b.distance(*a) > 70.0)
+                .map(move |b| (*a, *b))
+        })
+        .collect();
+    let crosswalks = |name: &str| {
+        crossloop_sim::map::builtin::load(name)
+            .map(|m| m.crosswalks.iter().map(|c| c.id).collect())
+            .unwrap_or_default()
+    };
+    vec![
+        Layout {
+            map: "straight_crosswalk",
+            sidewalks: s1,
+            trips: t1,
+            crosswalks: crosswalks("straight_crosswalk"),
+        },
+        Layout {
+            map: "two_lane",
+            sidewalks: s2,
+            trips: t2,
+            crosswalks: crosswalks("two_lane"),
+        },
+        Layout {
+            map: "four_way",
+            sidewalks: s3,
+            trips: t3,
+            crosswalks: crosswalks("four_way"),
+        },
+    ]
+}
+
+fn point(p: DVec2) -> Position {
+    Position::Point([p.x, p.y])
+}
+
+fn speed_kmh(rng: &mut ChaCha8Rng) -> f64 {
+    let (mean, sd) = WALK_SPEED_MPS;
+    Normal::new(mean, sd)
+        .map_or(mean, |d| d.sample(rng))
+        .clamp(0.5, 2.5)
+        * 3.6
+}
+
+/// One pedestrian's path: a behaviour drawn from the mix.
+fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
+    let walk = &layout.sidewalks[rng.random_range(0..layout.sidewalks.len())];
+    let dir = (walk.b - walk.a).normalize();
+    let normal = dir.perp();
+    let along = |t: f64| walk.a + (walk.b - walk.a) * t.clamp(0.0, 1.0);
+    let jitter = |rng: &mut ChaCha8Rng| normal * rng.random_range(-0.8..0.8);
+    let speed = speed_kmh(rng);
+    let kind = rng.random_range(0..100);
+    let mut p = if kind < 30 || layout.crosswalks.is_empty() && kind < 55 {
+        // Along the sidewalk, either way, wandering a little, sometimes turning off at the end.
+        let (t0, t1) = (rng.random_range(0.0..1.0), rng.random_range(0.0..1.0));
+        let mut w = vec![point(along(t0) + jitter(rng))];
+        for k in 1..rng.random_range(1..=3) {
+            let t = t0 + (t1 - t0) * k as f64 / 3.0;
+            w.push(point(along(t) + normal * rng.random_range(-2.0..2.0)));
+        }
+        w.push(point(along(t1) + jitter(rng)));
+        if rng.random_bool(0.4) {
+            let away = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+            w.push(point(
+                along(t1) + normal * away * rng.random_range(2.0..5.0),
+            ));
+        }
+        PedestrianEntry::new(w, speed)
+    } else if kind < 55 {
+        // Over a crosswalk, approaching along the kerb, sometimes walking on along the far side.
+        let c = layout.crosswalks[rng.random_range(0..layout.crosswalks.len())];
+        let (near, far) = if rng.random_bool(0.5) {
+            (Side::Near, Side::Far)
+        } else {
+            (Side::Far, Side::Near)
+        };
+        let cw = |side, offset_m| Position::Crosswalk {
+            crosswalk: c,
+            side,
+            offset_m,
+        };
+        let mut e = PedestrianEntry::new(
+            vec![
+                cw(near, -rng.random_range(2.0..8.0)),
+                cw(near, 0.0),
+                cw(far, -rng.random_range(1.0..4.0)),
+            ],
+            speed,
+        );
+        if rng.random_bool(0.5) {
+            e.kerb_wait = Some(KerbWaitEntry {
+                at_waypoint: 1,
+                min_gap_s: rng.random_range(2.0..5.0),
+                startup_s: None,
+            });
+        }
+        e
+    } else if kind < 80 {
+        // Mid-block, straight or diagonal, sometimes waiting for a gap at the kerb.
+        let t = rng.random_range(0.05..0.95);
+        let start = along(t);
+        let kerb = start + normal * walk.across.signum() * 1.2;
+        let end = start + normal * walk.across + dir * rng.random_range(-6.0..6.0);
+        let mut e = PedestrianEntry::new(
+            vec![
+                point(start - dir * rng.random_range(0.0..5.0)),
+                point(kerb),
+                point(end),
+            ],
+            speed,
+        );
+        if rng.random_bool(0.5) {
+            e.kerb_wait = Some(KerbWaitEntry {
+                at_waypoint: 1,
+                min_gap_s: rng.random_range(2.0..5.0),
+                startup_s: None,
+            });
+        }
+        e
+    } else {
+        // Steps out, stops on the road edge, then goes on or turns back.
+        let start = along(rng.random_range(0.05..0.95));
+        let edge = start + normal * walk.across.signum() * rng.random_range(1.5..3.0);
+        let end = start + normal * walk.across;
+        let mut e = PedestrianEntry::new(vec![point(start), point(edge), point(end)], speed);
+        e.hesitate = Some(HesitateEntry {
+            at_waypoint: 1,
+            wait_s: None,
+            then: if rng.random_bool(0.5) {
+                AfterHesitation::Continue
+            } else {
+                AfterHesitation::Return
+            },
+        });
+        e
+    };
+    p.spawn_s = rng.random_range(0.0..12.0);
+    if rng.random_bool(STANDING_SHARE) {
+        p.start = Some(TriggerEntry::Time {
+            at_s: p.spawn_s + rng.random_range(2.0..60.0),
+        });
+    }
+    if p.hesitate.is_none() && p.waypoints.len() > 2 && rng.random_bool(0.2) {
+        p.speed_change = Some(SpeedChangeEntry {
+            at_waypoint: 1,
+            speed_kmh: speed_kmh(rng) * rng.random_range(0.6..1.6),
+        });
+    }
+    p
+}
+
+/// Scenario variant `index` of the generator seeded with `seed`, drawn on attempt `attempt`.
+pub fn variant(
+    seed: u64,
+    index: u64,
+    attempt: u64,
+    duration_s: f64,
+) -> Result<Scenario, ScenarioError> {
+    let mut rng = ChaCha8Rng::seed_from_u64(
+        seed ^ index.wrapping_mul(0xA24B_AED4_963E_E407)
+            ^ attempt.wrapping_mul(0x9FB2_1C65_1E98_DF25),
+    );
+    let layouts = layouts();
+    let layout = &layouts[rng.random_range(0..layouts.len())];
+    let (start, goal) = layout.trips[rng.random_range(0..layout.trips.len())];
+    let mut b = ScenarioBuilder::new(
+        &format!("dataset-{seed}-{index}"),
+        &format!("builtin:{}", layout.map),
+        duration_s,
+    )
+    .seed(u64::from(rng.random::<u32>()))
+    .ego(EgoEntry::new(
+        point(start),
+        point(goal),
+        rng.random_range(20.0..50.0),
+    ));
+    for _ in 0..rng.random_range(0..=3) {
+        let (a, g) = layout.trips[rng.random_range(0..layout.trips.len())];
+        b = b.vehicle(VehicleEntry {
+            start: point(a),
+            goal: point(g),
+            speed_kmh: rng.random_range(20.0..50.0),
+            spawn_s: rng.random_range(0.0..20.0),
+            attentive: rng.random_bool(0.9),
+            reaction_time_s: 1.0,
+            motion: Motion::Reactive,
+        });
+    }
+    for _ in 0..rng.random_range(3..=8) {
+        let p = pedestrian(layout, &mut rng);
+        if rng.random_bool(0.15) {
+            // A group: companions on the same path, a little to the side and behind.
+            for k in 1..=rng.random_range(1..=3) {
+                let mut c = p.clone();
+                let off = DVec2::new(0.9 * k as f64, 0.0).rotate(DVec2::from_angle(
+                    rng.random_range(0.0..std::f64::consts::TAU),
+                ));
+                c.waypoints = c
+                    .waypoints
+                    .iter()
+                    .map(|w| match *w {
+                        Position::Point([x, y]) => Position::Point([x + off.x, y + off.y]),
+                        other => other,
+                    })
+                    .collect();
+                c.spawn_s += rng.random_range(0.0..1.0);
+                c.speed_kmh = c.speed_kmh.map(|s| s * rng.random_range(0.9..1.1));
+                b = b.pedestrian(c);
+            }
+        }
+        b = b.pedestrian(p);
+    }
+    b.build()
+}
+
+/// The windows of variant `index`: the first of [`ATTEMPTS`] draws that runs (a drawn spawn can
+/// overlap another agent; the error of the last attempt otherwise).
+pub fn variant_windows_drawn(
+    seed: u64,
+    index: u64,
+    duration_s: f64,
+    mode: Mode,
+    selection: Selection,
+) -> Result<Vec<Window>, ScenarioError> {
+    let mut attempt = 0;
+    loop {
+        match variant(seed, index, attempt, duration_s)
+            .and_then(|s| variant_windows(&s, mode, selection))
+        {
+            Err(_) if attempt + 1 < ATTEMPTS => attempt += 1,
+            result => return result,
+        }
+    }
+}
+
+/// The benchmark windows of every pedestrian of one run of `scenario` (10 Hz).
+pub fn variant_windows(
+    scenario: &Scenario,
+    mode: Mode,
+    selection: Selection,
+) -> Result<Vec<Window>, ScenarioError> {
+    let out = runner::run(scenario, &RunOptions::default())?;
+    let map = runner::load_map(scenario)?;
+    let vectors = MapVectors::from_map(&map);
+    let log = track_log(&out.log, &scenario.name);
+    Ok(benchmark_samples(&log, mode)
+        .iter()
+        .map(|s| Window::from_sample(s, &vectors, selection))
+        .collect())
+}

@@ -1,0 +1,232 @@
+//! `crossloop dataset sim|av2`: training windows (10 observed + 60 future steps, the official
+//! feature layout) from simulated traffic or AV2 logs, in one dataset file.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::{Args, Subcommand};
+use crossloop_predictor::features::MapVectors;
+use crossloop_predictor::features::windows::benchmark_samples;
+use crossloop_predictor::train::dataset::{DatasetHeader, DatasetWriter, Window, WindowStats};
+use crossloop_scenarios::dataset;
+use crossloop_sim::map::av2;
+use crossloop_sim::tracks;
+use rayon::prelude::*;
+
+use super::eval::{ModeArg, SelectionArg};
+use crate::output::{Outputs, note, print};
+
+/// Dataset subcommands.
+#[derive(Subcommand, Debug)]
+pub enum DatasetCommand {
+    /// Windows from seeded, procedurally drawn scenario variants on the built-in maps.
+    Sim(SimArgs),
+    /// Windows from AV2 scenario parquet files and their maps.
+    Av2(Av2Args),
+}
+
+/// Feature options shared by both sources.
+#[derive(Args, Debug)]
+pub struct FeatureArgs {
+    /// Feature mode.
+    #[arg(long, value_enum, default_value = "causal")]
+    pub mode: ModeArg,
+    /// Neighbour ordering.
+    #[arg(long, value_enum, default_value = "distance")]
+    pub selection: SelectionArg,
+    /// Output dataset file (`.windows` by convention).
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// Arguments of `dataset sim`.
+#[derive(Args, Debug)]
+pub struct SimArgs {
+    /// Scenario variants to draw and run.
+    #[arg(long, default_value_t = 200)]
+    pub scenarios: u64,
+    /// Index of the first variant (a held-out set: another range of the same generator).
+    #[arg(long, default_value_t = 0)]
+    pub first: u64,
+    /// Generator seed.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Length of each run (s).
+    #[arg(long, default_value_t = 40.0)]
+    pub duration: f64,
+    /// Parallel runs (default: all cores).
+    #[arg(long)]
+    pub jobs: Option<usize>,
+    /// Features and output.
+    #[command(flatten)]
+    pub features: FeatureArgs,
+}
+
+/// Arguments of `dataset av2`.
+#[derive(Args, Debug)]
+pub struct Av2Args {
+    /// `scenario_*.parquet` files, or folders searched for them (each with its map beside it).
+    #[arg(long = "scenario", required = true, num_args = 1..)]
+    pub scenarios: Vec<PathBuf>,
+    /// The map of a single `--scenario` file (default: the `log_map_archive_*.json` beside it).
+    #[arg(long)]
+    pub map: Option<PathBuf>,
+    /// Features and output.
+    #[command(flatten)]
+    pub features: FeatureArgs,
+}
+
+/// Runs the command.
+pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
+    match cmd {
+        DatasetCommand::Sim(a) => sim(a),
+        DatasetCommand::Av2(a) => from_av2(a),
+    }
+}
+
+fn header(f: &FeatureArgs, source: String) -> DatasetHeader {
+    DatasetHeader {
+        mode: f.mode.into(),
+        selection: f.selection.into(),
+        source,
+    }
+}
+
+fn finish(writer: DatasetWriter, out: &Path, stats: &WindowStats) -> anyhow::Result<()> {
+    let n = writer.finish()?;
+    print(&format!(
+        "wrote {n} windows to {}\n{stats}\n",
+        out.display()
+    ))
+}
+
+fn sim(a: SimArgs) -> anyhow::Result<()> {
+    anyhow::ensure!(a.scenarios > 0, "--scenarios must be at least 1");
+    anyhow::ensure!(
+        a.duration.is_finite() && a.duration >= 7.0,
+        "--duration must be at least 7 s (one 70-step window)"
+    );
+    Outputs::reading([]).claim(&a.features.out)?;
+    let f = &a.features;
+    let source = format!(
+        "crossloop dataset sim --seed {} --first {} --scenarios {} --duration {}",
+        a.seed, a.first, a.scenarios, a.duration
+    );
+    let mut writer = DatasetWriter::create(&f.out, &header(f, source))?;
+    let bar = indicatif::ProgressBar::new(a.scenarios).with_style(
+        indicatif::ProgressStyle::with_template(
+            "{bar:40} {pos}/{len} variants, {elapsed} elapsed, ETA {eta}",
+        )
+        .context("progress style")?,
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.jobs.unwrap_or(0))
+        .build()
+        .context("thread pool")?;
+    let (mode, selection) = (f.mode.into(), f.selection.into());
+    let mut all = Vec::new();
+    let mut failed = Vec::new();
+    // Chunks keep memory bounded and the file in variant order whatever the thread count.
+    let indices: Vec<u64> = (a.first..a.first + a.scenarios).collect();
+    for chunk in indices.chunks(64) {
+        let runs: Vec<(u64, Result<Vec<Window>, String>)> = pool.install(|| {
+            chunk
+                .par_iter()
+                .map(|&i| {
+                    let r = dataset::variant_windows_drawn(a.seed, i, a.duration, mode, selection)
+                        .map_err(|e| e.to_string());
+                    bar.inc(1);
+                    (i, r)
+                })
+                .collect()
+        });
+        for (i, r) in runs {
+            match r {
+                Ok(ws) => {
+                    for w in &ws {
+                        writer.push(w)?;
+                    }
+                    all.extend(ws.into_iter().map(|w| w.future));
+                }
+                Err(e) => failed.push((i, e)),
+            }
+        }
+    }
+    bar.finish_and_clear();
+    if let Some((i, e)) = failed.first() {
+        note(&format!(
+            "{} of {} variants did not run and gave no windows (variant {i}: {e})",
+            failed.len(),
+            a.scenarios
+        ));
+    }
+    let stats = WindowStats::of_futures(&all);
+    finish(writer, &f.out, &stats)
+}
+
+fn from_av2(a: Av2Args) -> anyhow::Result<()> {
+    let mut files = Vec::new();
+    for p in &a.scenarios {
+        if p.is_dir() {
+            collect_parquet(p, &mut files)?;
+        } else {
+            files.push(p.clone());
+        }
+    }
+    anyhow::ensure!(
+        !files.is_empty(),
+        "no scenario_*.parquet found in the given folders"
+    );
+    anyhow::ensure!(
+        a.map.is_none() || files.len() == 1,
+        "--map names the map of one --scenario file; with several, each map is found beside its parquet"
+    );
+    Outputs::reading(files.iter().map(PathBuf::as_path).chain(a.map.as_deref()))
+        .claim(&a.features.out)?;
+    let f = &a.features;
+    let source = format!(
+        "crossloop dataset av2 over {} ({} file{})",
+        files
+            .first()
+            .map(|p| p.display().to_string())
+            .unwrap_or_default(),
+        files.len(),
+        if files.len() == 1 { "" } else { "s" }
+    );
+    let mut writer = DatasetWriter::create(&f.out, &header(f, source))?;
+    let mut all = Vec::new();
+    for parquet in &files {
+        let map_path = match &a.map {
+            Some(m) => m.clone(),
+            None => crossloop_scenarios::replay::map_beside(parquet)?,
+        };
+        let log = tracks::av2::load(parquet)?;
+        let road = av2::load(&map_path)?;
+        tracks::av2::check_map(parquet, &log, &map_path, &road)?;
+        let vectors = MapVectors::from_map(&road);
+        for s in benchmark_samples(&log, f.mode.into()) {
+            let w = Window::from_sample(&s, &vectors, f.selection.into());
+            writer.push(&w)?;
+            all.push(w.future);
+        }
+    }
+    let stats = WindowStats::of_futures(&all);
+    finish(writer, &f.out, &stats)
+}
+
+fn collect_parquet(dir: &Path, out: &mut Vec<PathBuf>) -> anyhow::Result<()> {
+    let mut entries: Vec<PathBuf> = std::fs::read_dir(dir)
+        .with_context(|| format!("{}: cannot read the folder", dir.display()))?
+        .map(|e| e.map(|e| e.path()))
+        .collect::<Result<_, _>>()
+        .with_context(|| format!("{}: cannot read the folder", dir.display()))?;
+    entries.sort();
+    for p in entries {
+        if p.is_dir() {
+            collect_parquet(&p, out)?;
+        } else if crossloop_scenarios::replay::is_av2_scenario(&p) {
+            out.push(p);
+        }
+    }
+    Ok(())
+}

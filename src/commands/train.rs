@@ -1,0 +1,240 @@
+//! `crossloop train`: trains Snapshot on dataset files with the paper's schedule, with
+//! checkpoints, `--resume`, a progress bar, an epoch CSV and a loss plot.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use clap::Args;
+use crossloop_predictor::train::dataset::Dataset;
+use crossloop_predictor::train::{BEST_FILE, CSV_FILE, EpochRecord, TrainConfig, Trainer};
+use plotters::prelude::*;
+
+use crate::output::{Outputs, print, write_output};
+
+/// The loss plot, in the checkpoint directory.
+const PLOT_FILE: &str = "loss.svg";
+
+/// Arguments of `train`.
+#[derive(Args, Debug)]
+pub struct TrainArgs {
+    /// Training windows (`crossloop dataset …`).
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Validation windows (held out: another seed or range of variants, or other logs).
+    #[arg(long)]
+    pub val: PathBuf,
+    /// Checkpoint directory: weights, optimizer, state, `best.bpk`, `epochs.csv`, `loss.svg`.
+    #[arg(long)]
+    pub checkpoint: PathBuf,
+    /// Continue the run saved in `--checkpoint` (its schedule, unless the epochs are given).
+    #[arg(long)]
+    pub resume: bool,
+    /// Also write the best weights (burnpack) here at the end.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Stage-1 epochs (all observations).
+    #[arg(long)]
+    pub stage1_epochs: Option<usize>,
+    /// Stage-2 epochs (each batch split across observation lengths 2…10).
+    #[arg(long)]
+    pub stage2_epochs: Option<usize>,
+    /// Windows per batch.
+    #[arg(long, default_value_t = 64)]
+    pub batch_size: usize,
+    /// Initial learning rate (Adam).
+    #[arg(long, default_value_t = 1e-4)]
+    pub lr: f64,
+    /// L2 weight decay.
+    #[arg(long, default_value_t = 5e-4)]
+    pub weight_decay: f64,
+    /// Epochs without a better validation ADE before the learning rate × 0.2.
+    #[arg(long, default_value_t = 3)]
+    pub patience: usize,
+    /// Gaussian noise on observed positions (standard deviation, m).
+    #[arg(long, default_value_t = 0.0)]
+    pub noise: f64,
+    /// Seed of the initial weights, batch order and noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// At most this many batches per epoch (a short run).
+    #[arg(long)]
+    pub max_batches: Option<usize>,
+    /// Threads (default: all cores).
+    #[arg(long)]
+    pub threads: Option<usize>,
+}
+
+/// Runs the command.
+pub fn run(a: TrainArgs) -> anyhow::Result<()> {
+    let mut outputs = Outputs::reading([a.data.as_path(), a.val.as_path()]);
+    if let Some(out) = &a.out {
+        outputs.claim(out)?;
+    }
+    let mut train = Dataset::open(&a.data)?;
+    let mut val = Dataset::open(&a.val)?;
+    anyhow::ensure!(!train.is_empty(), "{}: holds no windows", a.data.display());
+    anyhow::ensure!(!val.is_empty(), "{}: holds no windows", a.val.display());
+    anyhow::ensure!(
+        train.header().mode == val.header().mode
+            && train.header().selection == val.header().selection,
+        "{} and {} were made with different feature modes or neighbour orderings",
+        a.data.display(),
+        a.val.display()
+    );
+    let mut trainer = if a.resume {
+        let mut t = Trainer::resume(&a.checkpoint)?;
+        let c = t.state().config.clone();
+        t.set_epochs(
+            a.stage1_epochs.unwrap_or(c.stage1_epochs),
+            a.stage2_epochs.unwrap_or(c.stage2_epochs),
+        )?;
+        t
+    } else {
+        anyhow::ensure!(
+            !a.checkpoint.join("state.json").exists(),
+            "{}: holds a training run already; add --resume to continue it, or choose another --checkpoint",
+            a.checkpoint.display()
+        );
+        let d = TrainConfig::default();
+        Trainer::new(TrainConfig {
+            stage1_epochs: a.stage1_epochs.unwrap_or(d.stage1_epochs),
+            stage2_epochs: a.stage2_epochs.unwrap_or(d.stage2_epochs),
+            batch_size: a.batch_size,
+            learning_rate: a.lr,
+            weight_decay: a.weight_decay,
+            patience: a.patience,
+            lr_factor: d.lr_factor,
+            noise_std_m: a.noise,
+            seed: a.seed,
+            max_batches: a.max_batches,
+        })?
+    };
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.threads.unwrap_or(0))
+        .build()
+        .context("thread pool")?;
+    print(&format!(
+        "training on {} windows of {}, validating on {} of {}; checkpoints in {}\n",
+        train.len(),
+        a.data.display(),
+        val.len(),
+        a.val.display(),
+        a.checkpoint.display()
+    ))?;
+    let total = trainer.state().config.epochs();
+    while !trainer.finished() {
+        let epoch = trainer.state().epochs_done + 1;
+        let bar = indicatif::ProgressBar::new(0).with_style(
+            indicatif::ProgressStyle::with_template(
+                "epoch {prefix} {bar:30} {pos}/{len} batches, loss {msg} m, {per_sec}, ETA {eta}",
+            )
+            .context("progress style")?,
+        );
+        bar.set_prefix(format!("{epoch}/{total}"));
+        let record = pool.install(|| {
+            trainer.epoch(&mut train, &mut val, &mut |p| {
+                bar.set_length(p.batches as u64);
+                bar.set_position(p.batch as u64);
+                bar.set_message(format!("{:.4}", p.loss));
+            })
+        })?;
+        bar.finish_and_clear();
+        let best = trainer.state().best_epoch == Some(record.epoch);
+        trainer.save_checkpoint(&a.checkpoint, best)?;
+        plot(&a.checkpoint.join(PLOT_FILE), &trainer.state().history)?;
+        print(&epoch_line(&record, total, best))?;
+    }
+    let best = a.checkpoint.join(BEST_FILE);
+    if let Some(out) = &a.out {
+        let bytes =
+            std::fs::read(&best).with_context(|| format!("{}: cannot read", best.display()))?;
+        write_output(out, &bytes)?;
+    }
+    let s = trainer.state();
+    print(&format!(
+        "best validation ADE {:.4} m at epoch {} → {}{}; table {}, plot {}\n",
+        s.best_val_ade.unwrap_or(f64::NAN),
+        s.best_epoch.unwrap_or(0),
+        best.display(),
+        a.out
+            .as_ref()
+            .map(|o| format!(" (copied to {})", o.display()))
+            .unwrap_or_default(),
+        a.checkpoint.join(CSV_FILE).display(),
+        a.checkpoint.join(PLOT_FILE).display()
+    ))
+}
+
+fn epoch_line(r: &EpochRecord, total: usize, best: bool) -> String {
+    format!(
+        "epoch {}/{} stage {}  lr {:.1e}  loss {:.4}  val ADE {:.4} FDE {:.4}  (CVM {:.4} / {:.4})  {:.0} windows/s{}\n",
+        r.epoch,
+        total,
+        r.stage,
+        r.learning_rate,
+        r.train_loss,
+        r.val_ade,
+        r.val_fde,
+        r.cvm_ade,
+        r.cvm_fde,
+        r.windows as f64 / r.train_s.max(1e-9),
+        if best { "  best" } else { "" }
+    )
+}
+
+/// Training loss, validation ADE and the CVM's validation ADE per epoch, as SVG.
+fn plot(path: &Path, history: &[EpochRecord]) -> anyhow::Result<()> {
+    let mut svg = String::new();
+    {
+        let root = SVGBackend::with_string(&mut svg, (720, 420)).into_drawing_area();
+        root.fill(&WHITE)
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        let top = history
+            .iter()
+            .flat_map(|r| [r.train_loss, r.val_ade, r.cvm_ade])
+            .filter(|v| v.is_finite())
+            .fold(0.0f64, f64::max)
+            * 1.1;
+        let mut chart = ChartBuilder::on(&root)
+            .caption("Snapshot training", ("sans-serif", 20))
+            .margin(12)
+            .x_label_area_size(36)
+            .y_label_area_size(52)
+            .build_cartesian_2d(
+                0.5f64..history.len().max(1) as f64 + 0.5,
+                0.0f64..top.max(0.1),
+            )
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        chart
+            .configure_mesh()
+            .x_desc("epoch")
+            .y_desc("m")
+            .draw()
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        let series: [(&str, RGBColor, fn(&EpochRecord) -> f64); 3] = [
+            ("training loss (ADE)", BLUE, |r| r.train_loss),
+            ("validation ADE", RED, |r| r.val_ade),
+            ("CVM validation ADE", RGBColor(120, 120, 120), |r| r.cvm_ade),
+        ];
+        for (label, color, f) in series {
+            chart
+                .draw_series(LineSeries::new(
+                    history.iter().map(|r| (r.epoch as f64, f(r))),
+                    color.stroke_width(2),
+                ))
+                .map_err(|e| anyhow::anyhow!("plot: {e}"))?
+                .label(label)
+                .legend(move |(x, y)| {
+                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
+                });
+        }
+        chart
+            .configure_series_labels()
+            .background_style(WHITE.mix(0.8))
+            .border_style(BLACK)
+            .draw()
+            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+        root.present().map_err(|e| anyhow::anyhow!("plot: {e}"))?;
+    }
+    write_output(path, svg.as_bytes())
+}
