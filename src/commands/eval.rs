@@ -8,6 +8,8 @@ use clap::{Args, Subcommand, ValueEnum};
 use crossloop_predictor::eval::{Predictor, evaluate};
 use crossloop_predictor::features::windows::{Mode, benchmark_samples};
 use crossloop_predictor::features::{MapVectors, Selection};
+use crossloop_predictor::train::dataset::Dataset;
+use crossloop_predictor::train::validate;
 use crossloop_sim::map::av2;
 use crossloop_sim::tracks;
 
@@ -18,6 +20,55 @@ use crate::output::{Outputs, print, write_output};
 pub enum EvalCommand {
     /// Evaluate on an AV2 scenario parquet and its map.
     Av2(Av2Args),
+    /// Snapshot and constant velocity on the windows of a dataset file (`crossloop dataset`).
+    Windows(WindowsArgs),
+}
+
+/// Arguments of `eval windows`.
+#[derive(Args, Debug)]
+pub struct WindowsArgs {
+    /// Dataset file.
+    #[arg(long)]
+    pub data: PathBuf,
+    /// Weights (`.pth` or burnpack); default: `CROSSLOOP_WEIGHTS`, else the embedded weights.
+    #[arg(long)]
+    pub weights: Option<PathBuf>,
+    /// Output JSON.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+fn windows(a: WindowsArgs) -> anyhow::Result<()> {
+    let mut outputs = Outputs::reading([a.data.as_path()].into_iter().chain(a.weights.as_deref()));
+    if let Some(out) = &a.out {
+        outputs.claim(out)?;
+    }
+    let mut data = Dataset::open(&a.data)?;
+    let (model, id) = super::model::load_weights(a.weights.as_deref())?;
+    let v = validate(&model, &mut data)?;
+    let text = format!(
+        "{} windows of {}\n  snapshot  ADE {:.4} m  FDE {:.4} m   weights: {id}\n  cvm       ADE {:.4} m  FDE {:.4} m\n",
+        v.windows,
+        a.data.display(),
+        v.ade,
+        v.fde,
+        v.cvm_ade,
+        v.cvm_fde
+    );
+    if let Some(out) = &a.out {
+        let json = serde_json::json!({
+            "data": a.data.display().to_string(),
+            "windows": v.windows,
+            "weights": id,
+            "snapshot": {"ade": v.ade, "fde": v.fde},
+            "cvm": {"ade": v.cvm_ade, "fde": v.cvm_fde},
+        });
+        write_output(
+            out,
+            &serde_json::to_vec_pretty(&json).context("serialising")?,
+        )?;
+    }
+    print(&text)
 }
 
 /// Predictor to evaluate.
@@ -99,7 +150,10 @@ pub struct Av2Args {
 
 /// Runs the command.
 pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
-    let EvalCommand::Av2(a) = cmd;
+    let a = match cmd {
+        EvalCommand::Av2(a) => a,
+        EvalCommand::Windows(w) => return windows(w),
+    };
     anyhow::ensure!((2..=10).contains(&a.obs_steps), "--obs-steps must be 2…10");
     Outputs::reading(
         [a.scenario.as_path(), a.map.as_path()]

@@ -19,3 +19,4 @@ mod snapshot_golden;
 mod snapshot_model;
 mod study;
 mod traffic;
+mod training;

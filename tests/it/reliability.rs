@@ -245,14 +245,11 @@ mod weights {
     use crossloop_predictor::fast::FastSnapshot;
     use crossloop_predictor::model::{MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS, SnapshotInput};
 
-    /// The official weights with `decoder_post` replaced by `weight` and `bias` values.
+    /// The embedded weights with `decoder_post` replaced by `weight` and `bias` values.
     fn with_post(weight: f32, bias: f32) -> Snapshot {
         let device = Device::flex();
-        let mut m = Snapshot::load(
-            &super::super::helpers::shared("snapshot/weights/snapshot_main.pth"),
-            &device,
-        )
-        .expect("official weights");
+        let (mut m, _) =
+            crossloop_predictor::default_weights::load(&device).expect("embedded weights");
         m.decoder_post.weight = Param::from_tensor(Tensor::from_data(
             TensorData::new(vec![weight; 60], [30, 2]),
             &device,
@@ -278,6 +275,7 @@ mod weights {
 
     #[test]
     fn pth_tensor_data_is_read_only_for_tensors_the_network_takes() {
+        super::require_shared!();
         use crossloop_predictor::model::is_unused_leftover;
         use crossloop_predictor::weights::StateDict;
         let sd = StateDict::load_pth(&super::super::helpers::shared(

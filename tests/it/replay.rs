@@ -467,6 +467,7 @@ fn a_malformed_log_or_the_map_of_another_log_is_a_clear_error_naming_the_file() 
 
 #[test]
 fn a_child_running_out_in_real_traffic_is_hit_without_prediction_and_not_with_it() {
+    require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
     let out = dir.path().join("child.jsonl");
     let file = concat!(

@@ -54,6 +54,7 @@ fn fixture() -> Fixture {
 
 #[test]
 fn benchmark_windows_and_feature_matrices_match_the_official_pipeline() {
+    require_shared!();
     let f = fixture();
     let by_key: BTreeMap<(String, i64), &WindowSample> = f
         .samples

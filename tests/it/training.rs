@@ -1,0 +1,199 @@
+//! Training from the command line: simulated windows → `train` (checkpoint, resume, CSV, plot) →
+//! the weights in the loop; and which weights a command uses (`--weights`, `CROSSLOOP_WEIGHTS`,
+//! the embedded default), reported by name and hash.
+
+use std::path::Path;
+use std::process::{Command, Output};
+
+use serde_json::Value;
+
+fn crossloop(args: &[&str], env: Option<(&str, &Path)>) -> Output {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_crossloop"));
+    c.args(args).current_dir(env!("CARGO_MANIFEST_DIR"));
+    c.env_remove("CROSSLOOP_WEIGHTS");
+    if let Some((k, v)) = env {
+        c.env(k, v);
+    }
+    c.output().expect("runs")
+}
+
+fn ok(o: &Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "failed: {err}");
+    assert!(!err.contains("panicked"), "{err}");
+    String::from_utf8_lossy(&o.stdout).into_owned() + &err
+}
+
+fn s(p: &Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
+#[test]
+fn simulated_windows_train_resume_and_drive_the_loop() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let (train, val, ck) = (
+        dir.path().join("t.windows"),
+        dir.path().join("v.windows"),
+        dir.path().join("ck"),
+    );
+    let text = ok(&crossloop(
+        &["dataset", "sim", "--scenarios", "3", "--out", s(&train)],
+        None,
+    ));
+    assert!(
+        text.contains("windows to") && text.contains("standing"),
+        "{text}"
+    );
+    // The same seed gives the same file, whatever the thread count.
+    let again = dir.path().join("again.windows");
+    ok(&crossloop(
+        &[
+            "dataset",
+            "sim",
+            "--scenarios",
+            "3",
+            "--jobs",
+            "1",
+            "--out",
+            s(&again),
+        ],
+        None,
+    ));
+    assert_eq!(
+        std::fs::read(&train).expect("read"),
+        std::fs::read(&again).expect("read")
+    );
+    ok(&crossloop(
+        &[
+            "dataset",
+            "sim",
+            "--scenarios",
+            "1",
+            "--first",
+            "1000000",
+            "--out",
+            s(&val),
+        ],
+        None,
+    ));
+    let base = [
+        "train",
+        "--data",
+        s(&train),
+        "--val",
+        s(&val),
+        "--checkpoint",
+        s(&ck),
+        "--batch-size",
+        "16",
+        "--max-batches",
+        "3",
+        "--lr",
+        "1e-3",
+        "--stage1-epochs",
+        "1",
+    ];
+    let with = |extra: &[&'static str]| -> Vec<&str> {
+        base.iter().copied().chain(extra.iter().copied()).collect()
+    };
+    let out = ok(&crossloop(&with(&["--stage2-epochs", "0"]), None));
+    assert!(out.contains("epoch 1/1 stage 1"), "{out}");
+    // A second start into the same folder is refused; --resume goes on, here with a stage 2.
+    let refused = crossloop(&with(&["--stage2-epochs", "0"]), None);
+    assert!(!refused.status.success());
+    assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
+    let out = ok(&crossloop(
+        &with(&["--stage2-epochs", "1", "--resume"]),
+        None,
+    ));
+    assert!(
+        out.contains("epoch 2/2 stage 2") && !out.contains("epoch 1/"),
+        "{out}"
+    );
+    let csv = std::fs::read_to_string(ck.join("epochs.csv")).expect("csv");
+    assert_eq!(csv.lines().count(), 3, "{csv}");
+    assert!(
+        std::fs::read_to_string(ck.join("loss.svg"))
+            .expect("plot")
+            .contains("<svg")
+    );
+    let best = ck.join("best.bpk");
+    let eval = ok(&crossloop(
+        &["eval", "windows", "--data", s(&val), "--weights", s(&best)],
+        None,
+    ));
+    assert!(
+        eval.contains("snapshot  ADE") && eval.contains("cvm       ADE"),
+        "{eval}"
+    );
+    // The trained weights drive the loop, and the report names them.
+    let run = dir.path().join("run.json");
+    ok(&crossloop(
+        &[
+            "run",
+            "builtin:crossing_demo",
+            "--predictor",
+            "snapshot",
+            "--weights",
+            s(&best),
+            "--out",
+            s(&run),
+        ],
+        None,
+    ));
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(&run).expect("run")).expect("json");
+    assert_eq!(report["weights"]["name"], s(&best));
+    assert_eq!(report["weights"]["sha256"].as_str().map(str::len), Some(64));
+}
+
+#[test]
+fn commands_say_which_weights_they_use() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let run = dir.path().join("run.json");
+    let text = ok(&crossloop(
+        &[
+            "run",
+            "builtin:crossing_demo",
+            "--predictor",
+            "snapshot",
+            "--out",
+            s(&run),
+        ],
+        None,
+    ));
+    assert!(
+        text.contains("snapshot weights: crossloop-sim-v1 (embedded) (sha256 "),
+        "{text}"
+    );
+    let report: Value =
+        serde_json::from_str(&std::fs::read_to_string(&run).expect("run")).expect("json");
+    assert_eq!(report["weights"]["name"], "crossloop-sim-v1 (embedded)");
+    // CROSSLOOP_WEIGHTS replaces the default; a bad one is an error naming the variable and file.
+    let info = ok(&crossloop(&["model", "info"], None));
+    assert!(
+        info.contains("weights: crossloop-sim-v1 (embedded)"),
+        "{info}"
+    );
+    let missing = dir.path().join("nowhere.bpk");
+    let o = crossloop(&["model", "info"], Some(("CROSSLOOP_WEIGHTS", &missing)));
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        !o.status.success() && err.contains("CROSSLOOP_WEIGHTS") && err.contains("nowhere.bpk"),
+        "{err}"
+    );
+    let copy = dir.path().join("copy.bpk");
+    std::fs::write(&copy, crossloop_predictor::default_weights::BYTES).expect("write");
+    let info = ok(&crossloop(
+        &["model", "info"],
+        Some(("CROSSLOOP_WEIGHTS", &copy)),
+    ));
+    assert!(
+        info.contains(&format!("weights: {}", copy.display())),
+        "{info}"
+    );
+    let hash = crossloop_predictor::default_weights::sha256_hex(
+        crossloop_predictor::default_weights::BYTES,
+    );
+    assert!(info.contains(&hash[..12]), "same bytes, same hash: {info}");
+}
