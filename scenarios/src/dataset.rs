@@ -164,6 +164,17 @@ fn speed_kmh(rng: &mut ChaCha8Rng) -> f64 {
         * 3.6
 }
 
+/// Half of the time, the pedestrian waits at waypoint 1 (the kerb) for a gap of 2…5 s.
+fn half_wait_at_the_kerb(e: &mut PedestrianEntry, rng: &mut ChaCha8Rng) {
+    if rng.random_bool(0.5) {
+        e.kerb_wait = Some(KerbWaitEntry {
+            at_waypoint: 1,
+            min_gap_s: rng.random_range(2.0..5.0),
+            startup_s: None,
+        });
+    }
+}
+
 /// One pedestrian's path: a behaviour drawn from the mix.
 fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
     let walk = &layout.sidewalks[rng.random_range(0..layout.sidewalks.len())];
@@ -210,13 +221,7 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
             ],
             speed,
         );
-        if rng.random_bool(0.5) {
-            e.kerb_wait = Some(KerbWaitEntry {
-                at_waypoint: 1,
-                min_gap_s: rng.random_range(2.0..5.0),
-                startup_s: None,
-            });
-        }
+        half_wait_at_the_kerb(&mut e, rng);
         e
     } else if kind < 80 {
         // Mid-block, straight or diagonal, sometimes waiting for a gap at the kerb.
@@ -232,13 +237,7 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
             ],
             speed,
         );
-        if rng.random_bool(0.5) {
-            e.kerb_wait = Some(KerbWaitEntry {
-                at_waypoint: 1,
-                min_gap_s: rng.random_range(2.0..5.0),
-                startup_s: None,
-            });
-        }
+        half_wait_at_the_kerb(&mut e, rng);
         e
     } else {
         // Steps out, stops on the road edge, then goes on or turns back.

@@ -144,7 +144,7 @@ impl EpochRecord {
     /// One CSV line.
     pub fn csv_row(&self) -> String {
         format!(
-            "{},{},{:e},{:.5},{:.5},{:.5},{:.5},{:.5},{},{:.2},{:.1}",
+            "{},{},{:.3e},{:.5},{:.5},{:.5},{:.5},{:.5},{},{:.2},{:.1}",
             self.epoch,
             self.stage,
             self.learning_rate,
