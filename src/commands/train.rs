@@ -182,6 +182,9 @@ fn epoch_line(r: &EpochRecord, total: usize, best: bool) -> String {
     )
 }
 
+/// A plotted line: its label, colour and value per epoch.
+type Series = (&'static str, RGBColor, fn(&EpochRecord) -> f64);
+
 /// Training loss, validation ADE and the CVM's validation ADE per epoch, as SVG.
 fn plot(path: &Path, history: &[EpochRecord]) -> anyhow::Result<()> {
     let mut svg = String::new();
@@ -211,7 +214,7 @@ fn plot(path: &Path, history: &[EpochRecord]) -> anyhow::Result<()> {
             .y_desc("m")
             .draw()
             .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        let series: [(&str, RGBColor, fn(&EpochRecord) -> f64); 3] = [
+        let series: [Series; 3] = [
             ("training loss (ADE)", BLUE, |r| r.train_loss),
             ("validation ADE", RED, |r| r.val_ade),
             ("CVM validation ADE", RGBColor(120, 120, 120), |r| r.cvm_ade),

@@ -509,7 +509,7 @@ mod tests {
         nan.future[5][0] = f32::NAN;
         assert!(
             w.push(&nan)
-                .unwrap_err()
+                .expect_err("a NaN window is refused")
                 .to_string()
                 .contains("window 1 holds NaN")
         );
