@@ -79,6 +79,9 @@ pub struct BatchRecord {
     pub planner: Option<String>,
     /// Seed.
     pub seed: u64,
+    /// The Snapshot weights (name + SHA-256), when Snapshot predicted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<crossloop_predictor::default_weights::WeightsId>,
     /// Whether it ran and every assertion held.
     pub passed: bool,
     /// Why it could not run, if it could not.
@@ -259,6 +262,7 @@ pub fn run_job_with(
         predictor: job.predictor.clone(),
         planner: planner.map(PlannerChoice::name),
         seed: job.seed,
+        weights: choice.weights().cloned(),
         passed: false,
         error: None,
         checks: Vec::new(),

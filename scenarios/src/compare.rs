@@ -59,6 +59,14 @@ pub struct NamedPredictor {
 }
 
 impl PredictorChoice {
+    /// The Snapshot weights' identity, when this is Snapshot with named weights.
+    pub fn weights(&self) -> Option<&crossloop_predictor::default_weights::WeightsId> {
+        match self {
+            PredictorChoice::Snapshot(engine) => engine.id(),
+            _ => None,
+        }
+    }
+
     /// Report name.
     pub fn name(&self) -> std::borrow::Cow<'static, str> {
         match self {
@@ -79,6 +87,9 @@ pub struct CompareRun {
     pub predictor: String,
     /// Seed.
     pub seed: u64,
+    /// The Snapshot weights (name + SHA-256), when Snapshot predicted.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub weights: Option<crossloop_predictor::default_weights::WeightsId>,
     /// Closed-loop accuracy.
     pub accuracy: AccuracyMetrics,
     /// Safety, comfort and efficiency.
@@ -155,9 +166,7 @@ pub fn run_in_loop(
             app.add_plugins(PredictorPlugin::new(p));
         }
     })?;
-    if let PredictorChoice::Snapshot(engine) = choice {
-        out.report.weights = engine.id().cloned();
-    }
+    out.report.weights = choice.weights().cloned();
     Ok(out)
 }
 
@@ -340,6 +349,7 @@ pub fn compare_planned(
                 Ok(CompareRun {
                     predictor: c.name().into(),
                     seed: *seed,
+                    weights: c.weights().cloned(),
                     accuracy: out.report.accuracy,
                     safety: out.report.safety,
                 })

@@ -169,6 +169,30 @@ fn commands_say_which_weights_they_use() {
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(&run).expect("run")).expect("json");
     assert_eq!(report["weights"]["name"], "crossloop-sim-v1 (embedded)");
+    let cmp = dir.path().join("cmp.json");
+    ok(&crossloop(
+        &[
+            "compare",
+            "builtin:crossing_demo",
+            "--predictors",
+            "cvm,snapshot",
+            "--seeds",
+            "1..1",
+            "--out",
+            s(&cmp),
+        ],
+        None,
+    ));
+    let c: Value =
+        serde_json::from_str(&std::fs::read_to_string(&cmp).expect("cmp")).expect("json");
+    assert!(
+        c["runs"][0].get("weights").is_none(),
+        "cvm runs name no weights"
+    );
+    assert_eq!(
+        c["runs"][1]["weights"]["name"],
+        "crossloop-sim-v1 (embedded)"
+    );
     // CROSSLOOP_WEIGHTS replaces the default; a bad one is an error naming the variable and file.
     let info = ok(&crossloop(&["model", "info"], None));
     assert!(
