@@ -66,7 +66,7 @@ pub struct BatchArgs {
     /// Keep the runs already in `--out` and run only the rest.
     #[arg(long)]
     pub resume: bool,
-    /// Snapshot weights (default: the official main weights next to the checkout).
+    /// Snapshot weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<PathBuf>,
 }

@@ -68,7 +68,7 @@ pub struct ReplayBenchArgs {
     /// Logs of the split the estimate is for (the AV2 validation split by default).
     #[arg(long, default_value_t = 25_000)]
     pub split: usize,
-    /// Snapshot weights (default: the official main weights next to the checkout).
+    /// Snapshot weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<std::path::PathBuf>,
 }
@@ -82,7 +82,7 @@ pub struct LoopArgs {
     /// Simulated seconds per count.
     #[arg(long, default_value_t = 20.0)]
     pub seconds: f64,
-    /// Weights (default: the official main weights next to the checkout).
+    /// Weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<std::path::PathBuf>,
 }
@@ -96,7 +96,7 @@ pub struct PredictArgs {
     /// Worker threads.
     #[arg(long, default_value_t = 1)]
     pub threads: usize,
-    /// Weights (default: the official main weights next to the checkout).
+    /// Weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<std::path::PathBuf>,
     /// Inference engine: the burn graph (flex backend) or the fused CPU path.

@@ -29,7 +29,7 @@ pub struct CompareArgs {
     /// Parallel runs.
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
-    /// Snapshot weights (default: the official main weights next to the checkout).
+    /// Snapshot weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Output JSON.

@@ -50,7 +50,7 @@ pub struct RunArgs {
     /// baseline planner drives.
     #[arg(long)]
     pub predictor: Option<String>,
-    /// Snapshot weights (default: the official main weights next to the checkout).
+    /// Snapshot weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Ego perception: perfect, realistic, or KEY=VALUE,… over the scenario's [perception]

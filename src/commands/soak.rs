@@ -31,8 +31,7 @@ pub struct SoakArgs {
     /// Extra AV2 map files to draw on (besides the built-in maps and the shared AV2 maps).
     #[arg(long, value_delimiter = ',')]
     pub maps: Vec<PathBuf>,
-    /// Snapshot weights (default: the official main weights next to the checkout; without them
-    /// Snapshot is left out).
+    /// Snapshot weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<PathBuf>,
 }

@@ -48,7 +48,7 @@ pub struct StudyArgs {
     /// Replayed-log options (as `batch`).
     #[command(flatten)]
     pub replay: super::ReplayArgs,
-    /// Snapshot weights (default: the official main weights next to the checkout).
+    /// Snapshot weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<PathBuf>,
     /// Also measure the planning-aware prediction error (each run is made twice).
