@@ -11,6 +11,7 @@ use std::fs::File;
 use std::io::{BufReader, BufWriter, Read, Seek, SeekFrom, Write};
 use std::path::{Path, PathBuf};
 
+use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
 use crate::features::windows::{FUTURE_STEPS, Mode, WindowSample};
@@ -56,15 +57,19 @@ impl Window {
         }
     }
 
-    /// The constant-velocity prediction from the focal's last two observations (agent frame).
-    pub fn cvm(&self) -> [[f32; 2]; FUTURE_STEPS] {
+    /// The focal's newest and previous observed positions (agent frame).
+    pub fn last_two(&self) -> (DVec2, DVec2) {
         let row = &self.social[0];
-        let (last, prev) = ([row[1], row[2]], [row[3], row[4]]);
-        let step = [last[0] - prev[0], last[1] - prev[1]];
-        std::array::from_fn(|k| {
-            let n = (k + 1) as f32;
-            [last[0] + step[0] * n, last[1] + step[1] * n]
-        })
+        let p = |x: f32, y: f32| DVec2::new(f64::from(x), f64::from(y));
+        (p(row[3], row[4]), p(row[1], row[2]))
+    }
+
+    /// The true future as positions (agent frame).
+    pub fn future_positions(&self) -> Vec<DVec2> {
+        self.future
+            .iter()
+            .map(|q| DVec2::new(f64::from(q[0]), f64::from(q[1])))
+            .collect()
     }
 }
 

@@ -31,11 +31,12 @@ use rand_distr::{Distribution, Normal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
-use crate::decode;
 use crate::error::PredictorError;
+use crate::eval::ade_fde;
 use crate::features::social::keep_newest;
 use crate::features::windows::{FUTURE_STEPS, OBS_STEPS};
 use crate::model::{OUT_STEPS, Snapshot, SnapshotInput};
+use crate::{cvm, decode};
 use dataset::{Dataset, DatasetError, Window};
 
 /// The training schedule.
@@ -590,14 +591,6 @@ pub struct Validation {
 pub fn validate(model: &Snapshot, data: &mut Dataset) -> Result<Validation, TrainError> {
     let model = crate::fast::FastSnapshot::from_model(&model.valid().to_device(&Device::flex()));
     let (mut sums, mut n) = ([0.0f64; 4], 0usize);
-    let err = |p: &[[f32; 2]], w: &Window| -> (f64, f64) {
-        let d: Vec<f64> = p
-            .iter()
-            .zip(&w.future)
-            .map(|(a, b)| (f64::from(a[0] - b[0])).hypot(f64::from(a[1] - b[1])))
-            .collect();
-        (d.iter().sum::<f64>() / d.len() as f64, d[d.len() - 1])
-    };
     for start in (0..data.len()).step_by(256) {
         let batch: Vec<Window> = (start..data.len().min(start + 256))
             .map(|i| data.get(i))
@@ -606,12 +599,10 @@ pub fn validate(model: &Snapshot, data: &mut Dataset) -> Result<Validation, Trai
         batch.iter().for_each(|w| input.push(&w.social, &w.map));
         let raw = model.forward(&input)?;
         for (i, w) in batch.iter().enumerate() {
-            let p: Vec<[f32; 2]> = decode::positions(raw.sample(i))
-                .iter()
-                .map(|q| [q.x as f32, q.y as f32])
-                .collect();
-            let (a, f) = err(&p, w);
-            let (ca, cf) = err(&w.cvm(), w);
+            let truth = w.future_positions();
+            let (a, f) = ade_fde(&decode::positions(raw.sample(i)), &truth);
+            let (prev, last) = w.last_two();
+            let (ca, cf) = ade_fde(&cvm::predict(prev, last), &truth);
             for (s, v) in sums.iter_mut().zip([a, f, ca, cf]) {
                 *s += v;
             }
