@@ -34,6 +34,12 @@ enum Command {
     Map(commands::map::MapCommand),
     /// Draw a run report (map, trajectories, collisions) as SVG.
     Render(commands::render::RenderArgs),
+    /// Write a run or comparison as one self-contained HTML replay (canvas, predictions per
+    /// predictor, metrics, time series).
+    Replay(commands::viewer::ViewerArgs),
+    /// Report plots (SVG, PNG) of a recorded run or comparison, a batch, or `eval av2
+    /// --robustness`.
+    Plot(commands::plot::PlotArgs),
     /// Open-loop evaluation of a predictor.
     #[command(subcommand)]
     Eval(commands::eval::EvalCommand),
@@ -71,6 +77,8 @@ pub fn main_with(registry: Registry) -> ExitCode {
         Some(Command::Study(a)) => commands::study::run(a),
         Some(Command::Map(c)) => commands::map::run(c),
         Some(Command::Render(a)) => commands::render::run(a),
+        Some(Command::Replay(a)) => commands::viewer::run(a),
+        Some(Command::Plot(a)) => commands::plot::run(a),
         Some(Command::Eval(c)) => commands::eval::run(c),
         Some(Command::Dataset(c)) => commands::dataset::run(c),
         Some(Command::Train(a)) => commands::train::run(a),

@@ -19,7 +19,7 @@ use serde::{Deserialize, Serialize};
 
 use crate::format::{PlannerName, Scenario, ScenarioError};
 use crate::runner::PlannerChoice;
-use crate::runner::{OracleCheck, RunOptions, RunOutput, planner_for, run_with};
+use crate::runner::{OracleCheck, RunOptions, RunOutput, RunReport, planner_for, run_with};
 use crossloop_planner::PlannerKind;
 use crossloop_planner::probe::PlanningProbe;
 use crossloop_sim::components::{AgentId, AgentKind};
@@ -94,6 +94,9 @@ pub struct CompareRun {
     pub accuracy: AccuracyMetrics,
     /// Safety, comfort and efficiency.
     pub safety: SafetyMetrics,
+    /// The whole run report with its recording (`compare --record predictions`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub report: Option<Box<RunReport>>,
 }
 
 /// The comparison.
@@ -328,6 +331,19 @@ pub fn compare_planned(
     jobs: usize,
     planner: Option<&PlannerChoice>,
 ) -> Result<Comparison, ScenarioError> {
+    compare_recorded(scenario, choices, seeds, jobs, planner, false)
+}
+
+/// Like [`compare_planned`]; with `record`, every run keeps its report and
+/// [`Recording`](crate::recording::Recording) (the replay viewer's data).
+pub fn compare_recorded(
+    scenario: &Scenario,
+    choices: &[PredictorChoice],
+    seeds: &[u64],
+    jobs: usize,
+    planner: Option<&PlannerChoice>,
+    record: bool,
+) -> Result<Comparison, ScenarioError> {
     let pairs: Vec<(&PredictorChoice, u64)> = choices
         .iter()
         .flat_map(|c| seeds.iter().map(move |s| (c, *s)))
@@ -345,13 +361,18 @@ pub fn compare_planned(
         pairs
             .par_iter()
             .map(|(c, seed)| {
-                let out = run_in_loop(scenario, *seed, None, c, planner)?;
+                let mut out = run_in_loop(scenario, *seed, None, c, planner)?;
+                if record {
+                    out.report.recording =
+                        Some(Box::new(crate::recording::Recording::of(&out.log)));
+                }
                 Ok(CompareRun {
                     predictor: c.name().into(),
                     seed: *seed,
                     weights: c.weights().cloned(),
-                    accuracy: out.report.accuracy,
-                    safety: out.report.safety,
+                    accuracy: out.report.accuracy.clone(),
+                    safety: out.report.safety.clone(),
+                    report: record.then(|| Box::new(out.report)),
                 })
             })
             .collect()

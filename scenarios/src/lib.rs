@@ -9,6 +9,7 @@ pub mod format;
 pub mod library;
 pub mod ncap;
 pub mod planning_aware;
+pub mod recording;
 pub mod registry;
 pub mod replay;
 pub mod runner;

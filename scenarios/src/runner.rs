@@ -99,6 +99,9 @@ pub struct RunReport {
     /// A replayed log: which tracks were replayed or handed over, the ego's matched lanes.
     #[serde(default, skip_serializing_if = "Option::is_none")]
     pub replay: Option<ReplayReport>,
+    /// Every prediction and planned profile, and the ego's series (`--record predictions`).
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub recording: Option<Box<crate::recording::Recording>>,
 }
 
 /// What [`queue_agents`] replayed, kept in the world until the report is written.
@@ -719,5 +722,6 @@ fn report(
         oracle: None,
         planning_aware: None,
         replay: None,
+        recording: None,
     }
 }

@@ -8,7 +8,7 @@ use anyhow::Context;
 use clap::Args;
 use crossloop_predictor::external::DEFAULT_TIMEOUT_S;
 use crossloop_predictor::fast::FastSnapshot;
-use crossloop_scenarios::compare::{PredictorChoice, compare_planned, table};
+use crossloop_scenarios::compare::{PredictorChoice, compare_recorded, table};
 use crossloop_sim::limits::{MAX_JOBS, MAX_SEEDS};
 use crossloop_sim::peer::PeerSpec;
 
@@ -35,6 +35,10 @@ pub struct CompareArgs {
     /// Output JSON.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also keep every run's report with its predictions and planned profiles in the output
+    /// (for `crossloop replay` and `crossloop plot`).
+    #[arg(long, value_enum)]
+    pub record: Option<super::Record>,
     /// Ego perception: perfect, realistic, or KEY=VALUE,… over the scenario's [perception]
     /// (e.g. noise_m=0.2,start_latency_s=0.3).
     #[arg(long)]
@@ -172,12 +176,13 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
         outputs.claim(out)?;
     }
     let planner = super::planner_choice(a.planner.as_deref(), a.peer_timeout)?;
-    let cmp = compare_planned(
+    let cmp = compare_recorded(
         &scenario,
         &choices_with(&a.predictors, a.weights, a.peer_timeout)?,
         &seeds,
         a.jobs,
         planner.as_ref(),
+        a.record == Some(super::Record::Predictions),
     )?;
     if let Some(out) = a.out {
         write_output(&out, &serde_json::to_vec_pretty(&cmp)?)?;

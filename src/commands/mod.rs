@@ -2,17 +2,20 @@
 
 pub mod batch;
 pub mod bench;
+pub mod chart;
 pub mod compare;
 pub mod dataset;
 pub mod eval;
 pub mod map;
 pub mod model;
+pub mod plot;
 pub mod render;
 pub mod run;
 pub mod schema;
 pub mod soak;
 pub mod study;
 pub mod train;
+pub mod viewer;
 
 use std::path::{Path, PathBuf};
 use std::sync::OnceLock;
@@ -61,6 +64,14 @@ pub fn inputs_of(scenario: &Scenario, weights: Option<&Path>) -> Vec<PathBuf> {
         files.push(crossloop_scenarios::replay::log_path(scenario, r));
     }
     files
+}
+
+/// What a run keeps beyond its report's metrics and trajectories.
+#[derive(clap::ValueEnum, Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Record {
+    /// Every prediction and planned speed profile, and the ego's per-tick series: the data of
+    /// `crossloop replay` and `crossloop plot`.
+    Predictions,
 }
 
 /// Options of a replayed AV2 log (a `scenario_*.parquet`, or a file with `[replay]`).

@@ -1,4 +1,4 @@
-//! `crossloop render`: draws a run report over its map as SVG (lanes, crossings, drivable areas,
+//! `crossloop render`: draws a run report over its map as SVG or PNG (lanes, crossings, drivable areas,
 //! trajectories, final footprints, collisions).
 
 use std::fmt::Write as _;
@@ -19,8 +19,11 @@ pub struct RenderArgs {
     /// Run report written by `crossloop run --out`.
     pub report: PathBuf,
     /// Output SVG file.
+    #[arg(long, required_unless_present = "png")]
+    pub svg: Option<PathBuf>,
+    /// Output PNG file (the SVG rasterised).
     #[arg(long)]
-    pub svg: PathBuf,
+    pub png: Option<PathBuf>,
     /// Map file, if the report's map path is not reachable from here.
     #[arg(long)]
     pub map: Option<String>,
@@ -36,6 +39,36 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
     let text = read_text(&args.report, MAX_REPORT_FILE_BYTES)?;
     let report: RunReport = serde_json::from_str(&text)
         .with_context(|| format!("{}: not a crossloop run report", args.report.display()))?;
+    check_positions(&args.report, &report)?;
+    let map_arg = args.map.as_deref().unwrap_or(&report.map);
+    let mut outputs = Outputs::reading(
+        std::iter::once(args.report.as_path())
+            .chain((!map_arg.starts_with("builtin:")).then(|| std::path::Path::new(map_arg))),
+    );
+    for p in args.svg.iter().chain(&args.png) {
+        outputs.claim(p)?;
+    }
+    let map = super::map::load(map_arg)?;
+    if let Some(t) = args.tick {
+        anyhow::ensure!(
+            t >= 1 && t < report.ticks,
+            "--tick {t}: the run has ticks 1…{}",
+            report.ticks.saturating_sub(1)
+        );
+    }
+    let doc = svg(&report, &map, args.tick);
+    if let Some(p) = &args.png {
+        write_output(p, &super::chart::png(&doc)?)?;
+    }
+    if let Some(p) = &args.svg {
+        write_output(p, doc.as_bytes())?;
+    }
+    Ok(())
+}
+
+/// An error naming the first recorded position of `report` (read from `path`) that is not
+/// finite or beyond the coordinate limit.
+pub fn check_positions(path: &std::path::Path, report: &RunReport) -> anyhow::Result<()> {
     for a in &report.agents {
         if let Some((k, p)) = a
             .positions
@@ -45,28 +78,14 @@ pub fn run(args: RenderArgs) -> anyhow::Result<()> {
         {
             anyhow::bail!(
                 "{}: agents.{}.positions.{k}: [{}, {}] is not finite or beyond ±{MAX_COORD_M} m",
-                args.report.display(),
+                path.display(),
                 a.id.0,
                 p[0],
                 p[1]
             );
         }
     }
-    let map_arg = args.map.as_deref().unwrap_or(&report.map);
-    let mut outputs = Outputs::reading(
-        std::iter::once(args.report.as_path())
-            .chain((!map_arg.starts_with("builtin:")).then(|| std::path::Path::new(map_arg))),
-    );
-    outputs.claim(&args.svg)?;
-    let map = super::map::load(map_arg)?;
-    if let Some(t) = args.tick {
-        anyhow::ensure!(
-            t >= 1 && t < report.ticks,
-            "--tick {t}: the run has ticks 1…{}",
-            report.ticks.saturating_sub(1)
-        );
-    }
-    write_output(&args.svg, svg(&report, &map, args.tick).as_bytes())
+    Ok(())
 }
 
 /// Largest run report read (bytes).

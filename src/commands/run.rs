@@ -42,6 +42,10 @@ pub struct RunArgs {
     /// Write the JSON report here.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Also record every prediction and planned profile in the report (for `crossloop replay`
+    /// and `crossloop plot`).
+    #[arg(long, value_enum)]
+    pub record: Option<super::Record>,
     /// Write the per-tick log here (`.csv`, else JSON lines).
     #[arg(long)]
     pub log: Option<PathBuf>,
@@ -103,7 +107,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         let e = scenario.ego.as_ref()?;
         e.predictor.map(|p| p.as_str().to_string())
     });
-    let out = match &predictor {
+    let mut out = match &predictor {
         None => run_with(&scenario, &opts, |_| {})?,
         Some(name) => {
             let choice = super::compare::choices_with(
@@ -121,6 +125,11 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             )?
         }
     };
+    if args.record == Some(super::Record::Predictions) {
+        out.report.recording = Some(Box::new(crossloop_scenarios::recording::Recording::of(
+            &out.log,
+        )));
+    }
     if let Some(path) = &args.out {
         let json = serde_json::to_vec_pretty(&out.report).context("serialising the report")?;
         write_output(path, &json)?;
@@ -148,7 +157,6 @@ fn serde_name(v: impl serde::Serialize) -> String {
 
 /// The readable summary table.
 pub fn summary(r: &RunReport) -> String {
-    let s = &r.safety;
     let mut t = String::new();
     let _ = writeln!(
         t,
@@ -160,51 +168,7 @@ pub fn summary(r: &RunReport) -> String {
         r.planner,
         r.accuracy.predictor
     );
-    let rows = [
-        (
-            "collisions (all / ego / ego–ped)",
-            format!(
-                "{} / {} / {}",
-                s.collisions, s.ego_collisions, s.ego_pedestrian_collisions
-            ),
-        ),
-        ("max impact speed", opt(s.impact_speed_mps, "m/s")),
-        ("min ego–pedestrian distance", opt(s.min_distance_m, "m")),
-        ("min TTC", opt(s.min_ttc_s, "s")),
-        ("max deceleration", format!("{:.2} m/s²", s.max_decel_mps2)),
-        ("max jerk", format!("{:.2} m/s³", s.max_jerk_mps3)),
-        ("time to goal", opt(s.time_to_goal_s, "s")),
-        ("progress", format!("{:.1} m", s.progress_m)),
-        (
-            "TET / TIT (τ 1.5 s)",
-            format!("{:.2} s / {:.2} s²", s.tet_s, s.tit_s2),
-        ),
-        ("PET on crossings", opt(s.pet_s, "s")),
-        ("yield violations", s.yield_violations.to_string()),
-        ("hard brakes (< −4 m/s²)", s.hard_brakes.to_string()),
-        (
-            "false alarms / missed conflicts",
-            format!("{} / {}", s.false_alarm_brakes, s.missed_conflicts),
-        ),
-        ("brake onset vs first step in", opt(s.brake_onset_s, "s")),
-        ("predictor", r.accuracy.predictor.clone()),
-        (
-            "predictions scored (partial)",
-            format!(
-                "{} ({})",
-                r.accuracy.predictions, r.accuracy.partial.predictions
-            ),
-        ),
-        (
-            "closed-loop ADE / FDE",
-            format!(
-                "{} / {}",
-                opt(r.accuracy.ade, "m"),
-                opt(r.accuracy.fde, "m")
-            ),
-        ),
-    ];
-    for (k, v) in rows {
+    for (k, v) in metric_rows(r) {
         let _ = writeln!(t, "  {k:<34} {v}");
     }
     let _ = writeln!(t, "  {:<34} {}", "perception", r.perception.sensor.label());
@@ -265,6 +229,55 @@ pub fn summary(r: &RunReport) -> String {
         );
     }
     t
+}
+
+/// The report's metrics as (label, value with unit) rows: the summary table and the viewer's.
+pub fn metric_rows(r: &RunReport) -> Vec<(&'static str, String)> {
+    let s = &r.safety;
+    vec![
+        (
+            "collisions (all / ego / ego–ped)",
+            format!(
+                "{} / {} / {}",
+                s.collisions, s.ego_collisions, s.ego_pedestrian_collisions
+            ),
+        ),
+        ("max impact speed", opt(s.impact_speed_mps, "m/s")),
+        ("min ego–pedestrian distance", opt(s.min_distance_m, "m")),
+        ("min TTC", opt(s.min_ttc_s, "s")),
+        ("max deceleration", format!("{:.2} m/s²", s.max_decel_mps2)),
+        ("max jerk", format!("{:.2} m/s³", s.max_jerk_mps3)),
+        ("time to goal", opt(s.time_to_goal_s, "s")),
+        ("progress", format!("{:.1} m", s.progress_m)),
+        (
+            "TET / TIT (τ 1.5 s)",
+            format!("{:.2} s / {:.2} s²", s.tet_s, s.tit_s2),
+        ),
+        ("PET on crossings", opt(s.pet_s, "s")),
+        ("yield violations", s.yield_violations.to_string()),
+        ("hard brakes (< −4 m/s²)", s.hard_brakes.to_string()),
+        (
+            "false alarms / missed conflicts",
+            format!("{} / {}", s.false_alarm_brakes, s.missed_conflicts),
+        ),
+        ("brake onset vs first step in", opt(s.brake_onset_s, "s")),
+        ("predictor", r.accuracy.predictor.clone()),
+        (
+            "predictions scored (partial)",
+            format!(
+                "{} ({})",
+                r.accuracy.predictions, r.accuracy.partial.predictions
+            ),
+        ),
+        (
+            "closed-loop ADE / FDE",
+            format!(
+                "{} / {}",
+                opt(r.accuracy.ade, "m"),
+                opt(r.accuracy.fde, "m")
+            ),
+        ),
+    ]
 }
 
 fn tick_log(log: &RunLog, csv: bool) -> anyhow::Result<String> {

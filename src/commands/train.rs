@@ -7,7 +7,7 @@ use anyhow::Context;
 use clap::Args;
 use crossloop_predictor::train::dataset::Dataset;
 use crossloop_predictor::train::{BEST_FILE, CSV_FILE, EpochRecord, TrainConfig, Trainer};
-use plotters::prelude::*;
+use plotters::style::RGBColor;
 
 use crate::output::{Outputs, print, write_output};
 
@@ -187,57 +187,24 @@ type Series = (&'static str, RGBColor, fn(&EpochRecord) -> f64);
 
 /// Training loss, validation ADE and the CVM's validation ADE per epoch, as SVG.
 fn plot(path: &Path, history: &[EpochRecord]) -> anyhow::Result<()> {
-    let mut svg = String::new();
-    {
-        let root = SVGBackend::with_string(&mut svg, (720, 420)).into_drawing_area();
-        root.fill(&WHITE)
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        let top = history
-            .iter()
-            .flat_map(|r| [r.train_loss, r.val_ade, r.cvm_ade])
-            .filter(|v| v.is_finite())
-            .fold(0.0f64, f64::max)
-            * 1.1;
-        let mut chart = ChartBuilder::on(&root)
-            .caption("Snapshot training", ("sans-serif", 20))
-            .margin(12)
-            .x_label_area_size(36)
-            .y_label_area_size(52)
-            .build_cartesian_2d(
-                0.5f64..history.len().max(1) as f64 + 0.5,
-                0.0f64..top.max(0.1),
-            )
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        chart
-            .configure_mesh()
-            .x_desc("epoch")
-            .y_desc("m")
-            .draw()
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        let series: [Series; 3] = [
-            ("training loss (ADE)", BLUE, |r| r.train_loss),
-            ("validation ADE", RED, |r| r.val_ade),
-            ("CVM validation ADE", RGBColor(120, 120, 120), |r| r.cvm_ade),
-        ];
-        for (label, color, f) in series {
-            chart
-                .draw_series(LineSeries::new(
-                    history.iter().map(|r| (r.epoch as f64, f(r))),
-                    color.stroke_width(2),
-                ))
-                .map_err(|e| anyhow::anyhow!("plot: {e}"))?
-                .label(label)
-                .legend(move |(x, y)| {
-                    PathElement::new(vec![(x, y), (x + 18, y)], color.stroke_width(2))
-                });
-        }
-        chart
-            .configure_series_labels()
-            .background_style(WHITE.mix(0.8))
-            .border_style(BLACK)
-            .draw()
-            .map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-        root.present().map_err(|e| anyhow::anyhow!("plot: {e}"))?;
-    }
+    use super::chart::{Line, lines};
+    let series: [Series; 3] = [
+        ("training loss (ADE)", RGBColor(0, 0, 255), |r| r.train_loss),
+        ("validation ADE", RGBColor(255, 0, 0), |r| r.val_ade),
+        ("CVM validation ADE", RGBColor(120, 120, 120), |r| r.cvm_ade),
+    ];
+    let svg = lines(
+        "Snapshot training",
+        "epoch",
+        "m",
+        &series.map(|(label, colour, f)| Line {
+            label: label.into(),
+            colour,
+            points: history
+                .iter()
+                .map(|r| (r.epoch as f64, Some(f(r)).filter(|v| v.is_finite())))
+                .collect(),
+        }),
+    )?;
     write_output(path, svg.as_bytes())
 }

@@ -2,6 +2,7 @@
 
 mod authoring;
 mod av2_data;
+mod browser;
 mod cli;
 mod cli_safety;
 mod closed_loop;
@@ -10,6 +11,7 @@ mod external;
 mod fuzz_regressions;
 mod helpers;
 mod perception;
+mod plots;
 mod plugins;
 mod prediction_loop;
 mod properties;
@@ -20,3 +22,4 @@ mod snapshot_model;
 mod study;
 mod traffic;
 mod training;
+mod viewer;

@@ -61,6 +61,35 @@ fn mean(v: &[f64]) -> Option<f64> {
     (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
+/// Displacement error of each step of `p` against the log, while the agent is in it.
+fn errors_of(log: &RunLog, p: &crate::record::PredictionRecord) -> Vec<f64> {
+    p.positions
+        .iter()
+        .enumerate()
+        .map_while(|(k, q)| {
+            log.state(p.tick + k as u64, p.id)
+                .map(|s| s.position.distance(*q))
+        })
+        .collect()
+}
+
+/// Mean displacement error at each of the 60 prediction steps over the complete predictions
+/// (m); empty when there are none.
+pub fn error_by_step(log: &RunLog) -> Vec<f64> {
+    let mut sum = vec![0.0; PREDICTION_STEPS];
+    let mut n = 0usize;
+    for e in log.predictions.iter().map(|p| errors_of(log, p)) {
+        if e.len() == PREDICTION_STEPS {
+            sum.iter_mut().zip(&e).for_each(|(s, e)| *s += e);
+            n += 1;
+        }
+    }
+    if n == 0 {
+        return Vec::new();
+    }
+    sum.into_iter().map(|s| s / n as f64).collect()
+}
+
 /// Scores every recorded prediction.
 pub fn compute(log: &RunLog) -> AccuracyMetrics {
     let ego = log.ego();
@@ -68,15 +97,7 @@ pub fn compute(log: &RunLog) -> AccuracyMetrics {
         (vec![], vec![], vec![], vec![], vec![], vec![]);
     let (mut near_a, mut near_f, mut part_a, mut part_f) = (vec![], vec![], vec![], vec![]);
     for p in &log.predictions {
-        let errors: Vec<f64> = p
-            .positions
-            .iter()
-            .enumerate()
-            .map_while(|(k, q)| {
-                log.state(p.tick + k as u64, p.id)
-                    .map(|s| s.position.distance(*q))
-            })
-            .collect();
+        let errors = errors_of(log, p);
         if errors.is_empty() {
             continue;
         }
@@ -157,5 +178,27 @@ mod tests {
         assert_eq!(a.near_ego.predictions, 1);
         assert_eq!(a.partial.predictions, 1);
         assert!((a.partial.ade.expect("partial") - 1.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn error_by_step_averages_complete_predictions_step_by_step() {
+        let mut log = ego_and_pedestrian(0.0, DVec2::new(5.0, 0.0), 100);
+        // Two complete predictions drifting 0.1 m and 0.3 m per step along y; one cut short.
+        for (tick, rate) in [(5, 0.1), (10, 0.3), (80, 5.0)] {
+            log.predictions.push(PredictionRecord {
+                tick,
+                id: AgentId(1),
+                positions: (0..60).map(|k| DVec2::new(5.0, rate * k as f64)).collect(),
+            });
+        }
+        let e = error_by_step(&log);
+        assert_eq!(e.len(), 60);
+        for (k, e) in e.iter().enumerate() {
+            assert!((e - 0.2 * k as f64).abs() < 1e-9, "step {k}: {e}");
+        }
+        let ade = compute(&log).ade.expect("ade");
+        assert!((ade - e.iter().sum::<f64>() / 60.0).abs() < 1e-9);
+        log.predictions.clear();
+        assert!(error_by_step(&log).is_empty());
     }
 }

@@ -25,27 +25,40 @@ pub(crate) fn cuboid_of(f: &Footprint) -> Cuboid {
 /// Smallest distance between the ego's and any pedestrian's footprint over the run (m; 0 when
 /// they touch). `None` without an ego or pedestrians.
 pub fn min_ego_pedestrian_distance(log: &RunLog) -> Option<f64> {
-    let ego = log.agent(log.ego()?)?.clone();
+    ego_pedestrian_distance_series(log)
+        .into_iter()
+        .flatten()
+        .reduce(f64::min)
+}
+
+/// Per tick of the log, the gap between the ego's footprint and the nearest pedestrian's within
+/// 60 m (m; 0 when they touch); `None` at ticks without the ego or such a pedestrian.
+pub fn ego_pedestrian_distance_series(log: &RunLog) -> Vec<Option<f64>> {
+    let Some(ego) = log.ego().and_then(|id| log.agent(id)).cloned() else {
+        return vec![None; log.ticks.len()];
+    };
     let ego_box = cuboid_of(&ego.footprint);
-    let mut best: Option<f64> = None;
-    for tick in &log.ticks {
-        let Some(e) = tick.state(ego.id) else {
-            continue;
-        };
-        let ep = pose_of(e);
-        for s in &tick.states {
-            let Some(info) = log.agent(s.id) else {
-                continue;
-            };
-            if info.kind != AgentKind::Pedestrian || e.position.distance(s.position) > 60.0 {
-                continue;
-            }
-            let d = query::distance(&ep, &ego_box, &pose_of(s), &cuboid_of(&info.footprint))
-                .map_or(f64::INFINITY, |d| f64::from(d.distance));
-            best = Some(best.map_or(d, |b| b.min(d)));
-        }
-    }
-    best
+    log.ticks
+        .iter()
+        .map(|tick| {
+            let e = tick.state(ego.id)?;
+            let ep = pose_of(e);
+            tick.states
+                .iter()
+                .filter_map(|s| {
+                    let info = log.agent(s.id)?;
+                    if info.kind != AgentKind::Pedestrian || e.position.distance(s.position) > 60.0
+                    {
+                        return None;
+                    }
+                    Some(
+                        query::distance(&ep, &ego_box, &pose_of(s), &cuboid_of(&info.footprint))
+                            .map_or(f64::INFINITY, |d| f64::from(d.distance)),
+                    )
+                })
+                .reduce(f64::min)
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -9,6 +9,7 @@ pub mod crossing;
 pub mod detection;
 pub mod distance;
 pub mod progress;
+pub mod series;
 pub mod ttc;
 
 use serde::{Deserialize, Serialize};

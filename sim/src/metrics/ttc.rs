@@ -37,20 +37,22 @@ pub fn ego_pedestrian_tet_tit(log: &RunLog, tau: f64) -> (f64, f64) {
         })
 }
 
-/// Per tick, the smallest TTC between the ego and agents whose kind passes `keep`.
+/// Per tick of the log, the smallest TTC between the ego and agents whose kind passes `keep`
+/// (`None` at ticks without the ego or a meeting within `horizon_s`).
 pub fn ttc_series(
     log: &RunLog,
     horizon_s: f64,
     keep: impl Fn(crate::components::AgentKind) -> bool,
 ) -> Vec<Option<f64>> {
     let Some(ego) = log.ego().and_then(|id| log.agent(id)).cloned() else {
-        return Vec::new();
+        return vec![None; log.ticks.len()];
     };
     let ego_box = cuboid_of(&ego.footprint);
     let mut series = Vec::with_capacity(log.ticks.len());
     for tick in &log.ticks {
         let mut best: Option<f64> = None;
         let Some(e) = tick.state(ego.id) else {
+            series.push(None);
             continue;
         };
         let ev = parry2d::math::Vector::new(e.velocity_mps.x as f32, e.velocity_mps.y as f32);
