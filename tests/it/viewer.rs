@@ -163,6 +163,23 @@ fn the_replay_page_draws_the_recorded_run_at_the_slider_tick() {
             assert_eq!(st["predictions"], json!(made), "tick {tick}");
         }
     }
+    // The pedestrian's path crosses the ego's route (y = −1.75 m) once, on its walk at x = 140 m:
+    // one conflict point there, reached at the first tick its recorded path is past the route.
+    b.eval("(() => { const r = document.getElementById('run'); r.value = '1'; r.dispatchEvent(new Event('change')); })()");
+    let conflicts = b.eval("crossloopViewer.conflicts()");
+    assert_eq!(conflicts.as_array().map(Vec::len), Some(1), "{conflicts}");
+    let c = &conflicts[0];
+    let (cx, cy) = (c["x"].as_f64().expect("x"), c["y"].as_f64().expect("y"));
+    assert!((cx - 140.0).abs() < 0.05 && (cy + 1.75).abs() < 0.05, "{c}");
+    let cvm = &runs[1]["report"];
+    let reached = c["tick"].as_u64().expect("tick");
+    let ped_id = c["id"].as_u64().expect("id");
+    let before = position(cvm, ped_id, reached - 1).expect("before");
+    let after = position(cvm, ped_id, reached).expect("after");
+    assert!(
+        before[1] < -1.75 && after[1] >= -1.75,
+        "{before:?} {after:?}"
+    );
     // Zoomed onto the pedestrian of the snapshot run while it is on the road: its pixel is
     // pedestrian green, and one of Snapshot's predicted points lies on Snapshot's purple.
     let snap = &runs[2]["report"];
