@@ -1,6 +1,7 @@
 //! Line charts and colour grids as SVG (plotters), and SVG → PNG (resvg): the report plots of
 //! `crossloop plot`, `train` and `render --png`.
 
+use crossloop_scenarios::study::plot::padded_range as span;
 use plotters::prelude::*;
 
 /// One line of a chart: `None` values leave a gap.
@@ -16,23 +17,6 @@ pub struct Line {
 /// A plotters error as an anyhow error.
 fn err<E: std::fmt::Display>(e: E) -> anyhow::Error {
     anyhow::anyhow!("plot: {e}")
-}
-
-/// The range of `v` with 5 % padding (a unit range around a constant, 0…1 when empty).
-fn span(v: impl Iterator<Item = f64>) -> (f64, f64) {
-    let (lo, hi) = v
-        .filter(|x| x.is_finite())
-        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-            (a.min(x), b.max(x))
-        });
-    if !lo.is_finite() {
-        (0.0, 1.0)
-    } else if hi - lo < 1e-9 {
-        (lo - 0.5, hi + 0.5)
-    } else {
-        let pad = 0.05 * (hi - lo);
-        (lo - pad, hi + pad)
-    }
 }
 
 /// A 720×420 line chart of `lines` as an SVG document.

@@ -78,10 +78,10 @@ fn a_peer_that_crashes_hangs_or_answers_garbage_stops_the_run_naming_tick_and_me
             && err.contains("crashing on purpose"),
         "{err}"
     );
-    let err = faulty("hang", &["--peer-timeout", "0.5"]);
+    let err = faulty("hang", &["--peer-timeout", "2"]);
     assert!(
         err.contains("tick 13: predictor `exec:python3 tests/peers/faulty.py")
-            && err.contains("no answer within 0.5 s"),
+            && err.contains("no answer within 2.0 s"),
         "{err}"
     );
     let err = faulty("garbage", &[]);

@@ -2,6 +2,28 @@
 
 use std::path::PathBuf;
 
+/// Runs the `crossloop` binary in the package root, with `CROSSLOOP_WEIGHTS` unset.
+pub fn crossloop(args: &[&str]) -> std::process::Output {
+    std::process::Command::new(env!("CARGO_BIN_EXE_crossloop"))
+        .args(args)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .env_remove("CROSSLOOP_WEIGHTS")
+        .output()
+        .expect("runs")
+}
+
+/// The standard output of a run that succeeded (a panic with its standard error otherwise).
+pub fn ok(o: &std::process::Output) -> String {
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(o.status.success(), "failed: {err}");
+    String::from_utf8_lossy(&o.stdout).into_owned()
+}
+
+/// A UTF-8 path as text.
+pub fn s(p: &std::path::Path) -> &str {
+    p.to_str().expect("utf-8 path")
+}
+
 /// Path of a file under `../shared` (tests run from the package root).
 pub fn shared(rel: &str) -> PathBuf {
     PathBuf::from(env!("CARGO_MANIFEST_DIR"))

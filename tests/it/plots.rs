@@ -1,29 +1,9 @@
 //! `crossloop plot` and `render --png`: the report plots hold the runs' own series, the Euro NCAP
 //! grid one cell per tested (speed, impact position), PNGs are images of the SVGs' size.
 
-use std::path::Path;
-use std::process::{Command, Output};
-
 use serde_json::{Value, json};
 
-fn crossloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_crossloop"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env_remove("CROSSLOOP_WEIGHTS")
-        .output()
-        .expect("runs")
-}
-
-fn ok(o: &Output) -> String {
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "failed: {err}");
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
+use super::helpers::{crossloop, ok, s};
 
 /// Width and height of a PNG (from its IHDR chunk).
 fn png_size(bytes: &[u8]) -> (u32, u32) {

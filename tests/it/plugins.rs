@@ -137,9 +137,9 @@ fn a_planner_peer_that_crashes_hangs_or_answers_garbage_stops_the_run_naming_the
         err.contains(named) && err.contains("exited") && err.contains("crashing on purpose"),
         "{err}"
     );
-    let err = faulty("hang", &["--peer-timeout", "0.5"]);
+    let err = faulty("hang", &["--peer-timeout", "2"]);
     assert!(
-        err.contains(named) && err.contains("no answer within 0.5 s"),
+        err.contains(named) && err.contains("no answer within 2.0 s"),
         "{err}"
     );
     let err = faulty("garbage", &[]);

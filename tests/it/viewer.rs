@@ -3,31 +3,12 @@
 //! drawn); load time and frame rate of a 60 s, 50-agent comparison; bad inputs.
 
 use std::path::Path;
-use std::process::{Command, Output};
 use std::time::Duration;
 
 use serde_json::{Value, json};
 
 use super::browser::{Browser, chromium_or_skip};
-
-fn crossloop(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_crossloop"))
-        .args(args)
-        .current_dir(env!("CARGO_MANIFEST_DIR"))
-        .env_remove("CROSSLOOP_WEIGHTS")
-        .output()
-        .expect("runs")
-}
-
-fn ok(o: &Output) -> String {
-    let err = String::from_utf8_lossy(&o.stderr);
-    assert!(o.status.success(), "failed: {err}");
-    String::from_utf8_lossy(&o.stdout).into_owned()
-}
-
-fn s(p: &Path) -> &str {
-    p.to_str().expect("utf-8 path")
-}
+use super::helpers::{crossloop, ok, s};
 
 /// Writes a recorded comparison of `scenario` (none, cvm, snapshot; seed 1) and its HTML page.
 fn recorded(dir: &Path, scenario: &str) -> (Value, std::path::PathBuf) {

@@ -22,6 +22,24 @@ fn escape(s: &str) -> String {
         .replace('>', "&gt;")
 }
 
+/// The range of the finite values of `v` with 5 % padding on each side (a unit range around a
+/// constant, 0…1 when there are none).
+pub fn padded_range(v: impl Iterator<Item = f64>) -> (f64, f64) {
+    let (lo, hi) = v
+        .filter(|x| x.is_finite())
+        .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+            (a.min(x), b.max(x))
+        });
+    if !lo.is_finite() {
+        (0.0, 1.0)
+    } else if hi - lo < 1e-9 {
+        (lo - 0.5, hi + 0.5)
+    } else {
+        let pad = 0.05 * (hi - lo);
+        (lo - pad, hi + pad)
+    }
+}
+
 /// A plot frame: axes, ticks, labels; maps data to pixels.
 struct Frame {
     x: (f64, f64),
@@ -29,23 +47,10 @@ struct Frame {
 }
 
 impl Frame {
-    fn new(xs: impl Iterator<Item = f64> + Clone, ys: impl Iterator<Item = f64> + Clone) -> Self {
-        let span = |v: &mut dyn Iterator<Item = f64>| {
-            let (lo, hi) = v.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
-                (a.min(x), b.max(x))
-            });
-            if !lo.is_finite() {
-                (0.0, 1.0)
-            } else if hi - lo < 1e-9 {
-                (lo - 0.5, hi + 0.5)
-            } else {
-                let pad = 0.05 * (hi - lo);
-                (lo - pad, hi + pad)
-            }
-        };
+    fn new(xs: impl Iterator<Item = f64>, ys: impl Iterator<Item = f64>) -> Self {
         Self {
-            x: span(&mut xs.clone()),
-            y: span(&mut ys.clone()),
+            x: padded_range(xs),
+            y: padded_range(ys),
         }
     }
 
