@@ -137,13 +137,17 @@ pub fn run(args: ViewerArgs) -> anyhow::Result<()> {
     let html = page(&runs, &map)?;
     write_output(&args.html, html.as_bytes())?;
     let unrecorded = runs.iter().filter(|r| r.recording.is_none()).count();
+    let size = if html.len() >= 1_000_000 {
+        format!("{:.1} MB", html.len() as f64 / 1e6)
+    } else {
+        format!("{} kB", html.len().div_ceil(1000))
+    };
     let mut msg = format!(
-        "{}: {} run{} of {} ticks, {:.1} MB",
+        "{}: {} run{} of {} ticks, {size}",
         args.html.display(),
         runs.len(),
         if runs.len() == 1 { "" } else { "s" },
         runs[0].ticks,
-        html.len() as f64 / 1e6
     );
     if unrecorded > 0 {
         msg.push_str(&format!(
