@@ -2,7 +2,8 @@
 //! comparison, the ego's speed and acceleration, the gap to the nearest pedestrian and the TTC
 //! against time per predictor, and the closed-loop error against the prediction horizon; from a
 //! batch's JSON lines, one Euro NCAP colour grid (speed × impact position) per family and
-//! predictor; from `eval av2 --robustness`, ADE and FDE against the observed steps.
+//! predictor and a metric against each swept key; from a study, the metric against each swept
+//! key per family; from `eval av2 --robustness`, ADE and FDE against the observed steps.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -22,7 +23,7 @@ use crate::output::{Outputs, print, write_output};
 #[derive(Args, Debug)]
 pub struct PlotArgs {
     /// A run report or comparison written with `--record predictions`, a batch's JSON lines
-    /// (`batch --out`), an `eval av2 --robustness` report, or a scenario (`builtin:NAME`,
+    /// (`batch --out`), a study (`study --out`), an `eval av2 --robustness` report, or a scenario (`builtin:NAME`,
     /// `.toml`: compared first, recorded, with `--predictors`).
     pub input: PathBuf,
     /// With a scenario: the predictors compared.
@@ -38,6 +39,10 @@ pub struct PlotArgs {
     /// Also write each plot as PNG.
     #[arg(long)]
     pub png: bool,
+    /// With a batch or a study: the metric drawn against each swept key (a `study` metric
+    /// name, e.g. "min TTC s", "time to goal s", "ADE m").
+    #[arg(long, default_value = "pedestrian collisions")]
+    pub metric: String,
     /// The comparison's seed to plot (default: its first; with a scenario, its first seed).
     #[arg(long)]
     pub seed: Option<u64>,
@@ -275,6 +280,103 @@ fn ncap_plots(records: &[BatchRecord]) -> anyhow::Result<Vec<(String, String)>> 
         .collect()
 }
 
+/// The numeric `key=value` pairs of a variant label (`a=1,b=2`).
+fn swept_values(variant: &str) -> Vec<(&str, f64)> {
+    variant
+        .split(',')
+        .filter_map(|kv| {
+            let (k, v) = kv.split_once('=')?;
+            Some((k.trim(), v.trim().parse().ok()?))
+        })
+        .collect()
+}
+
+/// Per family and swept key with two or more values: `metric`'s mean against the key's value,
+/// one line per predictor (the other keys' values pooled).
+fn sweep_plots(records: &[BatchRecord], metric: &str) -> anyhow::Result<Vec<(String, String)>> {
+    let m = crossloop_scenarios::study::METRICS
+        .iter()
+        .find(|m| m.name == metric)
+        .with_context(|| {
+            format!(
+                "--metric {metric}: unknown (known: {})",
+                crossloop_scenarios::study::METRICS
+                    .iter()
+                    .map(|m| m.name)
+                    .collect::<Vec<_>>()
+                    .join(", ")
+            )
+        })?;
+    /// Sum and count of the metric per predictor and swept value (0.001 units).
+    type Means<'a> = BTreeMap<&'a str, BTreeMap<i64, (f64, usize)>>;
+    let mut groups: BTreeMap<(&str, &str), Means> = BTreeMap::new();
+    let mut predictors: Vec<&str> = Vec::new();
+    for r in records {
+        if !predictors.contains(&r.predictor.as_str()) {
+            predictors.push(&r.predictor);
+        }
+        let Some(v) = (m.value)(r) else { continue };
+        for (key, x) in swept_values(&r.variant) {
+            let e = groups
+                .entry((&r.family, key))
+                .or_default()
+                .entry(&r.predictor)
+                .or_default()
+                .entry((x * 1000.0).round() as i64)
+                .or_default();
+            e.0 += v;
+            e.1 += 1;
+        }
+    }
+    let stem_of = |s: &str| -> String {
+        s.chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect()
+    };
+    groups
+        .into_iter()
+        .filter(|(_, by)| by.values().any(|v| v.len() > 1))
+        .map(|((family, key), by)| {
+            let series: Vec<Line> = predictors
+                .iter()
+                .enumerate()
+                .filter_map(|(k, p)| {
+                    let points = by.get(p)?;
+                    Some(Line {
+                        label: (*p).to_string(),
+                        colour: predictor_colour(p, k),
+                        points: points
+                            .iter()
+                            .map(|(x, (sum, n))| (*x as f64 / 1000.0, Some(sum / *n as f64)))
+                            .collect(),
+                    })
+                })
+                .collect();
+            let svg = lines(
+                &format!("{family}: {metric} by {key}"),
+                key,
+                metric,
+                &series,
+            )?;
+            Ok((
+                format!(
+                    "sweep_{}_{}_{}",
+                    stem_of(family),
+                    stem_of(key),
+                    stem_of(metric)
+                ),
+                svg,
+            ))
+        })
+        .collect()
+}
+
 /// ADE and FDE against the observed steps of an `eval av2 --robustness` report.
 fn robustness_plot(path: &Path, v: &serde_json::Value) -> anyhow::Result<Vec<(String, String)>> {
     let curve = v["robustness"]
@@ -315,15 +417,13 @@ fn robustness_plot(path: &Path, v: &serde_json::Value) -> anyhow::Result<Vec<(St
 }
 
 /// The plots of the file at `path` (its text `text`): (file stem, SVG).
-fn plots_of(path: &Path, text: &str, seed: Option<u64>) -> anyhow::Result<Vec<(String, String)>> {
+fn plots_of(
+    path: &Path,
+    text: &str,
+    seed: Option<u64>,
+    metric: &str,
+) -> anyhow::Result<Vec<(String, String)>> {
     let first = text.lines().find(|l| !l.trim().is_empty()).unwrap_or("");
-    if let Ok(v) = serde_json::from_str::<serde_json::Value>(text) {
-        if v.get("robustness").is_some() {
-            return robustness_plot(path, &v);
-        }
-        let runs = super::viewer::runs_of(path, text, seed)?;
-        return run_plots(&runs).with_context(|| path.display().to_string());
-    }
     if serde_json::from_str::<BatchRecord>(first).is_ok() {
         let records = text
             .lines()
@@ -334,10 +434,32 @@ fn plots_of(path: &Path, text: &str, seed: Option<u64>) -> anyhow::Result<Vec<(S
                     .with_context(|| format!("{}:{}: not a batch record", path.display(), i + 1))
             })
             .collect::<anyhow::Result<Vec<_>>>()?;
-        return ncap_plots(&records).with_context(|| path.display().to_string());
+        let mut plots = sweep_plots(&records, metric)?;
+        if records.iter().any(|r| r.ncap.is_some()) {
+            plots.extend(ncap_plots(&records).with_context(|| path.display().to_string())?);
+        }
+        anyhow::ensure!(
+            !plots.is_empty(),
+            "{}: no Euro NCAP cell and no swept key with two or more values",
+            path.display()
+        );
+        return Ok(plots);
+    }
+    if let Ok(v) = serde_json::from_str::<serde_json::Value>(text) {
+        if v.get("robustness").is_some() {
+            return robustness_plot(path, &v);
+        }
+        if v.get("families").is_some() && v.get("runs").is_some() {
+            let study: crossloop_scenarios::study::Study = serde_json::from_value(v)
+                .with_context(|| format!("{}: not a crossloop study", path.display()))?;
+            let records: Vec<BatchRecord> = study.runs.into_iter().map(|r| r.record).collect();
+            return sweep_plots(&records, metric).with_context(|| path.display().to_string());
+        }
+        let runs = super::viewer::runs_of(path, text, seed)?;
+        return run_plots(&runs).with_context(|| path.display().to_string());
     }
     anyhow::bail!(
-        "{}: neither a run report, a comparison, batch JSON lines nor an `eval av2 --robustness` report",
+        "{}: neither a run report, a comparison, batch JSON lines, a study nor an `eval av2 --robustness` report",
         path.display()
     )
 }
@@ -377,7 +499,7 @@ pub fn run(a: PlotArgs) -> anyhow::Result<()> {
         scenario_plots(&a, &name)?
     } else {
         let text = read_text(&a.input, MAX_INPUT_BYTES)?;
-        plots_of(&a.input, &text, a.seed)?
+        plots_of(&a.input, &text, a.seed, &a.metric)?
     };
     std::fs::create_dir_all(&a.out_dir)
         .with_context(|| format!("{}: cannot create the folder", a.out_dir.display()))?;

@@ -151,6 +151,22 @@ fn a_batch_gives_one_ncap_cell_per_tested_speed_and_impact_position() {
         })
         .count();
     assert_eq!(filled, cells.len());
+    // The metric against each swept key: one line (one predictor) with a point per speed.
+    let speeds: std::collections::BTreeSet<String> = records
+        .iter()
+        .map(|r| r["ncap"]["test_speed_kmh"].to_string())
+        .collect();
+    let sweep = plots.join(format!(
+        "sweep_{family}_speed_kmh_pedestrian_collisions.svg"
+    ));
+    let svg =
+        std::fs::read_to_string(&sweep).unwrap_or_else(|e| panic!("{}: {e}", sweep.display()));
+    let lines = polylines(&svg);
+    assert_eq!(
+        lines.iter().filter(|l| l.len() == speeds.len()).count(),
+        1,
+        "{speeds:?}"
+    );
 }
 
 #[test]
