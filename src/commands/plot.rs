@@ -173,6 +173,19 @@ fn run_plots(runs: &[RunReport]) -> anyhow::Result<Vec<(String, String)>> {
     Ok(out)
 }
 
+/// `s` as a file-name stem: characters other than letters, digits, `-` and `_` become `_`.
+fn stem_of(s: &str) -> String {
+    s.chars()
+        .map(|c| {
+            if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                c
+            } else {
+                '_'
+            }
+        })
+        .collect()
+}
+
 /// The colour of an NCAP band.
 fn band_colour(b: Band) -> RGBColor {
     match b {
@@ -265,17 +278,7 @@ fn ncap_plots(records: &[BatchRecord]) -> anyhow::Result<Vec<(String, String)>> 
                 "ego test speed",
                 &panels,
             )?;
-            let stem: String = family
-                .chars()
-                .map(|c| {
-                    if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                        c
-                    } else {
-                        '_'
-                    }
-                })
-                .collect();
-            Ok((format!("ncap_{stem}"), svg))
+            Ok((format!("ncap_{}", stem_of(family)), svg))
         })
         .collect()
 }
@@ -328,17 +331,6 @@ fn sweep_plots(records: &[BatchRecord], metric: &str) -> anyhow::Result<Vec<(Str
             e.1 += 1;
         }
     }
-    let stem_of = |s: &str| -> String {
-        s.chars()
-            .map(|c| {
-                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
-                    c
-                } else {
-                    '_'
-                }
-            })
-            .collect()
-    };
     groups
         .into_iter()
         .filter(|(_, by)| by.values().any(|v| v.len() > 1))
