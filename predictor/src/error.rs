@@ -59,6 +59,9 @@ pub enum PredictorError {
         /// What went wrong.
         message: String,
     },
+    /// The engine cannot run as asked on this machine.
+    #[error("{0}")]
+    Unsupported(String),
     /// An error from the sim crate (map or track log).
     #[error(transparent)]
     Sim(#[from] crossloop_sim::SimError),

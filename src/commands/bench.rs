@@ -102,6 +102,9 @@ pub struct PredictArgs {
     /// Inference engine: the burn graph (flex backend) or the fused CPU path.
     #[arg(long, value_enum, default_value = "fast")]
     pub engine: Engine,
+    /// The fast engine's kernels: `portable` or `avx2+fma` (default: the widest this CPU has).
+    #[arg(long)]
+    pub isa: Option<crossloop_predictor::fast::Isa>,
     /// Timed seconds (after one warm-up second).
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
@@ -443,7 +446,11 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
     let device = Device::flex();
     let (model, id) = super::model::load_weights(args.weights.as_deref())?;
     print(&format!("weights: {id}\n"))?;
-    let fast = crossloop_predictor::fast::FastSnapshot::from_model(&model);
+    let mut fast = crossloop_predictor::fast::FastSnapshot::from_model(&model);
+    if let Some(isa) = args.isa {
+        fast = fast.with_isa(isa)?;
+    }
+    let isa = fast.isa().name();
     // Synthetic but realistic inputs: a walking focal, three neighbours, a full map matrix.
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let mut input = SnapshotInput::default();
@@ -491,11 +498,11 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
     if args.json {
         print(&format!(
             "{}\n",
-            serde_json::json!({"batch": args.batch, "threads": args.threads, "samples_per_s": samples_per_s, "ms_per_batch": ms_per_batch})
+            serde_json::json!({"batch": args.batch, "threads": args.threads, "isa": isa, "samples_per_s": samples_per_s, "ms_per_batch": ms_per_batch})
         ))?;
     } else {
         print(&format!(
-            "{:?}  batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s (direct-equivalent)\n",
+            "{:?} ({isa})  batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s (direct-equivalent)\n",
             args.engine,
             args.batch,
             args.threads,

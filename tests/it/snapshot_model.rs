@@ -2,7 +2,7 @@
 
 use super::helpers::require_shared;
 use burn::tensor::Device;
-use crossloop_predictor::fast::FastSnapshot;
+use crossloop_predictor::fast::{FastSnapshot, GROUP, Isa};
 use crossloop_predictor::model::{
     MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS, SnapshotInput, SnapshotOutput,
 };
@@ -55,11 +55,23 @@ fn every_golden_case_matches_for_every_weight_file() {
     for (key, file) in WEIGHTS {
         let model = Snapshot::from_pth(&shared(&format!("snapshot/weights/{file}")), &device)
             .expect("weights");
-        let burn_out = model.forward(&input, &device).expect("forward");
-        let fast_out = FastSnapshot::from_model(&model)
-            .forward(&input)
-            .expect("fast forward");
-        for (engine, out) in [("burn", &burn_out), ("fast", &fast_out)] {
+        let mut outputs = vec![(
+            "burn".to_string(),
+            model.forward(&input, &device).expect("forward"),
+        )];
+        for isa in Isa::available() {
+            for group in [1, GROUP] {
+                let fast = FastSnapshot::from_model(&model)
+                    .with_isa(isa)
+                    .expect("available")
+                    .with_group(group);
+                outputs.push((
+                    format!("fast {} group {group}", isa.name()),
+                    fast.forward(&input).expect("fast forward"),
+                ));
+            }
+        }
+        for (engine, out) in &outputs {
             let (raw_err, pos_err) = worst_errors(cases, key, out);
             assert!(raw_err < 1e-4, "{key} ({engine}): raw max error {raw_err}");
             assert!(
@@ -169,4 +181,65 @@ fn non_finite_or_ragged_inputs_are_errors_in_both_engines() {
     input.map.pop();
     let err = fast.forward(&input).expect_err("ragged").to_string();
     assert!(err.contains("batch of 1"), "{err}");
+}
+
+/// The fast engine's outputs of a sample do not depend on the group it runs in, its place there,
+/// or the number of threads; the portable kernels agree with every wider path to 1e-5.
+#[test]
+fn fast_outputs_do_not_depend_on_grouping_threads_or_kernels() {
+    let (m, _) =
+        crossloop_predictor::default_weights::load(&Device::flex()).expect("embedded weights");
+    let mut input = SnapshotInput::default();
+    for k in 0..13 {
+        let mut social = [[0.0f32; SOCIAL_COLS]; SOCIAL_ROWS];
+        social[0][0] = -1.0;
+        for (i, row) in social.iter_mut().enumerate().take(1 + k % 4) {
+            row[0] = if i == 0 { -1.0 } else { 0.6 };
+            for (j, v) in row.iter_mut().enumerate().skip(1) {
+                *v = ((i * 7 + j * 3 + k * 5) % 17) as f32 * 0.4 - 3.0;
+            }
+        }
+        let mut map = [[0.0f32; MAP_COLS]; MAP_ROWS];
+        for (i, row) in map.iter_mut().enumerate().take(20 + 6 * k) {
+            for (j, v) in row.iter_mut().enumerate() {
+                *v = ((i * 11 + j * 5 + k) % 23) as f32 * 0.7 - 7.0;
+            }
+        }
+        input.push(&social, &map);
+    }
+    let alone: Vec<f32> = (0..input.len())
+        .flat_map(|i| {
+            let one = SnapshotInput {
+                social: input.social[i * SOCIAL_ROWS * SOCIAL_COLS..][..SOCIAL_ROWS * SOCIAL_COLS]
+                    .to_vec(),
+                map: input.map[i * MAP_ROWS * MAP_COLS..][..MAP_ROWS * MAP_COLS].to_vec(),
+            };
+            FastSnapshot::from_model(&m).forward(&one).expect("one").raw
+        })
+        .collect();
+    for threads in [1, 2] {
+        let pool = rayon::ThreadPoolBuilder::new()
+            .num_threads(threads)
+            .build()
+            .expect("pool");
+        for group in [1, 3, GROUP] {
+            let fast = FastSnapshot::from_model(&m).with_group(group);
+            let out = pool.install(|| fast.forward(&input)).expect("batch");
+            assert_eq!(out.raw, alone, "group {group}, {threads} threads");
+        }
+    }
+    for isa in Isa::available() {
+        let out = FastSnapshot::from_model(&m)
+            .with_isa(isa)
+            .expect("available")
+            .forward(&input)
+            .expect("batch");
+        let worst = out
+            .raw
+            .iter()
+            .zip(&alone)
+            .map(|(a, b)| (a - b).abs())
+            .fold(0.0f32, f32::max);
+        assert!(worst < 1e-5, "{}: {worst}", isa.name());
+    }
 }

@@ -1,9 +1,10 @@
 //! The two encoders: linear layers, layer norms and the transformer block (masked multi-head
-//! attention, feed-forward), per sample.
+//! attention, feed-forward). The linear layers run on every sample's rows at once; attention
+//! runs per sample.
 
 use burn::nn::Linear;
-use multiversion::multiversion;
 
+use super::isa::{Isa, kernel};
 use super::linalg::{Mat, leaky, matmul};
 use super::param;
 
@@ -87,8 +88,8 @@ impl Norm {
         }
     }
 
-    fn apply(&self, x: &mut [f32]) {
-        layer_norm(x, &self.gamma, &self.beta);
+    fn apply(&self, isa: Isa, x: &mut [f32]) {
+        layer_norm(isa, x, &self.gamma, &self.beta);
     }
 }
 
@@ -118,28 +119,38 @@ impl Block {
         }
     }
 
-    /// One sample: `query` [lq × 64], `kv` [lk × 64], `ignore[j]` masks key j.
+    /// Samples side by side: `query` [samples · lq × 64], `kv` [samples · lk × 64], `ignore`
+    /// [samples · lk] masks keys; each sample's queries attend to its own keys only.
     pub(super) fn forward(
         &self,
+        isa: Isa,
         query: &[f32],
         lq: usize,
         kv: &[f32],
         lk: usize,
         ignore: &[bool],
     ) -> Vec<f32> {
-        debug_assert_eq!(ignore.len(), lk);
-        let q = self.q.forward(query, lq);
-        let kv = self.kv.forward(kv, lk);
-        let mut ctx = vec![0.0f32; lq * EMBED];
-        attend(&q, &kv, ignore, &mut ctx);
-        let attn = self.o.forward(&ctx, lq);
+        let samples = ignore.len() / lk;
+        debug_assert_eq!(ignore.len(), samples * lk);
+        let q = self.q.forward(query, samples * lq);
+        let kv = self.kv.forward(kv, samples * lk);
+        let mut ctx = vec![0.0f32; samples * lq * EMBED];
+        for (((q, kv), ignore), ctx) in q
+            .chunks_exact(lq * EMBED)
+            .zip(kv.chunks_exact(lk * 2 * EMBED))
+            .zip(ignore.chunks_exact(lk))
+            .zip(ctx.chunks_exact_mut(lq * EMBED))
+        {
+            attend(isa, q, kv, ignore, ctx);
+        }
+        let attn = self.o.forward(&ctx, samples * lq);
         let mut x: Vec<f32> = query.iter().zip(&attn).map(|(a, b)| a + b).collect();
-        self.ln1.apply(&mut x);
-        let mut h = self.ff0.forward(&x, lq);
+        self.ln1.apply(isa, &mut x);
+        let mut h = self.ff0.forward(&x, samples * lq);
         leaky(&mut h);
-        let ff = self.ff2.forward(&h, lq);
+        let ff = self.ff2.forward(&h, samples * lq);
         let mut y: Vec<f32> = x.iter().zip(&ff).map(|(a, b)| a + b).collect();
-        self.ln2.apply(&mut y);
+        self.ln2.apply(isa, &mut y);
         y
     }
 }
@@ -164,10 +175,10 @@ impl Enc {
     }
 
     /// Linear + LeakyReLU + LayerNorm.
-    pub(super) fn embed(&self, x: &[f32], rows: usize) -> Vec<f32> {
+    pub(super) fn embed(&self, isa: Isa, x: &[f32], rows: usize) -> Vec<f32> {
         let mut y = self.pre.forward(x, rows);
         leaky(&mut y);
-        self.ln.apply(&mut y);
+        self.ln.apply(isa, &mut y);
         y
     }
 
@@ -215,8 +226,8 @@ fn lanes(x: &[f32], init: f32, f: impl Fn(f32, f32) -> f32 + Copy) -> f32 {
     acc.iter().fold(tail, |a, &b| f(a, b))
 }
 
+kernel! {
 /// LayerNorm of every 64-wide row of `x` (biased variance, ε = 1e-5).
-#[multiversion(targets("x86_64+avx2+fma"))]
 fn layer_norm(x: &mut [f32], gamma: &[f32], beta: &[f32]) {
     for r in x.chunks_exact_mut(EMBED) {
         let mean = lanes(r, 0.0, |a, b| a + b) / EMBED as f32;
@@ -231,10 +242,11 @@ fn layer_norm(x: &mut [f32], gamma: &[f32], beta: &[f32]) {
         }
     }
 }
+}
 
+kernel! {
 /// Masked scaled dot-product attention over all heads: `ctx` [lq × 64] from `q` [lq × 64] and
 /// `kv` [lk × (64 keys | 64 values)]; key j takes no weight where `ignore[j]`.
-#[multiversion(targets("x86_64+avx2+fma"))]
 fn attend(q: &[f32], kv: &[f32], ignore: &[bool], ctx: &mut [f32]) {
     let lk = ignore.len();
     let scale = 1.0 / (HEAD_DIM as f32).sqrt();
@@ -279,6 +291,7 @@ fn attend(q: &[f32], kv: &[f32], ignore: &[bool], ctx: &mut [f32]) {
             }
         }
     }
+}
 }
 
 #[cfg(test)]

@@ -5,6 +5,7 @@
 use burn::module::Param;
 use burn::tensor::Tensor;
 
+use super::isa::Isa;
 use super::linalg::{Mat, matmul_small};
 use super::winograd::{Epilogue, Shape, Tiling, input_tiles, output_tiles, transform_filters};
 use super::{param, values};
@@ -97,7 +98,15 @@ impl Tiled {
     }
 
     /// Correlates x [h][w][cin] and writes `e`'s output into `y`.
-    fn run(&self, x: &[f32], h: usize, w: usize, s: &mut Scratch, e: &Epilogue<'_>, y: &mut [f32]) {
+    fn run(
+        &self,
+        isa: Isa,
+        x: &[f32],
+        (h, w): (usize, usize),
+        s: &mut Scratch,
+        e: &Epilogue<'_>,
+        y: &mut [f32],
+    ) {
         let (alpha, m) = self.shape.dims();
         let (cin, cout, p) = (self.cin, self.cout, self.pad);
         let (ho, wo) = self.out_dims(h, w);
@@ -122,12 +131,13 @@ impl Tiled {
             channels: cin,
             tiles,
         };
-        input_tiles(self.shape, input, padded, pw, v);
+        input_tiles(isa, self.shape, input, padded, pw, v);
         let prod = grow(&mut s.prod, alpha * alpha * n * cout);
         for a in 0..alpha {
             for b in 0..alpha {
                 let xi = a * alpha + b;
                 matmul_small(
+                    isa,
                     &mut prod[(a * n * alpha + b) * cout..],
                     alpha * cout,
                     Mat::strided(&v[(a * n * alpha + b) * cin..], n, cin, alpha * cin),
@@ -139,7 +149,7 @@ impl Tiled {
             channels: cout,
             tiles,
         };
-        output_tiles(self.shape, output, e, prod, y);
+        output_tiles(isa, self.shape, output, e, prod, y);
     }
 }
 
@@ -263,9 +273,9 @@ impl Layer {
     /// x [h][w][cin] → y [ho][wo][cout]; returns (ho, wo).
     pub(super) fn forward(
         &self,
+        isa: Isa,
         x: &[f32],
-        h: usize,
-        w: usize,
+        (h, w): (usize, usize),
         s: &mut Scratch,
         y: &mut Vec<f32>,
     ) -> (usize, usize) {
@@ -281,7 +291,7 @@ impl Layer {
         // Every element is written (for a transposed convolution, each output pixel is one phase
         // of one position); stale values from an earlier layer do not survive.
         let y = grow(y, ho * wo * self.cout);
-        self.tiled.run(x, h, w, s, &e, y);
+        self.tiled.run(isa, x, (h, w), s, &e, y);
         (ho, wo)
     }
 }
@@ -309,41 +319,50 @@ mod tests {
 
     #[test]
     fn winograd_conv_equals_direct_convolution() {
-        for (cin, cout, r, pad, h, w) in [
-            (3, 4, 3, 1, 18, 18),
-            (5, 2, 5, 0, 36, 36),
-            (2, 3, 3, 0, 7, 9),
-            (4, 1, 5, 2, 5, 6),
-        ] {
-            let wt = values(cout * cin * r * r, 1);
-            let b = values(cout, 2);
-            let x = values(cin * h * w, 3);
-            let conv = Layer::conv(&wt, b.clone(), cin, cout, r, pad, h);
-            // Stale values must not survive: every output is written.
-            let mut y = vec![f32::NAN; 20_000];
-            let (ho, wo) = conv.forward(&x, h, w, &mut Scratch::default(), &mut y);
-            assert_eq!((ho, wo), (h + 2 * pad + 1 - r, w + 2 * pad + 1 - r));
-            for co in 0..cout {
-                for oy in 0..ho {
-                    for ox in 0..wo {
-                        let mut acc = b[co];
-                        for ci in 0..cin {
-                            for ky in 0..r {
-                                for kx in 0..r {
-                                    let (iy, ix) = (oy + ky, ox + kx);
-                                    if iy >= pad && ix >= pad && iy - pad < h && ix - pad < w {
-                                        acc += wt[((co * cin + ci) * r + ky) * r + kx]
-                                            * x[((iy - pad) * w + ix - pad) * cin + ci];
+        for isa in Isa::available() {
+            for (cin, cout, r, pad, h, w) in [
+                (3, 4, 3, 1, 18, 18),
+                (5, 2, 5, 0, 36, 36),
+                (2, 3, 3, 0, 7, 9),
+                (4, 1, 5, 2, 5, 6),
+                (16, 8, 3, 1, 12, 12),
+            ] {
+                let wt = values(cout * cin * r * r, 1);
+                let b = values(cout, 2);
+                let x = values(cin * h * w, 3);
+                let conv = Layer::conv(&wt, b.clone(), cin, cout, r, pad, h);
+                // Stale values must not survive: every output is written.
+                let mut y = vec![f32::NAN; 40_000];
+                let (ho, wo) = conv.forward(isa, &x, (h, w), &mut Scratch::default(), &mut y);
+                assert_eq!((ho, wo), (h + 2 * pad + 1 - r, w + 2 * pad + 1 - r));
+                {
+                    for co in 0..cout {
+                        for oy in 0..ho {
+                            for ox in 0..wo {
+                                let mut acc = b[co];
+                                for ci in 0..cin {
+                                    for ky in 0..r {
+                                        for kx in 0..r {
+                                            let (iy, ix) = (oy + ky, ox + kx);
+                                            if iy >= pad
+                                                && ix >= pad
+                                                && iy - pad < h
+                                                && ix - pad < w
+                                            {
+                                                acc += wt[((co * cin + ci) * r + ky) * r + kx]
+                                                    * x[((iy - pad) * w + ix - pad) * cin + ci];
+                                            }
+                                        }
                                     }
                                 }
+                                let got = y[(oy * wo + ox) * cout + co];
+                                assert!(
+                                    (got - leaky(acc)).abs() < 1e-4,
+                                    "{isa:?} r {r} ({co},{oy},{ox}): {got} vs {}",
+                                    leaky(acc)
+                                );
                             }
                         }
-                        let got = y[(oy * wo + ox) * cout + co];
-                        assert!(
-                            (got - leaky(acc)).abs() < 1e-4,
-                            "r {r} ({co},{oy},{ox}): {got} vs {}",
-                            leaky(acc)
-                        );
                     }
                 }
             }
@@ -352,40 +371,51 @@ mod tests {
 
     #[test]
     fn phase_transposed_conv_equals_scatter_definition() {
-        for (cin, cout, pad, h, w) in [(2, 3, 0, 8, 8), (3, 2, 1, 5, 7)] {
-            let wt = values(cin * cout * 16, 4);
-            let b = values(cout, 5);
-            let x = values(cin * h * w, 6);
-            let up = Layer::transposed(&wt, b.clone(), cin, cout, pad, h);
-            // Stale values must not survive: every output is written.
-            let mut y = vec![f32::NAN; 20_000];
-            let (ho, wo) = up.forward(&x, h, w, &mut Scratch::default(), &mut y);
-            assert_eq!(
-                (ho, wo),
-                ((h - 1) * 2 + 4 - 2 * pad, (w - 1) * 2 + 4 - 2 * pad)
-            );
-            let mut want = vec![0.0f32; cout * ho * wo];
-            for ci in 0..cin {
-                for co in 0..cout {
-                    for iy in 0..h {
-                        for ix in 0..w {
-                            for ky in 0..4 {
-                                for kx in 0..4 {
-                                    let (qy, qx) = (2 * iy + ky, 2 * ix + kx);
-                                    if qy >= pad && qx >= pad && qy - pad < ho && qx - pad < wo {
-                                        want[((qy - pad) * wo + qx - pad) * cout + co] += x
-                                            [(iy * w + ix) * cin + ci]
-                                            * wt[((ci * cout + co) * 4 + ky) * 4 + kx];
+        for isa in Isa::available() {
+            for (cin, cout, pad, h, w) in [(2, 3, 0, 8, 8), (3, 2, 1, 5, 7), (8, 8, 1, 6, 6)] {
+                let wt = values(cin * cout * 16, 4);
+                let b = values(cout, 5);
+                let x = values(cin * h * w, 6);
+                let up = Layer::transposed(&wt, b.clone(), cin, cout, pad, h);
+                // Stale values must not survive: every output is written.
+                let mut y = vec![f32::NAN; 40_000];
+                let (ho, wo) = up.forward(isa, &x, (h, w), &mut Scratch::default(), &mut y);
+                assert_eq!(
+                    (ho, wo),
+                    ((h - 1) * 2 + 4 - 2 * pad, (w - 1) * 2 + 4 - 2 * pad)
+                );
+                {
+                    let mut want = vec![0.0f32; cout * ho * wo];
+                    for ci in 0..cin {
+                        for co in 0..cout {
+                            for iy in 0..h {
+                                for ix in 0..w {
+                                    for ky in 0..4 {
+                                        for kx in 0..4 {
+                                            let (qy, qx) = (2 * iy + ky, 2 * ix + kx);
+                                            if qy >= pad
+                                                && qx >= pad
+                                                && qy - pad < ho
+                                                && qx - pad < wo
+                                            {
+                                                want[((qy - pad) * wo + qx - pad) * cout + co] += x
+                                                    [(iy * w + ix) * cin + ci]
+                                                    * wt[((ci * cout + co) * 4 + ky) * 4 + kx];
+                                            }
+                                        }
                                     }
                                 }
                             }
                         }
                     }
+                    for (i, (got, acc)) in y.iter().zip(&want).enumerate() {
+                        let expect = leaky(acc + b[i % cout]);
+                        assert!(
+                            (got - expect).abs() < 1e-4,
+                            "{isa:?} {i}: {got} vs {expect}"
+                        );
+                    }
                 }
-            }
-            for (i, (got, acc)) in y.iter().zip(&want).enumerate() {
-                let expect = leaky(acc + b[i % cout]);
-                assert!((got - expect).abs() < 1e-4, "{i}: {got} vs {expect}");
             }
         }
     }

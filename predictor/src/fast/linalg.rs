@@ -1,5 +1,7 @@
 //! Strided matrix views, the one GEMM call, and the element-wise activation.
 
+use super::isa::{Isa, kernel};
+
 /// LeakyReLU slope of every layer.
 pub(super) const SLOPE: f32 = 0.01;
 
@@ -105,11 +107,15 @@ impl F8 {
         Self(v)
     }
 
-    /// `self + a · b`, fused.
+    /// `self + a · b`, fused where `FMA`.
     #[inline(always)]
-    fn fma(mut self, a: f32, b: Self) -> Self {
+    fn fma<const FMA: bool>(mut self, a: f32, b: Self) -> Self {
         for (acc, bv) in self.0.iter_mut().zip(b.0) {
-            *acc = a.mul_add(bv, *acc);
+            *acc = if FMA {
+                a.mul_add(bv, *acc)
+            } else {
+                a * bv + *acc
+            };
         }
         self
     }
@@ -121,8 +127,8 @@ impl F8 {
 /// Rows per register block (6 × 16 columns = 12 accumulators).
 const ROWS: usize = 6;
 
-#[multiversion::multiversion(targets("x86_64+avx2+fma"))]
-fn small_gemm(c: &mut [f32], c_rs: usize, a: &[f32], a_rs: usize, b: &[f32], mkn: [usize; 3]) {
+kernel! {
+    fn small_gemm(c: &mut [f32], c_rs: usize, a: &[f32], a_rs: usize, b: &[f32], mkn: [usize; 3]) {
     let [m, k, n] = mkn;
     let zero = F8([0.0; 8]);
     for i0 in (0..m).step_by(ROWS) {
@@ -135,8 +141,8 @@ fn small_gemm(c: &mut [f32], c_rs: usize, a: &[f32], a_rs: usize, b: &[f32], mkn
                 let b0 = F8::load(&b[kk * n + j0..]);
                 let b1 = F8::load(&b[kk * n + j0 + 8..]);
                 for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
-                    acc_r[0] = acc_r[0].fma(a_r[kk], b0);
-                    acc_r[1] = acc_r[1].fma(a_r[kk], b1);
+                    acc_r[0] = acc_r[0].fma::<FMA>(a_r[kk], b0);
+                    acc_r[1] = acc_r[1].fma::<FMA>(a_r[kk], b1);
                 }
             }
             for (r, acc_r) in acc.iter().enumerate().take(m - i0) {
@@ -151,7 +157,7 @@ fn small_gemm(c: &mut [f32], c_rs: usize, a: &[f32], a_rs: usize, b: &[f32], mkn
             for kk in 0..k {
                 let b0 = F8::load(&b[kk * n + j0..]);
                 for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
-                    *acc_r = acc_r.fma(a_r[kk], b0);
+                    *acc_r = acc_r.fma::<FMA>(a_r[kk], b0);
                 }
             }
             for (r, acc_r) in acc.iter().enumerate().take(m - i0) {
@@ -160,11 +166,12 @@ fn small_gemm(c: &mut [f32], c_rs: usize, a: &[f32], a_rs: usize, b: &[f32], mkn
         }
     }
 }
+}
 
 /// `c` = a · b for a row-major `a` (rows `a_rs` apart) and a dense `b`: the register-blocked
 /// kernel when b's width is a multiple of 8, plain dot products when it is narrower than 8 (a
 /// matrix–vector product costs less than a GEMM call's setup), else the general GEMM.
-pub(super) fn matmul_small(c: &mut [f32], c_rs: usize, a: Mat<'_>, b: Mat<'_>) {
+pub(super) fn matmul_small(isa: Isa, c: &mut [f32], c_rs: usize, a: Mat<'_>, b: Mat<'_>) {
     let (m, k, n) = (a.rows, a.cols, b.cols);
     let dense_b = b.cs == 1 && b.rs == n;
     let simple = a.cs == 1 && dense_b && m > 0 && k > 0 && (n % 8 == 0 || n < 8);
@@ -177,7 +184,7 @@ pub(super) fn matmul_small(c: &mut [f32], c_rs: usize, a: Mat<'_>, b: Mat<'_>) {
         "matmul shapes"
     );
     if n % 8 == 0 {
-        small_gemm(c, c_rs, a.data, a.rs, b.data, [m, k, n]);
+        small_gemm(isa, c, c_rs, a.data, a.rs, b.data, [m, k, n]);
     } else {
         for i in 0..m {
             let row = &a.data[i * a.rs..][..k];
@@ -196,42 +203,45 @@ pub(super) fn matmul_small(c: &mut [f32], c_rs: usize, a: Mat<'_>, b: Mat<'_>) {
 mod tests {
     use super::*;
 
-    /// The register-blocked kernel equals the naive product, including row and column tails and
-    /// strided rows of a and c.
+    /// The register-blocked kernel equals the naive product on every instruction set this
+    /// machine has, including row and column tails and strided rows of a and c.
     #[test]
     fn small_gemm_equals_naive_product() {
-        for (m, k, n) in [
-            (1, 1, 8),
-            (7, 3, 16),
-            (13, 16, 24),
-            (9, 32, 40),
-            (36, 5, 128),
-            (25, 8, 1),
-            (4, 3, 5),
-            (3, 4, 12),
-        ] {
-            let (a_rs, c_rs) = (k + 3, n + 5);
-            let a: Vec<f32> = (0..m * a_rs)
-                .map(|i| ((i * 7 % 13) as f32 - 6.0) / 5.0)
-                .collect();
-            let b: Vec<f32> = (0..k * n)
-                .map(|i| ((i * 5 % 11) as f32 - 5.0) / 3.0)
-                .collect();
-            let mut c = vec![f32::NAN; m * c_rs];
-            matmul_small(
-                &mut c,
-                c_rs,
-                Mat::strided(&a, m, k, a_rs),
-                Mat::rm(&b, k, n),
-            );
-            for i in 0..m {
-                for j in 0..n {
-                    let want: f32 = (0..k).map(|l| a[i * a_rs + l] * b[l * n + j]).sum();
-                    let got = c[i * c_rs + j];
-                    assert!(
-                        (got - want).abs() < 1e-4,
-                        "({m},{k},{n}) [{i},{j}]: {got} vs {want}"
-                    );
+        for isa in Isa::available() {
+            for (m, k, n) in [
+                (1, 1, 8),
+                (7, 3, 16),
+                (13, 16, 24),
+                (9, 32, 40),
+                (36, 5, 128),
+                (25, 8, 1),
+                (4, 3, 5),
+                (3, 4, 12),
+            ] {
+                let (a_rs, c_rs) = (k + 3, n + 5);
+                let a: Vec<f32> = (0..m * a_rs)
+                    .map(|i| ((i * 7 % 13) as f32 - 6.0) / 5.0)
+                    .collect();
+                let b: Vec<f32> = (0..k * n)
+                    .map(|i| ((i * 5 % 11) as f32 - 5.0) / 3.0)
+                    .collect();
+                let mut c = vec![f32::NAN; m * c_rs];
+                matmul_small(
+                    isa,
+                    &mut c,
+                    c_rs,
+                    Mat::strided(&a, m, k, a_rs),
+                    Mat::rm(&b, k, n),
+                );
+                for i in 0..m {
+                    for j in 0..n {
+                        let want: f32 = (0..k).map(|l| a[i * a_rs + l] * b[l * n + j]).sum();
+                        let got = c[i * c_rs + j];
+                        assert!(
+                            (got - want).abs() < 1e-4,
+                            "{isa:?} ({m},{k},{n}) [{i},{j}]: {got} vs {want}"
+                        );
+                    }
                 }
             }
         }

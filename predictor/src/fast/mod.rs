@@ -7,13 +7,21 @@
 //! (`winograd`: F(4,3) / F(6,3) need 2.25 / 1.8 multiplications per output instead of 9 for 3×3,
 //! F(4,5) 4 instead of 25 for 5×5) and the transposed convolutions as phase-stacked F(5,2)
 //! correlations; the tiles' small products run on a register-blocked kernel (`linalg`). Parity
-//! with burn is tested to 1e-4 on the golden cases. Samples are independent, so batches run in
-//! parallel on the rayon pool.
+//! with burn is tested to 1e-4 on the golden cases.
+//!
+//! A batch runs in groups of up to [`GROUP`] samples: the encoders' linear layers on all rows of
+//! the group at once (one GEMM per layer), the decoder one sample at a time. (The decoder's tiles
+//! of several samples as one product per tile position were measured slower: a sample's
+//! transformed tiles already fill the L2 cache.) Groups run in parallel on the rayon pool; the
+//! kernels are compiled for the instruction set [`Isa`] picks.
 
 mod attention;
 mod conv;
+mod isa;
 mod linalg;
 mod winograd;
+
+pub use isa::Isa;
 
 use burn::module::Param;
 use burn::tensor::Tensor;
@@ -52,6 +60,9 @@ thread_local! {
     static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::default();
 }
 
+/// Most samples run together (their tiles form one product per layer and tile position).
+pub const GROUP: usize = 8;
+
 /// The fast inference engine.
 pub struct FastSnapshot {
     social: Enc,
@@ -60,6 +71,8 @@ pub struct FastSnapshot {
     decoder: Vec<Layer>,
     post: Lin,
     id: Option<WeightsId>,
+    isa: Isa,
+    group: usize,
 }
 
 impl FastSnapshot {
@@ -72,6 +85,31 @@ impl FastSnapshot {
     /// The weights' identity, when given.
     pub fn id(&self) -> Option<&WeightsId> {
         self.id.as_ref()
+    }
+
+    /// Runs the kernels compiled for `isa` (default: [`Isa::detect`]); an instruction set this
+    /// machine lacks is an error.
+    pub fn with_isa(mut self, isa: Isa) -> Result<Self, PredictorError> {
+        if !isa.supported() {
+            return Err(PredictorError::Unsupported(format!(
+                "this CPU cannot run the {} kernels",
+                isa.name()
+            )));
+        }
+        self.isa = isa;
+        Ok(self)
+    }
+
+    /// The instruction set the kernels run on.
+    pub fn isa(&self) -> Isa {
+        self.isa
+    }
+
+    /// Runs at most `group` samples together (1 … [`GROUP`]; default [`GROUP`]); the outputs do
+    /// not depend on it.
+    pub fn with_group(mut self, group: usize) -> Self {
+        self.group = group.clamp(1, GROUP);
+        self
     }
 
     /// Reads the weights of a loaded burn model.
@@ -109,10 +147,16 @@ impl FastSnapshot {
             decoder,
             post: Lin::from(&m.decoder_post),
             id: None,
+            isa: Isa::detect(),
+            group: GROUP,
         }
     }
 
-    fn sample(&self, social: &[f32], map: &[f32], out: &mut [f32], ws: &mut Workspace) {
+    /// One group of samples: `social` [g][8][21], `map` [g][100][6] → `out` [g][30][2]; the
+    /// encoders' linear layers on all rows of the group at once, the decoder per sample.
+    fn group(&self, social: &[f32], map: &[f32], out: &mut [f32], ws: &mut Workspace) {
+        let isa = self.isa;
+        let g = out.len() / (OUT_STEPS * 2);
         let s_ignore: Vec<bool> = social
             .chunks_exact(SOCIAL_COLS)
             .map(|r| r[0] == 0.0)
@@ -120,47 +164,58 @@ impl FastSnapshot {
         let m_ignore: Vec<bool> = map
             .chunks_exact(MAP_COLS)
             .enumerate()
-            .map(|(i, r)| i != 0 && r[0] == 0.0)
+            .map(|(i, r)| i % MAP_ROWS != 0 && r[0] == 0.0)
             .collect();
-        let s_embed = self.social.embed(social, SOCIAL_ROWS);
+        let s_embed = self.social.embed(isa, social, g * SOCIAL_ROWS);
         let scen = self.social.post(
             self.social
                 .block
-                .forward(&s_embed, SOCIAL_ROWS, &s_embed, SOCIAL_ROWS, &s_ignore),
-            SOCIAL_ROWS,
+                .forward(isa, &s_embed, SOCIAL_ROWS, &s_embed, SOCIAL_ROWS, &s_ignore),
+            g * SOCIAL_ROWS,
         );
-        let m_embed = self.map.embed(map, MAP_ROWS);
+        let m_embed = self.map.embed(isa, map, g * MAP_ROWS);
         let mapm = self.map.post(
             self.map
                 .block
-                .forward(&s_embed, SOCIAL_ROWS, &m_embed, MAP_ROWS, &m_ignore),
-            SOCIAL_ROWS,
+                .forward(isa, &s_embed, SOCIAL_ROWS, &m_embed, MAP_ROWS, &m_ignore),
+            g * SOCIAL_ROWS,
         );
         let Workspace { scratch, x, y } = ws;
-        x.clear();
-        x.extend(mapm.iter().zip(&scen).flat_map(|(m, s)| [*m, *s]));
-        let (mut h, mut w) = (SOCIAL_ROWS, SOCIAL_ROWS);
-        for layer in &self.decoder {
-            (h, w) = layer.forward(x, h, w, scratch, y);
-            std::mem::swap(x, y);
-        }
-        debug_assert_eq!((h, w), (OUT_STEPS, OUT_STEPS));
-        let y = self.post.forward(x, h);
-        for (o, pair) in out.chunks_exact_mut(2).zip(y.chunks_exact(2)) {
-            o[0] = pair[0].tanh();
-            o[1] = pair[1].max(0.0);
+        let fused = SOCIAL_ROWS * SOCIAL_ROWS;
+        for ((m, s), out) in mapm
+            .chunks_exact(fused)
+            .zip(scen.chunks_exact(fused))
+            .zip(out.chunks_exact_mut(OUT_STEPS * 2))
+        {
+            x.clear();
+            x.extend(m.iter().zip(s).flat_map(|(m, s)| [*m, *s]));
+            let mut size = (SOCIAL_ROWS, SOCIAL_ROWS);
+            for layer in &self.decoder {
+                size = layer.forward(isa, x, size, scratch, y);
+                std::mem::swap(x, y);
+            }
+            debug_assert_eq!(size, (OUT_STEPS, OUT_STEPS));
+            let y = self.post.forward(&x[..OUT_STEPS * OUT_STEPS], OUT_STEPS);
+            for (o, pair) in out.chunks_exact_mut(2).zip(y.chunks_exact(2)) {
+                o[0] = pair[0].tanh();
+                o[1] = pair[1].max(0.0);
+            }
         }
     }
 
-    /// Runs the network on a batch (samples in parallel on the current rayon pool).
+    /// Runs the network on a batch (groups of samples in parallel on the current rayon pool).
     pub fn forward(&self, input: &SnapshotInput) -> Result<SnapshotOutput, PredictorError> {
         let n = input.validate()?;
         let mut raw = vec![0.0f32; n * OUT_STEPS * 2];
-        raw.par_chunks_mut(OUT_STEPS * 2)
-            .zip(input.social.par_chunks(SOCIAL_ROWS * SOCIAL_COLS))
-            .zip(input.map.par_chunks(MAP_ROWS * MAP_COLS))
+        // Every worker gets a group while there are fewer than `group` samples per worker.
+        let g = n
+            .div_ceil(rayon::current_num_threads())
+            .clamp(1, self.group);
+        raw.par_chunks_mut(g * OUT_STEPS * 2)
+            .zip(input.social.par_chunks(g * SOCIAL_ROWS * SOCIAL_COLS))
+            .zip(input.map.par_chunks(g * MAP_ROWS * MAP_COLS))
             .for_each(|((out, s), m)| {
-                WORKSPACE.with_borrow_mut(|ws| self.sample(s, m, out, ws));
+                WORKSPACE.with_borrow_mut(|ws| self.group(s, m, out, ws));
             });
         let out = SnapshotOutput { raw };
         out.check_finite()?;

@@ -11,10 +11,9 @@
 //!
 //! The tile kernels write the products with Bᵀ and Aᵀ out with shared sub-expressions and are
 //! tested against the matrices derived here. Tiles are channel-last: the kernels work on vectors
-//! of eight channels (one AVX2 register; compiled for AVX2 + FMA with a portable fallback).
+//! of eight channels (one AVX2 register), compiled for the instruction set [`super::Isa`] picks.
 
-use multiversion::multiversion;
-
+use super::isa::kernel;
 use super::linalg::SLOPE;
 
 /// Finite interpolation points in the order they are used (α − 1 of them).
@@ -269,7 +268,7 @@ pub(super) struct Tiling {
 
 /// `Bᵀ d B` of every tile of the padded image `img` ([rows][pw][c], tiles m apart) into `v`,
 /// laid out [a][tile][b][c] so that position ξ = (a, b) is a GEMM operand with row stride α·c.
-#[multiversion(targets("x86_64+avx2+fma"))]
+#[inline(always)]
 fn input_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>(
     t: Tiling,
     img: &[f32],
@@ -324,7 +323,7 @@ pub(super) struct Epilogue<'a> {
 
 /// `Aᵀ P A` of every tile of the GEMM products `prod` ([a][tile][b][c]), with bias and
 /// LeakyReLU, written into `out` ([oy][ox][cout]) as `e` places it.
-#[multiversion(targets("x86_64+avx2+fma"))]
+#[inline(always)]
 fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>(
     t: Tiling,
     e: &Epilogue<'e>,
@@ -421,6 +420,7 @@ impl Shape {
     }
 }
 
+kernel! {
 /// Input transform of every tile (see [`input_kernel`]); channels in vectors of eight when they
 /// divide evenly.
 pub(super) fn input_tiles(shape: Shape, t: Tiling, img: &[f32], pw: usize, v: &mut [f32]) {
@@ -436,7 +436,9 @@ pub(super) fn input_tiles(shape: Shape, t: Tiling, img: &[f32], pw: usize, v: &m
         (Shape::A8M6, false) => input_kernel::<F8x6, 8, 6, 1>(t, img, pw, v),
     }
 }
+}
 
+kernel! {
 /// Output transform of every tile with bias and activation (see [`output_kernel`]).
 pub(super) fn output_tiles(
     shape: Shape,
@@ -456,6 +458,7 @@ pub(super) fn output_tiles(
         (Shape::A8M6, true) => output_kernel::<F8x6, 8, 6, 8>(t, e, prod, out),
         (Shape::A8M6, false) => output_kernel::<F8x6, 8, 6, 1>(t, e, prod, out),
     }
+}
 }
 
 #[cfg(test)]

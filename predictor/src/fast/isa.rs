@@ -1,0 +1,105 @@
+//! The instruction sets the kernels are compiled for, chosen at run time.
+//!
+//! Each kernel body is written once (generic over lane count, `#[inline(always)]`); [`kernel!`]
+//! compiles it into one function per instruction set and dispatches on an [`Isa`] argument, so
+//! one source gives a portable build and an AVX2 + FMA build, and tests can run either.
+
+/// An instruction set the fast engine's kernels can run on.
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Isa {
+    /// The target's baseline (x86-64: SSE2).
+    Portable,
+    /// AVX2 with FMA (x86-64).
+    Avx2Fma,
+}
+
+impl Isa {
+    /// The widest instruction set this machine supports.
+    pub fn detect() -> Self {
+        #[cfg(target_arch = "x86_64")]
+        if std::arch::is_x86_feature_detected!("avx2") && std::arch::is_x86_feature_detected!("fma")
+        {
+            return Self::Avx2Fma;
+        }
+        Self::Portable
+    }
+
+    /// Every instruction set this machine can run, portable first.
+    pub fn available() -> Vec<Self> {
+        let mut all = vec![Self::Portable];
+        if Self::detect() == Self::Avx2Fma {
+            all.push(Self::Avx2Fma);
+        }
+        all
+    }
+
+    /// Whether this machine can run kernels compiled for it.
+    pub fn supported(self) -> bool {
+        Self::available().contains(&self)
+    }
+
+    /// Short name (`portable`, `avx2+fma`).
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Portable => "portable",
+            Self::Avx2Fma => "avx2+fma",
+        }
+    }
+}
+
+impl std::str::FromStr for Isa {
+    type Err = String;
+
+    fn from_str(s: &str) -> Result<Self, Self::Err> {
+        [Self::Portable, Self::Avx2Fma]
+            .into_iter()
+            .find(|i| i.name() == s)
+            .ok_or_else(|| format!("unknown instruction set {s:?} (portable, avx2+fma)"))
+    }
+}
+
+/// `fn name(isa: Isa, args…)`: the body compiled once per instruction set, run on `isa`'s.
+///
+/// The body is `#[inline(always)]`, and so must be every kernel it calls, so that all of it is
+/// generated with the target's features. It sees `FMA`: whether `mul_add` is one instruction
+/// there (without it `mul_add` is a slow software call, so the portable build multiplies and
+/// adds instead).
+macro_rules! kernel {
+    ($(#[$meta:meta])* $vis:vis fn $name:ident($($arg:ident : $ty:ty),* $(,)?) $body:block) => {
+        $(#[$meta])*
+        $vis fn $name(isa: $crate::fast::Isa, $($arg: $ty),*) {
+            #[inline(always)]
+            fn body<const FMA: bool>($($arg: $ty),*) $body
+            #[cfg(target_arch = "x86_64")]
+            #[target_feature(enable = "avx2,fma")]
+            fn avx2_fma($($arg: $ty),*) {
+                body::<true>($($arg),*)
+            }
+            match isa {
+                #[cfg(target_arch = "x86_64")]
+                #[allow(unsafe_code)]
+                // SAFETY: an `Isa` other than `Portable` reaches the kernels only after
+                // `supported()` (`FastSnapshot::with_isa`) or `detect()` found its features.
+                $crate::fast::Isa::Avx2Fma => unsafe { avx2_fma($($arg),*) },
+                _ => body::<{ cfg!(target_feature = "fma") }>($($arg),*),
+            }
+        }
+    };
+}
+pub(super) use kernel;
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn names_parse_back_and_the_portable_path_is_always_there() {
+        for isa in [Isa::Portable, Isa::Avx2Fma] {
+            assert_eq!(isa.name().parse::<Isa>(), Ok(isa));
+        }
+        let err = "avx512".parse::<Isa>().expect_err("unknown");
+        assert!(err.contains("portable, avx2+fma"), "{err}");
+        assert_eq!(Isa::available()[0], Isa::Portable);
+        assert!(Isa::detect().supported());
+    }
+}
