@@ -9,9 +9,14 @@ exported to ONNX and timed with one thread at each batch size, interleaved with
 The machine's single-core sgemm peak (1024³ products through PyTorch and NumPy) is printed with them.
 """
 
+import os
+
+# One thread for every library, set before they load (NumPy's BLAS reads these at import).
+for var in ["OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS"]:
+    os.environ[var] = "1"
+
 import argparse
 import json
-import os
 import platform
 import subprocess
 import sys
