@@ -285,19 +285,21 @@ fn input_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>
         for xx in 0..tx {
             let tile = yy * tx + xx;
             let origin = ((yy * M) * pw + xx * M) * c;
+            // The tile's α rows, each bounds-checked once.
+            let rows: [&[f32]; A] = std::array::from_fn(|ky| &img[origin + ky * pw * c..][..A * c]);
             for cb in (0..c).step_by(L) {
                 for kx in 0..A {
-                    for (ky, dk) in d.iter_mut().enumerate() {
-                        *dk = V::load(&img[origin + (ky * pw + kx) * c + cb..]);
+                    for (dk, row) in d.iter_mut().zip(&rows) {
+                        *dk = V::load(&row[kx * c + cb..]);
                     }
                     for (a, row) in K::input(d).into_iter().enumerate() {
                         half[a][kx] = row;
                     }
                 }
                 for (a, h) in half.iter().enumerate() {
-                    let base = (a * n_tiles + tile) * A * c + cb;
+                    let dst = &mut v[(a * n_tiles + tile) * A * c..][..A * c];
                     for (b, row) in K::input(*h).into_iter().enumerate() {
-                        row.store(&mut v[base + b * c..]);
+                        row.store(&mut dst[b * c + cb..]);
                     }
                 }
             }
@@ -337,6 +339,9 @@ fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: u
     let mut p = [V([0.0f32; L]); A];
     for tile in 0..n_tiles {
         let (u0, v0) = ((tile / tx) * M, (tile % tx) * M);
+        // The tile's products at each of the α rows of positions, each bounds-checked once.
+        let rows: [&[f32]; A] =
+            std::array::from_fn(|a| &prod[(a * n_tiles + tile) * A * c..][..A * c]);
         for cb in (0..c).step_by(L) {
             let (group, ch) = (cb / e.cout, cb % e.cout);
             let (gy, gx) = if e.stride == 1 {
@@ -346,8 +351,8 @@ fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: u
             };
             let bias = V::<L>::load(&e.bias[ch..]);
             for b in 0..A {
-                for (a, pa) in p.iter_mut().enumerate() {
-                    *pa = V::load(&prod[((a * n_tiles + tile) * A + b) * c + cb..]);
+                for (pa, row) in p.iter_mut().zip(&rows) {
+                    *pa = V::load(&row[b * c + cb..]);
                 }
                 for (i, row) in K::output(p).into_iter().enumerate() {
                     half[i][b] = row;
