@@ -60,7 +60,7 @@ thread_local! {
     static WORKSPACE: std::cell::RefCell<Workspace> = std::cell::RefCell::default();
 }
 
-/// Most samples run together (their tiles form one product per layer and tile position).
+/// Most samples whose encoder rows run through each linear layer as one GEMM.
 pub const GROUP: usize = 8;
 
 /// The fast inference engine.
