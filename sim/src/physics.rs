@@ -1,8 +1,10 @@
-//! Physics: every agent is a rapier kinematic body with a box collider from its footprint; each
-//! tick the bodies are moved to the agents' poses and contacts are detected. Contacts cannot
-//! tunnel: an agent that moved more than [`CCD_MIN_MOVE_M`] in the tick has its motion swept
-//! against every footprint near its path (parry shape casts between the two tick poses), so a
-//! fast car cannot pass through a pedestrian between two ticks. Only this module talks to rapier.
+//! Physics: every agent is a rapier box collider from its footprint, standing alone (no rigid
+//! body: the agents' motion is the behaviours' business, and a body would only be a second copy
+//! of each pose to keep in step); each tick the colliders that moved are set to the agents'
+//! poses and contacts are detected. Contacts cannot tunnel: an agent that moved more than
+//! [`CCD_MIN_MOVE_M`] in the tick has its motion swept against every footprint near its path
+//! (parry shape casts between the two tick poses), so a fast car cannot pass through a
+//! pedestrian between two ticks. Only this module talks to rapier.
 
 use std::collections::BTreeSet;
 use std::sync::Mutex;
@@ -23,7 +25,7 @@ pub const CCD_MIN_MOVE_M: f64 = 0.25;
 pub struct PhysicsState {
     world: PhysicsWorld,
     touching: BTreeSet<Pair>,
-    bodies: rustc_hash::FxHashMap<Entity, (RigidBodyHandle, AgentId)>,
+    colliders: rustc_hash::FxHashMap<Entity, (ColliderHandle, AgentId)>,
 }
 
 /// A pair of agents, smaller id first.
@@ -78,11 +80,11 @@ impl EventHandler for ContactEvents {
     fn handle_soft_body_tear_event(&self, _: &SoftBodySet, _: &SoftBodyTearEvent) {}
 }
 
-/// The rapier body of an agent, with the poses it was synced to in the last two ticks.
+/// The rapier collider of an agent, with the poses it was synced to in the last two ticks.
 #[derive(Component, Clone, Copy, Debug)]
-pub struct PhysicsBody {
-    /// Body handle.
-    pub body: RigidBodyHandle,
+pub struct PhysicsCollider {
+    /// Collider handle.
+    pub collider: ColliderHandle,
     /// Pose at the previous tick.
     pub prev: Pose,
     /// Pose at this tick.
@@ -118,7 +120,7 @@ fn cuboid(fp: &Footprint) -> Cuboid {
 }
 
 /// Corners `(min, max)` of the box that holds an agent's footprint at both tick poses.
-fn swept_box(pb: &PhysicsBody, fp: &Footprint) -> (glam::DVec2, glam::DVec2) {
+fn swept_box(pb: &PhysicsCollider, fp: &Footprint) -> (glam::DVec2, glam::DVec2) {
     let r = 0.5 * fp.length_m.hypot(fp.width_m);
     (
         pb.prev.position.min(pb.now.position) - glam::DVec2::splat(r),
@@ -128,8 +130,8 @@ fn swept_box(pb: &PhysicsBody, fp: &Footprint) -> (glam::DVec2, glam::DVec2) {
 
 /// Whether two boxes moving linearly from their previous to their current poses (headings held
 /// at the previous ones) touch at some time within the tick.
-fn swept_touch(a: (&PhysicsBody, &Footprint), b: (&PhysicsBody, &Footprint)) -> bool {
-    let motion = |pb: &PhysicsBody| {
+fn swept_touch(a: (&PhysicsCollider, &Footprint), b: (&PhysicsCollider, &Footprint)) -> bool {
+    let motion = |pb: &PhysicsCollider| {
         let d = pb.now.position - pb.prev.position;
         Vec2::new(d.x as f32, d.y as f32)
     };
@@ -149,44 +151,41 @@ fn swept_touch(a: (&PhysicsBody, &Footprint), b: (&PhysicsBody, &Footprint)) -> 
     )
 }
 
-/// Creates bodies for new agents, moves all bodies to the agents' poses, collects contacts, and
+/// Creates colliders for new agents, moves them to the agents' poses, collects contacts, and
 /// sweeps the motion of fast agents for contacts that began and ended within the tick.
 pub fn detect_contacts(
     mut commands: Commands,
     mut state: ResMut<PhysicsState>,
     mut contacts: ResMut<Contacts>,
-    mut departed: RemovedComponents<PhysicsBody>,
-    fresh: Query<(Entity, &AgentId, &AgentKind, &Pose, &Footprint), Without<PhysicsBody>>,
+    mut departed: RemovedComponents<PhysicsCollider>,
+    fresh: Query<(Entity, &AgentId, &AgentKind, &Pose, &Footprint), Without<PhysicsCollider>>,
     mut bodies: Query<(
         Entity,
         &AgentId,
         &AgentKind,
-        &mut PhysicsBody,
+        &mut PhysicsCollider,
         &Pose,
         &Footprint,
     )>,
 ) {
     for entity in departed.read() {
-        if let Some((body, id)) = state.bodies.remove(&entity) {
-            state.world.remove_body(body);
+        if let Some((collider, id)) = state.colliders.remove(&entity) {
+            state.world.remove_collider(collider);
             state.touching.retain(|(a, b)| *a != id && *b != id);
         }
     }
     for (entity, id, kind, pose, fp) in &fresh {
-        let body = RigidBodyBuilder::kinematic_position_based().pose(rapier_pose(pose));
         let collider = ColliderBuilder::cuboid(0.5 * fp.length_m as f32, 0.5 * fp.width_m as f32)
-            .active_collision_types(
-                ActiveCollisionTypes::default()
-                    | ActiveCollisionTypes::KINEMATIC_KINEMATIC
-                    | ActiveCollisionTypes::KINEMATIC_FIXED,
-            )
+            .position(rapier_pose(pose))
+            // A collider without a body counts as fixed.
+            .active_collision_types(ActiveCollisionTypes::FIXED_FIXED)
             .active_events(ActiveEvents::COLLISION_EVENTS)
             .collision_groups(groups_of(*kind))
             .user_data(u128::from(id.0) | (u128::from(entity.to_bits()) << 64));
-        let (body, _) = state.world.insert(body, collider);
-        state.bodies.insert(entity, (body, *id));
-        commands.entity(entity).insert(PhysicsBody {
-            body,
+        let collider = state.world.insert_collider(collider, None);
+        state.colliders.insert(entity, (collider, *id));
+        commands.entity(entity).insert(PhysicsCollider {
+            collider,
             prev: *pose,
             now: *pose,
         });
@@ -201,8 +200,10 @@ pub fn detect_contacts(
             movers.push(entity);
             max_move_m = max_move_m.max(moved);
         }
-        if let Some(b) = state.world.bodies.get_mut(pb.body) {
-            b.set_position(rapier_pose(pose), false);
+        if pb.now != pb.prev
+            && let Some(c) = state.world.colliders.get_mut(pb.collider)
+        {
+            c.set_position(rapier_pose(pose));
         }
     }
     let events = ContactEvents::default();

@@ -228,8 +228,9 @@ pub fn change_lanes(
         let v = bike.speed_mps;
         let blend = (v * CHANGE_S).clamp(MIN_BLEND_M, MAX_BLEND_M);
         let seen = |r: &RoutePath| {
-            near_path_ahead(&grid, r, 60.0)
-                .into_iter()
+            let mut near = Vec::new();
+            near_path_ahead(&grid, r, 60.0, &mut near);
+            near.into_iter()
                 .filter(|e| e.id != *id && (idm.attentive || e.kind != AgentKind::Pedestrian))
                 .map(Obstacle::from)
                 .collect::<Vec<_>>()

@@ -375,6 +375,9 @@ pub fn walk(
         speed_mps: vel.linear_mps.length(),
         accel_mps2: vel.accel_mps2,
     });
+    // Per-pedestrian scratch lists, kept across pedestrians.
+    let mut near_cars: Vec<(f64, DVec2, DVec2)> = Vec::new();
+    let mut guards: Vec<DVec2> = Vec::new();
     for (id, pose, mut vel, mut b) in &mut peds {
         let p = pose.position;
         if !started(
@@ -423,10 +426,11 @@ pub fn walk(
                 }
             };
         }
-        let near_cars: Vec<(f64, DVec2, DVec2)> = grid
-            .near_vehicles(p, VEHICLE_RANGE_M)
-            .map(|e| footprint_distance(p, e))
-            .collect();
+        near_cars.clear();
+        near_cars.extend(
+            grid.near_vehicles(p, VEHICLE_RANGE_M)
+                .map(|e| footprint_distance(p, e)),
+        );
         // Walking into a footprint it touches: walk around it instead, along its side toward
         // the nearer end.
         for &(dist, n, around) in &near_cars {
@@ -445,7 +449,7 @@ pub fn walk(
                 accel += d / dist * SOCIAL_A_MPS2 * ((BODY_DIAMETER_M - dist) / SOCIAL_B_M).exp();
             }
         }
-        let mut guards: Vec<DVec2> = Vec::new();
+        guards.clear();
         for &(dist, n, _) in &near_cars {
             accel += n * VEHICLE_A_MPS2 * ((BODY_RADIUS_M - dist) / VEHICLE_B_M).exp();
             if dist < BODY_RADIUS_M + CONTACT_GUARD_M {
@@ -454,7 +458,7 @@ pub fn walk(
         }
         let accel = accel.clamp_length_max(b.max_accel_mps2);
         let mut v = (vel.linear_mps + accel * dt).clamp_length_max(b.max_speed_mps);
-        for n in guards {
+        for &n in &guards {
             let into = v.dot(n);
             if into < 0.0 {
                 v -= n * into;

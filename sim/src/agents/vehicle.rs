@@ -193,22 +193,22 @@ pub fn nearest_in_corridor(
     best
 }
 
-/// Agents near the path ahead: disks of 7.5 m every 10 m along `range_m` of the route, so the
-/// cost follows the corridor's area, not the range's square.
+/// Agents near the path ahead, by id, into `found` (emptied first): disks of 7.5 m every 10 m
+/// along `range_m` of the route, so the cost follows the corridor's area, not the range's square.
 pub fn near_path_ahead<'g>(
     grid: &'g AgentGrid,
     route: &RoutePath,
     range_m: f64,
-) -> Vec<&'g GridEntry> {
-    let mut found: Vec<&GridEntry> = Vec::new();
+    found: &mut Vec<&'g GridEntry>,
+) {
+    found.clear();
     let steps = (range_m / 10.0).ceil() as usize;
     for k in 0..=steps {
         let (p, _) = route.path.sample(route.progress_m + 10.0 * k as f64);
         found.extend(grid.near(p, 7.5));
     }
-    found.sort_by_key(|e| e.id);
+    found.sort_unstable_by_key(|e| e.id);
     found.dedup_by_key(|e| e.id);
-    found
 }
 
 /// One kind of hazard as a driver has seen it: since when it acts on it, and when it last saw
@@ -285,10 +285,13 @@ pub fn drive(
     claims: Res<CrossingClaims>,
     mut vehicles: Query<DriverQuery>,
 ) {
+    let mut near: Vec<&GridEntry> = Vec::new();
     for (id, pose, bike, route, plan, fp, idm, junction, mut controls, mut memory) in &mut vehicles
     {
-        let seen = near_path_ahead(&grid, route, LOOK_AHEAD_M)
-            .into_iter()
+        near_path_ahead(&grid, route, LOOK_AHEAD_M, &mut near);
+        let seen = near
+            .iter()
+            .copied()
             .filter(|e| e.id != *id && (idm.attentive || e.kind != AgentKind::Pedestrian))
             .map(Obstacle::from);
         let v = bike.speed_mps;
