@@ -90,8 +90,7 @@ pub fn drive(
     if fault.get().is_some() {
         return;
     }
-    let mut agents: Vec<SeenAgent> = Vec::with_capacity(others.iter().len());
-    agents.extend(
+    let agents = in_id_order(
         others
             .iter()
             .filter_map(|(id, kind, footprint, history, prediction)| {
@@ -103,11 +102,10 @@ pub fn drive(
                     history,
                     prediction,
                 })
-            }),
+            })
+            .collect(),
+        |a| a.id,
     );
-    if !agents.is_sorted_by_key(|a| a.id) {
-        agents.sort_unstable_by_key(|a| a.id);
-    }
     let planner = &mut active.0;
     for (id, pose, bicycle, route, plan, footprint, goal, mut cmd) in &mut egos {
         let scene = PlanningScene {

@@ -22,6 +22,32 @@ pub const PREDICTION_DT_S: f64 = 0.1;
 )]
 pub struct AgentId(pub u32);
 
+/// `items` in ascending id order: each placed at its id when the ids are distinct and dense (one
+/// per queued agent, so linear time), stably sorted otherwise.
+pub fn in_id_order<T: Copy>(mut items: Vec<T>, id: impl Fn(&T) -> AgentId) -> Vec<T> {
+    if items.is_sorted_by_key(&id) {
+        return items;
+    }
+    let max = items.iter().map(|t| id(t).0 as usize).max().unwrap_or(0);
+    if max <= 4 * items.len() + 1024 {
+        let mut at = vec![u32::MAX; max + 1];
+        let mut distinct = true;
+        for (i, t) in items.iter().enumerate() {
+            let slot = &mut at[id(t).0 as usize];
+            distinct &= *slot == u32::MAX;
+            *slot = i as u32;
+        }
+        if distinct {
+            return at
+                .iter()
+                .filter_map(|&i| items.get(i as usize).copied())
+                .collect();
+        }
+    }
+    items.sort_by_key(id);
+    items
+}
+
 /// What kind of road user an agent is.
 #[derive(
     Component, Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize,
@@ -212,4 +238,21 @@ pub struct RoutePlan {
     /// highest speed from which every curve ahead can be reached at its lateral-acceleration
     /// limit braking comfortably.
     pub speed_envelope: Vec<f64>,
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn in_id_order_places_dense_ids_and_sorts_sparse_or_repeated_ones() {
+        let order = |ids: &[u32]| {
+            let items: Vec<(u32, usize)> = ids.iter().copied().zip(0..).collect();
+            in_id_order(items, |t| AgentId(t.0))
+        };
+        assert_eq!(order(&[3, 1, 2, 0]), [(0, 3), (1, 1), (2, 2), (3, 0)]);
+        assert_eq!(order(&[1_000_000, 5, 7]), [(5, 1), (7, 2), (1_000_000, 0)]);
+        assert_eq!(order(&[2, 1, 2]), [(1, 1), (2, 0), (2, 2)]);
+        assert_eq!(order(&[]), []);
+    }
 }

@@ -119,12 +119,30 @@ fn cuboid(fp: &Footprint) -> Cuboid {
     Cuboid::new(Vec2::new(0.5 * fp.length_m as f32, 0.5 * fp.width_m as f32))
 }
 
-/// Corners `(min, max)` of the box that holds an agent's footprint at both tick poses.
-fn swept_box(pb: &PhysicsCollider, fp: &Footprint) -> (glam::DVec2, glam::DVec2) {
+/// Margin on swept boxes for rapier's single-precision poses (m).
+const SWEPT_BOX_MARGIN_M: f64 = 0.01;
+
+/// Corners `(min, max)` of the box that holds an agent's footprint at both tick poses, at any
+/// heading (the search area for other agents).
+fn swept_reach(pb: &PhysicsCollider, fp: &Footprint) -> (glam::DVec2, glam::DVec2) {
     let r = 0.5 * fp.length_m.hypot(fp.width_m);
     (
         pb.prev.position.min(pb.now.position) - glam::DVec2::splat(r),
         pb.prev.position.max(pb.now.position) + glam::DVec2::splat(r),
+    )
+}
+
+/// Corners `(min, max)` of the axis-aligned box that holds an agent's footprint all along its
+/// swept motion (the previous heading moved from the previous to the current position, as
+/// [`swept_touch`] casts it).
+fn swept_box(pb: &PhysicsCollider, fp: &Footprint) -> (glam::DVec2, glam::DVec2) {
+    let (sin, cos) = pb.prev.heading_rad.sin_cos();
+    let (l, w) = (0.5 * fp.length_m, 0.5 * fp.width_m);
+    let half = glam::DVec2::new(cos.abs() * l + sin.abs() * w, sin.abs() * l + cos.abs() * w)
+        + glam::DVec2::splat(SWEPT_BOX_MARGIN_M);
+    (
+        pb.prev.position.min(pb.now.position) - half,
+        pb.prev.position.max(pb.now.position) + half,
     )
 }
 
@@ -216,7 +234,8 @@ pub fn detect_contacts(
         let Ok((_, &own, &kind, pb, _, fp)) = bodies.get(m) else {
             continue;
         };
-        let (lo, hi) = swept_box(pb, fp);
+        let (lo, hi) = swept_reach(pb, fp);
+        let (alo, ahi) = swept_box(pb, fp);
         // Another agent's current box lies within its own move of its swept box.
         let reach = max_move_m + 0.1;
         let aabb = Aabb::new(
@@ -241,8 +260,9 @@ pub fn detect_contacts(
             let Some(Ok((_, _, _, opb, _, ofp))) = entity_of(c).map(|e| bodies.get(e)) else {
                 continue;
             };
+            // Swept shapes whose boxes are apart cannot touch (a cheap test before the cast).
             let (olo, ohi) = swept_box(opb, ofp);
-            let apart = olo.x > hi.x || olo.y > hi.y || ohi.x < lo.x || ohi.y < lo.y;
+            let apart = olo.x > ahi.x || olo.y > ahi.y || ohi.x < alo.x || ohi.y < alo.y;
             if !apart && swept_touch((pb, fp), (opb, ofp)) {
                 swept.push(pair);
             }

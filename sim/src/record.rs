@@ -7,7 +7,7 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
 
-use crate::components::{AgentId, AgentKind, Footprint, Pose, RoutePath, Velocity};
+use crate::components::{AgentId, AgentKind, Footprint, Pose, RoutePath, Velocity, in_id_order};
 use crate::physics::Contacts;
 use crate::world::{Clock, SimConfig};
 
@@ -310,31 +310,20 @@ pub fn record_tick(
     if !config.record {
         return;
     }
-    let unordered: Vec<AgentState> = agents
-        .iter()
-        .map(|(id, pose, vel, route)| AgentState {
-            id: *id,
-            position: pose.position,
-            heading_rad: pose.heading_rad,
-            velocity_mps: vel.linear_mps,
-            accel_mps2: vel.accel_mps2,
-            progress_m: route.map(|r| r.progress_m),
-        })
-        .collect();
-    // Ids are dense (one per queued agent): order the states by placing each index at its id
-    // instead of sorting. Every agent alive is in `log.agents` (sorted by id), so its last id
-    // bounds the slots.
-    let slots = log.agents.last().map_or(0, |a| a.id.0 as usize + 1);
-    let mut at = vec![u32::MAX; slots];
-    for (i, s) in unordered.iter().enumerate() {
-        if let Some(slot) = at.get_mut(s.id.0 as usize) {
-            *slot = i as u32;
-        }
-    }
-    let states: Vec<AgentState> = at
-        .iter()
-        .filter_map(|&i| unordered.get(i as usize).copied())
-        .collect();
+    let states = in_id_order(
+        agents
+            .iter()
+            .map(|(id, pose, vel, route)| AgentState {
+                id: *id,
+                position: pose.position,
+                heading_rad: pose.heading_rad,
+                velocity_mps: vel.linear_mps,
+                accel_mps2: vel.accel_mps2,
+                progress_m: route.map(|r| r.progress_m),
+            })
+            .collect(),
+        |s| s.id,
+    );
     log.ticks.push(TickRecord {
         tick: clock.tick,
         states,

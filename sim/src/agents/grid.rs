@@ -134,7 +134,12 @@ impl CellIndex {
     /// corners bound the cells of every point between them).
     #[inline]
     fn col_row(&self, p: DVec2) -> (usize, usize) {
-        let c = (p - self.corner) * self.inv_cell;
+        self.clamped((p - self.corner) * self.inv_cell)
+    }
+
+    /// Fractional cell coordinates `c`, clamped to the grid and truncated.
+    #[inline]
+    fn clamped(&self, c: DVec2) -> (usize, usize) {
         (
             c.x.clamp(0.0, self.cols as f64 - 1.0) as usize,
             c.y.clamp(0.0, self.rows as f64 - 1.0) as usize,
@@ -176,8 +181,8 @@ impl CellIndex {
         {
             return near;
         }
-        let (c0, r0) = self.col_row(p - reach);
-        let (c1, r1) = self.col_row(p + reach);
+        let (c0, r0) = self.clamped(lo);
+        let (c1, r1) = self.clamped(hi);
         near.row = r0;
         near.row_end = r1 + 1;
         near.col0 = c0;
