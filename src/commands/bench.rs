@@ -105,6 +105,9 @@ pub struct PredictArgs {
     /// The fast engine's kernels: `portable` or `avx2+fma` (default: the widest this CPU has).
     #[arg(long)]
     pub isa: Option<crossloop_predictor::fast::Isa>,
+    /// Samples whose encoder rows the fast engine runs as one product (1…8).
+    #[arg(long, default_value_t = crossloop_predictor::fast::GROUP)]
+    pub group: usize,
     /// Timed seconds (after one warm-up second).
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
@@ -437,6 +440,11 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
         "--batch must be 1…{MAX_BATCH} and --threads 1…{MAX_JOBS}"
     );
     anyhow::ensure!(
+        (1..=crossloop_predictor::fast::GROUP).contains(&args.group),
+        "--group must be 1…{}",
+        crossloop_predictor::fast::GROUP
+    );
+    anyhow::ensure!(
         args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 3600.0,
         "--seconds must be in (0, 3600]"
     );
@@ -446,7 +454,8 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
     let device = Device::flex();
     let (model, id) = super::model::load_weights(args.weights.as_deref())?;
     print(&format!("weights: {id}\n"))?;
-    let mut fast = crossloop_predictor::fast::FastSnapshot::from_model(&model);
+    let mut fast =
+        crossloop_predictor::fast::FastSnapshot::from_model(&model).with_group(args.group);
     if let Some(isa) = args.isa {
         fast = fast.with_isa(isa)?;
     }

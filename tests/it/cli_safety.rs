@@ -182,6 +182,7 @@ fn absurd_arguments_are_refused_at_once() {
     fails_with(&["run", "--duration", "1e7"], "over the limit of 3600 s");
     fails_with(&["map", "inspect", "/dev/zero"], "not a regular file");
     fails_with(&["bench", "tick", "--agents", "10000000"], "at most 10000");
+    fails_with(&["bench", "predict", "--group", "9"], "--group must be 1…8");
     let dir = tempfile::tempdir().expect("tmp");
     let scen = dir.path().join("s.toml");
     fs::write(
