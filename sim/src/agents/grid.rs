@@ -115,16 +115,19 @@ impl CellIndex {
         for c in 0..cells {
             self.starts[c + 1] += self.starts[c];
         }
-        let mut next = self.starts.clone();
         self.sorted = std::mem::take(&mut self.late);
         self.sorted.clear();
         self.sorted
             .resize(all.len(), all.first().copied().unwrap_or(EMPTY));
+        // Each cell's start is its write cursor; afterwards it holds the next cell's start, so
+        // one shift restores the starts (no second array).
         for (e, &c) in all.iter().zip(&self.cells) {
-            let slot = &mut next[c as usize];
+            let slot = &mut self.starts[c as usize];
             self.sorted[*slot as usize] = *e;
             *slot += 1;
         }
+        self.starts.copy_within(0..cells, 1);
+        self.starts[0] = 0;
         self.late = all;
         self.late.clear();
     }
