@@ -4,7 +4,11 @@
 //! poses and contacts are detected. Contacts cannot tunnel: an agent that moved more than
 //! [`CCD_MIN_MOVE_M`] in the tick has its motion swept against every footprint near its path
 //! (parry shape casts between the two tick poses), so a fast car cannot pass through a
-//! pedestrian between two ticks. Only this module talks to rapier.
+//! pedestrian between two ticks. Pedestrians touch only vehicles, so a pedestrian's collider is
+//! enabled only while some vehicle is within [`gate_range`] of it (a coarse broad phase over
+//! the vehicles' current poses): far from traffic it leaves rapier's tree, and the 9 of 10
+//! agents that are pedestrians in a crowd cost a grid lookup instead of a tree update. Only this
+//! module talks to rapier.
 
 use std::collections::BTreeSet;
 use std::sync::Mutex;
@@ -14,6 +18,7 @@ use rapier2d::glamx::{Pose2, Vec2};
 use rapier2d::parry::query::{self, ShapeCastOptions};
 use rapier2d::prelude::*;
 
+use crate::agents::{AgentGrid, GridEntry};
 use crate::components::{AgentId, AgentKind, Footprint, Pose};
 
 /// An agent that moves less than this in one tick cannot pass through any footprint unseen
@@ -26,6 +31,10 @@ pub struct PhysicsState {
     world: PhysicsWorld,
     touching: BTreeSet<Pair>,
     colliders: rustc_hash::FxHashMap<Entity, (ColliderHandle, AgentId)>,
+    /// Scratch: the vehicles at their current poses, for gating pedestrians' colliders.
+    vehicles: AgentGrid,
+    /// Scratch: each pedestrian's collider, current pose, and whether it moved this tick.
+    pedestrians: Vec<(ColliderHandle, Pose, bool)>,
 }
 
 /// A pair of agents, smaller id first.
@@ -169,6 +178,17 @@ fn swept_touch(a: (&PhysicsCollider, &Footprint), b: (&PhysicsCollider, &Footpri
     )
 }
 
+/// Slack on the pedestrian gate's range (m).
+const GATE_MARGIN_M: f64 = 1.0;
+
+/// Distance from a vehicle's current centre within which a pedestrian's collider is enabled:
+/// beyond it no vehicle can touch the pedestrian this tick, at the tick's end or along the
+/// swept motions, whose search areas reach at most both agents' extents and two of the tick's
+/// largest moves (`extents`: the largest vehicle and pedestrian half-diagonals, m).
+fn gate_range(extents: f64, max_move_m: f64) -> f64 {
+    extents + 2.0 * max_move_m + GATE_MARGIN_M
+}
+
 /// Creates colliders for new agents, moves them to the agents' poses, collects contacts, and
 /// sweeps the motion of fast agents for contacts that began and ended within the tick.
 pub fn detect_contacts(
@@ -210,20 +230,64 @@ pub fn detect_contacts(
     }
     let mut movers: Vec<Entity> = Vec::new();
     let mut max_move_m: f64 = 0.0;
-    for (entity, _, _, mut pb, pose, _) in &mut bodies {
+    let mut all_move_m: f64 = 0.0;
+    let (mut vehicle_extent, mut pedestrian_extent): (f64, f64) = (0.0, 0.0);
+    let mut pedestrians = std::mem::take(&mut state.pedestrians);
+    pedestrians.clear();
+    let mut vehicles = std::mem::take(&mut state.vehicles);
+    vehicles.clear();
+    let mut seen: Vec<GridEntry> = Vec::new();
+    for (entity, &id, &kind, mut pb, pose, fp) in &mut bodies {
         pb.prev = pb.now;
         pb.now = *pose;
         let moved = pb.now.position.distance(pb.prev.position);
+        all_move_m = all_move_m.max(moved);
         if moved > CCD_MIN_MOVE_M {
             movers.push(entity);
             max_move_m = max_move_m.max(moved);
         }
+        let half_diag = 0.5 * fp.length_m.hypot(fp.width_m);
+        if kind == AgentKind::Pedestrian {
+            pedestrian_extent = pedestrian_extent.max(half_diag);
+            pedestrians.push((pb.collider, *pose, pb.now != pb.prev));
+            continue;
+        }
+        vehicle_extent = vehicle_extent.max(half_diag);
+        seen.push(GridEntry {
+            id,
+            kind,
+            position: pose.position,
+            heading_rad: pose.heading_rad,
+            velocity_mps: glam::DVec2::ZERO,
+            footprint: *fp,
+        });
         if pb.now != pb.prev
             && let Some(c) = state.world.colliders.get_mut(pb.collider)
         {
             c.set_position(rapier_pose(pose));
         }
     }
+    vehicles.extend(seen);
+    let range = gate_range(vehicle_extent + pedestrian_extent, all_move_m);
+    for &(handle, pose, moved) in &pedestrians {
+        let near = vehicles
+            .near_vehicles(pose.position, range)
+            .next()
+            .is_some();
+        let Some(enabled) = state.world.colliders.get(handle).map(|c| c.is_enabled()) else {
+            continue;
+        };
+        if near != enabled || (near && moved) {
+            if let Some(c) = state.world.colliders.get_mut(handle) {
+                c.set_enabled(near);
+                if near {
+                    c.set_position(rapier_pose(&pose));
+                }
+            }
+        }
+    }
+    state.pedestrians = pedestrians;
+    state.vehicles = vehicles;
     let events = ContactEvents::default();
     state.world.detect_collisions(&(), &events);
     let (mut started, stopped) = events.0.into_inner().unwrap_or_default();
@@ -278,4 +342,80 @@ pub fn detect_contacts(
     started.sort();
     started.dedup();
     contacts.started = started;
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use bevy_ecs::system::RunSystemOnce;
+    use glam::DVec2;
+
+    fn pose(x: f64, y: f64) -> Pose {
+        Pose {
+            position: DVec2::new(x, y),
+            heading_rad: 0.0,
+        }
+    }
+
+    fn tick(world: &mut World) -> Vec<Pair> {
+        world.run_system_once(detect_contacts).expect("runs");
+        world.resource::<Contacts>().started.clone()
+    }
+
+    fn enabled(world: &mut World, e: Entity) -> bool {
+        let handle = world.get::<PhysicsCollider>(e).expect("collider").collider;
+        let state = world.resource::<PhysicsState>();
+        state
+            .world
+            .colliders
+            .get(handle)
+            .expect("in rapier")
+            .is_enabled()
+    }
+
+    #[test]
+    fn pedestrians_far_from_traffic_leave_rapier_and_come_back_before_a_car_reaches_them() {
+        let mut world = World::new();
+        world.init_resource::<PhysicsState>();
+        world.init_resource::<Contacts>();
+        let car = world
+            .spawn((
+                AgentId(1),
+                AgentKind::Vehicle,
+                pose(0.0, 0.0),
+                Footprint::CAR,
+            ))
+            .id();
+        let far = world
+            .spawn((
+                AgentId(2),
+                AgentKind::Pedestrian,
+                pose(60.0, 0.0),
+                Footprint::PEDESTRIAN,
+            ))
+            .id();
+        let beside = world
+            .spawn((
+                AgentId(3),
+                AgentKind::Pedestrian,
+                pose(0.0, 3.0),
+                Footprint::PEDESTRIAN,
+            ))
+            .id();
+        assert!(tick(&mut world).is_empty());
+        assert!(tick(&mut world).is_empty());
+        assert!(!enabled(&mut world, far), "60 m from the only car");
+        assert!(enabled(&mut world, beside), "3 m from the car");
+        // The car drives at 30 m/s (3 m a tick): the pedestrian's collider is back in time for
+        // the contact, found on the tick the boxes first overlap (front 3k + 2.3 m reaches the
+        // pedestrian's back at 59.75 m: k = 20), and only once.
+        let mut hits = Vec::new();
+        for k in 1..=25 {
+            world.entity_mut(car).insert(pose(3.0 * k as f64, 0.0));
+            let started = tick(&mut world);
+            hits.extend(started.into_iter().map(|p| (k, p)));
+        }
+        assert_eq!(hits, vec![(20, (AgentId(1), AgentId(2)))], "{hits:?}");
+        assert!(!enabled(&mut world, beside), "the car is 75 m away now");
+    }
 }
