@@ -33,8 +33,6 @@ pub struct PhysicsState {
     colliders: rustc_hash::FxHashMap<Entity, (ColliderHandle, AgentId)>,
     /// Scratch: the vehicles at their current poses, for gating pedestrians' colliders.
     vehicles: AgentGrid,
-    /// Scratch: each pedestrian's collider, current pose, and whether it moved this tick.
-    pedestrians: Vec<(ColliderHandle, Pose, bool)>,
 }
 
 /// A pair of agents, smaller id first.
@@ -98,6 +96,9 @@ pub struct PhysicsCollider {
     pub prev: Pose,
     /// Pose at this tick.
     pub now: Pose,
+    /// Whether the collider takes part in contact detection (a pedestrian's only while a
+    /// vehicle is near).
+    pub enabled: bool,
 }
 
 /// Pairs of agents whose footprints started touching this tick, ordered by id.
@@ -226,14 +227,13 @@ pub fn detect_contacts(
             collider,
             prev: *pose,
             now: *pose,
+            enabled: true,
         });
     }
     let mut movers: Vec<Entity> = Vec::new();
     let mut max_move_m: f64 = 0.0;
     let mut all_move_m: f64 = 0.0;
     let (mut vehicle_extent, mut pedestrian_extent): (f64, f64) = (0.0, 0.0);
-    let mut pedestrians = std::mem::take(&mut state.pedestrians);
-    pedestrians.clear();
     let mut vehicles = std::mem::take(&mut state.vehicles);
     vehicles.clear();
     let mut seen: Vec<GridEntry> = Vec::new();
@@ -246,10 +246,9 @@ pub fn detect_contacts(
             movers.push(entity);
             max_move_m = max_move_m.max(moved);
         }
-        let half_diag = 0.5 * fp.length_m.hypot(fp.width_m);
+        let half_diag = 0.5 * (fp.length_m * fp.length_m + fp.width_m * fp.width_m).sqrt();
         if kind == AgentKind::Pedestrian {
             pedestrian_extent = pedestrian_extent.max(half_diag);
-            pedestrians.push((pb.collider, *pose, pb.now != pb.prev));
             continue;
         }
         vehicle_extent = vehicle_extent.max(half_diag);
@@ -269,24 +268,26 @@ pub fn detect_contacts(
     }
     vehicles.extend(seen);
     let range = gate_range(vehicle_extent + pedestrian_extent, all_move_m);
-    for &(handle, pose, moved) in &pedestrians {
+    for (_, _, &kind, mut pb, pose, _) in &mut bodies {
+        if kind != AgentKind::Pedestrian {
+            continue;
+        }
         let near = vehicles
             .near_vehicles(pose.position, range)
             .next()
             .is_some();
-        let Some(enabled) = state.world.colliders.get(handle).map(|c| c.is_enabled()) else {
-            continue;
-        };
-        if near != enabled || (near && moved) {
-            if let Some(c) = state.world.colliders.get_mut(handle) {
-                c.set_enabled(near);
+        if near != pb.enabled || (near && pb.now != pb.prev) {
+            if let Some(c) = state.world.colliders.get_mut(pb.collider) {
+                if near != pb.enabled {
+                    c.set_enabled(near);
+                }
                 if near {
-                    c.set_position(rapier_pose(&pose));
+                    c.set_position(rapier_pose(pose));
                 }
             }
+            pb.enabled = near;
         }
     }
-    state.pedestrians = pedestrians;
     state.vehicles = vehicles;
     let events = ContactEvents::default();
     state.world.detect_collisions(&(), &events);
