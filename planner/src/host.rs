@@ -90,7 +90,8 @@ pub fn drive(
     if fault.get().is_some() {
         return;
     }
-    let agents = in_id_order(
+    let mut seen = Vec::with_capacity(others.iter().len());
+    seen.extend(
         others
             .iter()
             .filter_map(|(id, kind, footprint, history, prediction)| {
@@ -102,10 +103,9 @@ pub fn drive(
                     history,
                     prediction,
                 })
-            })
-            .collect(),
-        |a| a.id,
+            }),
     );
+    let agents = in_id_order(seen, |a| a.id);
     let planner = &mut active.0;
     for (id, pose, bicycle, route, plan, footprint, goal, mut cmd) in &mut egos {
         let scene = PlanningScene {
