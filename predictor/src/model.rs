@@ -49,6 +49,18 @@ pub struct SnapshotInput {
     pub map: Vec<f32>,
 }
 
+/// Key padding masks of row-major `social` [·][8][21] and `map` [·][100][6] features (true =
+/// ignore): a row whose first value is 0 is padding, except each sample's map vector 0.
+pub fn key_masks(social: &[f32], map: &[f32]) -> (Vec<bool>, Vec<bool>) {
+    let social_mask = social.chunks(SOCIAL_COLS).map(|r| r[0] == 0.0).collect();
+    let map_mask = map
+        .chunks(MAP_COLS)
+        .enumerate()
+        .map(|(i, r)| i % MAP_ROWS != 0 && r[0] == 0.0)
+        .collect();
+    (social_mask, map_mask)
+}
+
 impl SnapshotInput {
     /// Number of samples.
     pub fn len(&self) -> usize {
@@ -90,17 +102,7 @@ impl SnapshotInput {
         device: &Device,
     ) -> Result<(Tensor<3>, Tensor<3>, Tensor<2, Bool>, Tensor<2, Bool>), PredictorError> {
         let n = self.validate()?;
-        let social_mask: Vec<bool> = self
-            .social
-            .chunks(SOCIAL_COLS)
-            .map(|r| r[0] == 0.0)
-            .collect();
-        let map_mask: Vec<bool> = self
-            .map
-            .chunks(MAP_COLS)
-            .enumerate()
-            .map(|(i, r)| i % MAP_ROWS != 0 && r[0] == 0.0)
-            .collect();
+        let (social_mask, map_mask) = key_masks(&self.social, &self.map);
         Ok((
             Tensor::<3>::from_data(
                 TensorData::new(self.social.clone(), [n, SOCIAL_ROWS, SOCIAL_COLS]),

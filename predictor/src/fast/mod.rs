@@ -157,15 +157,7 @@ impl FastSnapshot {
     fn group(&self, social: &[f32], map: &[f32], out: &mut [f32], ws: &mut Workspace) {
         let isa = self.isa;
         let g = out.len() / (OUT_STEPS * 2);
-        let s_ignore: Vec<bool> = social
-            .chunks_exact(SOCIAL_COLS)
-            .map(|r| r[0] == 0.0)
-            .collect();
-        let m_ignore: Vec<bool> = map
-            .chunks_exact(MAP_COLS)
-            .enumerate()
-            .map(|(i, r)| i % MAP_ROWS != 0 && r[0] == 0.0)
-            .collect();
+        let (s_ignore, m_ignore) = crate::model::key_masks(social, map);
         let s_embed = self.social.embed(isa, social, g * SOCIAL_ROWS);
         let scen = self.social.post(
             self.social
