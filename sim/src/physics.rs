@@ -33,6 +33,9 @@ pub struct PhysicsState {
     colliders: rustc_hash::FxHashMap<Entity, (ColliderHandle, AgentId)>,
     /// Scratch: the vehicles at their current poses, for gating pedestrians' colliders.
     vehicles: AgentGrid,
+    /// Tests only: every pedestrian's collider stays enabled (the contacts the gate must keep).
+    #[cfg(test)]
+    ungated: bool,
 }
 
 /// A pair of agents, smaller id first.
@@ -268,6 +271,8 @@ pub fn detect_contacts(
     }
     vehicles.extend(seen);
     let range = gate_range(vehicle_extent + pedestrian_extent, all_move_m);
+    #[cfg(test)]
+    let range = if state.ungated { f64::INFINITY } else { range };
     for (_, _, &kind, mut pb, pose, _) in &mut bodies {
         if kind != AgentKind::Pedestrian {
             continue;
@@ -418,5 +423,80 @@ mod tests {
         }
         assert_eq!(hits, vec![(20, (AgentId(1), AgentId(2)))], "{hits:?}");
         assert!(!enabled(&mut world, beside), "the car is 75 m away now");
+    }
+
+    /// One agent of a drawn world: kind, start (m), heading (rad), speed (m/s), turn rate (rad/s).
+    type Drawn = (bool, (f64, f64), f64, f64, f64);
+
+    /// Every tick's started contacts of a drawn world of agents moving on arcs, with or without
+    /// the pedestrian gate.
+    fn contacts_of(agents: &[Drawn], ticks: usize, ungated: bool) -> Vec<Vec<Pair>> {
+        let mut world = World::new();
+        world.insert_resource(PhysicsState {
+            ungated,
+            ..PhysicsState::default()
+        });
+        world.init_resource::<Contacts>();
+        let dt = 0.1;
+        let at = |a: &Drawn, t: f64| {
+            let (_, (x, y), h, v, w) = *a;
+            let heading = h + w * t;
+            let position = if w.abs() < 1e-9 {
+                DVec2::new(x, y) + DVec2::from_angle(h) * v * t
+            } else {
+                DVec2::new(x, y)
+                    + (DVec2::from_angle(heading) - DVec2::from_angle(h)).perp() * (-v / w)
+            };
+            Pose {
+                position,
+                heading_rad: heading,
+            }
+        };
+        let entities: Vec<Entity> = agents
+            .iter()
+            .enumerate()
+            .map(|(i, a)| {
+                let (kind, fp) = if a.0 {
+                    (AgentKind::Vehicle, Footprint::CAR)
+                } else {
+                    (AgentKind::Pedestrian, Footprint::PEDESTRIAN)
+                };
+                world.spawn((AgentId(i as u32), kind, at(a, 0.0), fp)).id()
+            })
+            .collect();
+        (0..ticks)
+            .map(|k| {
+                for (a, &e) in agents.iter().zip(&entities) {
+                    world.entity_mut(e).insert(at(a, k as f64 * dt));
+                }
+                tick(&mut world)
+            })
+            .collect()
+    }
+
+    proptest::proptest! {
+        #![proptest_config(proptest::prelude::ProptestConfig::with_cases(64))]
+        #[test]
+        fn the_pedestrian_gate_changes_no_contact(
+            agents in proptest::collection::vec(
+                (
+                    proptest::prelude::any::<bool>(),
+                    (-60.0..60.0f64, -60.0..60.0f64),
+                    -3.2..3.2f64,
+                    0.0..30.0f64,
+                    -1.0..1.0f64,
+                ),
+                2..24,
+            ),
+        ) {
+            // Vehicles up to 30 m/s; pedestrians walk or run up to 3 m/s.
+            let agents: Vec<Drawn> = agents
+                .into_iter()
+                .map(|(car, p, h, v, w)| (car, p, h, if car { v } else { v / 10.0 }, w))
+                .collect();
+            let gated = contacts_of(&agents, 60, false);
+            let ungated = contacts_of(&agents, 60, true);
+            proptest::prop_assert_eq!(gated, ungated);
+        }
     }
 }
