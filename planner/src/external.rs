@@ -200,7 +200,7 @@ impl Planner for ExternalPlanner {
                 .agents
                 .iter()
                 .map(|a| {
-                    let history = a.history.states.iter().map(|s| s.position);
+                    let history = a.history.states().iter().map(|s| s.position);
                     let prediction = a.fresh_prediction(scene.tick);
                     let mut m = AgentMessage {
                         id: a.id.0,

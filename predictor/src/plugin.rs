@@ -364,11 +364,11 @@ pub fn predict(
     }
     let mut tracks: Vec<ObservedTrack> = agents
         .iter()
-        .filter(|(_, _, h, _)| !h.states.is_empty())
+        .filter(|(_, _, h, _)| !h.states().is_empty())
         .map(|(id, kind, h, _)| ObservedTrack {
             id: *id,
             kind: *kind,
-            history: h.states.iter().map(|s| s.position).collect(),
+            history: h.states().iter().map(|s| s.position).collect(),
         })
         .collect();
     tracks.sort_by_key(|t| t.id);
@@ -407,7 +407,7 @@ pub fn predict(
         .map(|(&i, p)| (tracks[i].id, p))
         .collect();
     for (id, kind, hist, mut pred) in &mut agents {
-        let Some(h) = hist.states.back() else {
+        let Some(h) = hist.latest() else {
             continue;
         };
         let pred = &mut *pred;

@@ -1,8 +1,6 @@
 //! Plain-data components: agent identity and size, true state, routes, and the interface
 //! components that the perception, predictor and planner plugins read and write.
 
-use std::collections::VecDeque;
-
 use bevy_ecs::component::Component;
 use glam::DVec2;
 use serde::{Deserialize, Serialize};
@@ -147,7 +145,7 @@ pub struct RoutePath {
 }
 
 /// One observed state of an agent, as perception reports it.
-#[derive(Clone, Copy, Debug, PartialEq)]
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
 pub struct ObservedState {
     /// Tick of the observation.
     pub tick: u64,
@@ -172,25 +170,39 @@ impl ObservedState {
 }
 
 /// The last [`HISTORY_LEN`] observed states of an agent, oldest first. Predictor and planner read
-/// this, never the true state.
-#[derive(Component, Clone, Debug, Default)]
+/// this, never the true state. Held inline (no heap), so a tick's perception and planning read
+/// the histories of all agents from one contiguous column.
+#[derive(Component, Clone, Copy, Debug, Default)]
 pub struct ObservedHistory {
-    /// Observed states, oldest first.
-    pub states: VecDeque<ObservedState>,
+    /// Slots; `buf[..len]` are the states, oldest first.
+    buf: [ObservedState; HISTORY_LEN],
+    len: usize,
 }
 
 impl ObservedHistory {
     /// Appends an observation, dropping the oldest beyond [`HISTORY_LEN`].
     pub fn push(&mut self, s: ObservedState) {
-        if self.states.len() == HISTORY_LEN {
-            self.states.pop_front();
+        if self.len == HISTORY_LEN {
+            self.buf.copy_within(1.., 0);
+            self.len -= 1;
         }
-        self.states.push_back(s);
+        self.buf[self.len] = s;
+        self.len += 1;
+    }
+
+    /// Observed states, oldest first.
+    pub fn states(&self) -> &[ObservedState] {
+        &self.buf[..self.len]
     }
 
     /// The newest observation.
     pub fn latest(&self) -> Option<&ObservedState> {
-        self.states.back()
+        self.states().last()
+    }
+
+    /// Forgets every observation.
+    pub fn clear(&mut self) {
+        self.len = 0;
     }
 }
 

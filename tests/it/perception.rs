@@ -115,8 +115,8 @@ fn record_lengths(app: &mut bevy_app::App, into: Lengths) {
         (move |clock: Res<Clock>, q: Query<(&AgentId, &AgentKind, &ObservedHistory)>| {
             let mut v = into.lock().expect("lock");
             for (id, k, h) in &q {
-                if *k == AgentKind::Pedestrian && !h.states.is_empty() {
-                    v.push((clock.tick, *id, h.states.len()));
+                if *k == AgentKind::Pedestrian && !h.states().is_empty() {
+                    v.push((clock.tick, *id, h.states().len()));
                 }
             }
         })

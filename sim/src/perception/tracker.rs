@@ -145,7 +145,7 @@ pub fn update(
             }
             // A new track: its history starts now (re-detection gives a short history).
             track.tracked = true;
-            history.states.clear();
+            history.clear();
         }
         history.push(ObservedState {
             tick,
@@ -171,7 +171,7 @@ pub fn update(
             burst_left: track.burst_left,
             ..Track::default()
         };
-        history.states.clear();
+        history.clear();
         return false;
     }
     let position = last.position + last.velocity_mps * dt_s;
@@ -229,7 +229,7 @@ mod tests {
             assert_eq!(s.position, walking(t).position);
             assert_eq!(s.velocity_mps, walking(t).velocity_mps);
         }
-        assert_eq!(hist.states.len(), 10);
+        assert_eq!(hist.states().len(), 10);
         assert_eq!(rng, before, "no draws without noise");
     }
 
@@ -249,7 +249,7 @@ mod tests {
         assert!(!step(1, true, &mut track, &mut hist));
         for (t, len) in (2..5).zip(1..) {
             assert!(step(t, true, &mut track, &mut hist));
-            assert_eq!(hist.states.len(), len);
+            assert_eq!(hist.states().len(), len);
         }
         // Three misses coast at the estimated velocity, the fourth ends the track.
         for t in 5..8 {
@@ -258,13 +258,13 @@ mod tests {
             assert!((s.position - walking(t).position).length() < 1e-9);
         }
         assert!(!step(8, false, &mut track, &mut hist));
-        assert!(hist.states.is_empty());
+        assert!(hist.states().is_empty());
         // Re-detection: latency again, then a short history.
         assert!(!step(9, true, &mut track, &mut hist));
         assert!(!step(10, true, &mut track, &mut hist));
         assert!(step(11, true, &mut track, &mut hist));
-        assert_eq!(hist.states.len(), 1);
-        assert_eq!(hist.states[0].tick, 11);
+        assert_eq!(hist.states().len(), 1);
+        assert_eq!(hist.states()[0].tick, 11);
     }
 
     #[test]
@@ -320,9 +320,9 @@ mod tests {
                 &mut rng,
             );
         }
-        let e0 = hist.states[0].position - walking(0).position;
-        let e1 = hist.states[1].position - walking(1).position;
-        let v = hist.states[1].velocity_mps - walking(1).velocity_mps;
+        let e0 = hist.states()[0].position - walking(0).position;
+        let e1 = hist.states()[1].position - walking(1).position;
+        let v = hist.states()[1].velocity_mps - walking(1).velocity_mps;
         assert!(
             (v - (e1 - e0) / 0.1).length() < 1e-9,
             "{v} vs {}",
