@@ -11,11 +11,9 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 
 use super::junction::JunctionState;
-use super::vehicle::{
-    DriverMemory, IdmDriver, Obstacle, idm_accel, near_path_ahead, nearest_in_corridor,
-};
+use super::vehicle::{DriverMemory, IdmDriver, idm_accel, leader_ahead};
 use super::{AgentGrid, GridEntry};
-use crate::components::{AgentId, AgentKind, Bicycle, Footprint, Pose, RoutePath, RoutePlan};
+use crate::components::{AgentId, Bicycle, Footprint, Pose, RoutePath, RoutePlan};
 use crate::geometry::{Path, polyline_length};
 use crate::map::{Lane, LaneType, RoadMap};
 use crate::world::Clock;
@@ -202,6 +200,7 @@ pub fn change_lanes(
     grid: Res<AgentGrid>,
     mut vehicles: Query<ChangeQuery>,
 ) {
+    let mut near: Vec<&GridEntry> = Vec::new();
     for (id, pose, bike, fp, idm, mut route, mut plan, mut junction, mut lc, mut memory) in
         &mut vehicles
     {
@@ -227,22 +226,7 @@ pub fn change_lanes(
         }
         let v = bike.speed_mps;
         let blend = (v * CHANGE_S).clamp(MIN_BLEND_M, MAX_BLEND_M);
-        let seen = |r: &RoutePath| {
-            let mut near = Vec::new();
-            near_path_ahead(&grid, r, 60.0, &mut near);
-            near.into_iter()
-                .filter(|e| e.id != *id && (idm.attentive || e.kind != AgentKind::Pedestrian))
-                .map(Obstacle::from)
-                .collect::<Vec<_>>()
-        };
-        let lead_here = nearest_in_corridor(
-            &route,
-            fp.length_m,
-            fp.width_m,
-            0.3,
-            60.0,
-            seen(&route).into_iter(),
-        );
+        let lead_here = leader_ahead(&grid, &route, *id, idm, fp, &mut near);
         let accel = |lead: Option<(f64, f64)>| idm_accel(idm, v, lead.map(|(g, s)| (g, v - s)));
         let a_here = accel(lead_here);
         let behind: Vec<&GridEntry> = grid
@@ -261,14 +245,7 @@ pub fn change_lanes(
                 continue;
             };
             let st = lane_route.progress_m;
-            let lead_there = nearest_in_corridor(
-                &lane_route,
-                fp.length_m,
-                fp.width_m,
-                0.3,
-                60.0,
-                seen(&lane_route).into_iter(),
-            );
+            let lead_there = leader_ahead(&grid, &lane_route, *id, idm, fp, &mut near);
             if lead_there.is_some_and(|(gap, _)| gap <= 0.0) {
                 continue;
             }

@@ -211,6 +211,24 @@ pub fn near_path_ahead<'g>(
     found.dedup_by_key(|e| e.id);
 }
 
+/// The leader a driver sees in its corridor ahead along `route` (gap m, speed m/s): every agent
+/// near the path but itself, pedestrians only if it is attentive; `near` is scratch.
+pub fn leader_ahead<'g>(
+    grid: &'g AgentGrid,
+    route: &RoutePath,
+    own: AgentId,
+    idm: &IdmDriver,
+    fp: &Footprint,
+    near: &mut Vec<&'g GridEntry>,
+) -> Option<(f64, f64)> {
+    near_path_ahead(grid, route, LOOK_AHEAD_M, near);
+    let seen = near
+        .iter()
+        .filter(|e| e.id != own && (idm.attentive || e.kind != AgentKind::Pedestrian))
+        .map(|e| Obstacle::from(*e));
+    nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, LOOK_AHEAD_M, seen)
+}
+
 /// One kind of hazard as a driver has seen it: since when it acts on it, and when it last saw
 /// one.
 #[derive(Clone, Copy, Debug, Default, PartialEq)]
@@ -288,18 +306,11 @@ pub fn drive(
     let mut near: Vec<&GridEntry> = Vec::new();
     for (id, pose, bike, route, plan, fp, idm, junction, mut controls, mut memory) in &mut vehicles
     {
-        near_path_ahead(&grid, route, LOOK_AHEAD_M, &mut near);
-        let seen = near
-            .iter()
-            .copied()
-            .filter(|e| e.id != *id && (idm.attentive || e.kind != AgentKind::Pedestrian))
-            .map(Obstacle::from);
         let v = bike.speed_mps;
         let front = route.progress_m + 0.5 * fp.length_m;
         let delay = (idm.reaction_time_s / clock.dt_s).round() as u64;
         let mut a_idm = idm_accel(idm, v, None);
-        let lead = nearest_in_corridor(route, fp.length_m, fp.width_m, 0.3, LOOK_AHEAD_M, seen)
-            .filter(|_| !idm.scripted);
+        let lead = leader_ahead(&grid, route, *id, idm, fp, &mut near).filter(|_| !idm.scripted);
         if memory.leader.acts(lead.is_some(), clock.tick, delay)
             && let Some((gap, speed)) = lead
         {
