@@ -87,6 +87,11 @@ impl Footprint {
         length_m: 0.5,
         width_m: 0.6,
     };
+
+    /// Half the diagonal: the radius of the disk that holds the footprint at any heading (m).
+    pub fn half_diagonal_m(&self) -> f64 {
+        0.5 * self.length_m.hypot(self.width_m)
+    }
 }
 
 /// True pose (world frame).

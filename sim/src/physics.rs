@@ -138,7 +138,7 @@ const SWEPT_BOX_MARGIN_M: f64 = 0.01;
 /// Corners `(min, max)` of the box that holds an agent's footprint at both tick poses, at any
 /// heading (the search area for other agents).
 fn swept_reach(pb: &PhysicsCollider, fp: &Footprint) -> (glam::DVec2, glam::DVec2) {
-    let r = 0.5 * fp.length_m.hypot(fp.width_m);
+    let r = fp.half_diagonal_m();
     (
         pb.prev.position.min(pb.now.position) - glam::DVec2::splat(r),
         pb.prev.position.max(pb.now.position) + glam::DVec2::splat(r),
@@ -188,7 +188,7 @@ const GATE_MARGIN_M: f64 = 1.0;
 /// Distance from a vehicle's current centre within which a pedestrian's collider is enabled:
 /// beyond it no vehicle can touch the pedestrian this tick, at the tick's end or along the
 /// swept motions, whose search areas reach at most both agents' extents and two of the tick's
-/// largest moves (`extents`: the largest vehicle and pedestrian half-diagonals, m).
+/// largest moves (`extents`: at least the largest vehicle and pedestrian half-diagonals, m).
 fn gate_range(extents: f64, max_move_m: f64) -> f64 {
     extents + 2.0 * max_move_m + GATE_MARGIN_M
 }
@@ -236,7 +236,12 @@ pub fn detect_contacts(
     let mut movers: Vec<Entity> = Vec::new();
     let mut max_move_m: f64 = 0.0;
     let mut all_move_m: f64 = 0.0;
-    let (mut vehicle_extent, mut pedestrian_extent): (f64, f64) = (0.0, 0.0);
+    // The largest length and width of each kind (their box holds every footprint of the kind).
+    let none = Footprint {
+        length_m: 0.0,
+        width_m: 0.0,
+    };
+    let (mut vehicle_box, mut pedestrian_box) = (none, none);
     let mut vehicles = std::mem::take(&mut state.vehicles);
     vehicles.clear();
     let mut seen: Vec<GridEntry> = Vec::new();
@@ -249,12 +254,15 @@ pub fn detect_contacts(
             movers.push(entity);
             max_move_m = max_move_m.max(moved);
         }
-        let half_diag = 0.5 * (fp.length_m * fp.length_m + fp.width_m * fp.width_m).sqrt();
+        let widest = |b: &mut Footprint| {
+            b.length_m = b.length_m.max(fp.length_m);
+            b.width_m = b.width_m.max(fp.width_m);
+        };
         if kind == AgentKind::Pedestrian {
-            pedestrian_extent = pedestrian_extent.max(half_diag);
+            widest(&mut pedestrian_box);
             continue;
         }
-        vehicle_extent = vehicle_extent.max(half_diag);
+        widest(&mut vehicle_box);
         seen.push(GridEntry {
             id,
             kind,
@@ -270,7 +278,10 @@ pub fn detect_contacts(
         }
     }
     vehicles.extend(seen);
-    let range = gate_range(vehicle_extent + pedestrian_extent, all_move_m);
+    let range = gate_range(
+        vehicle_box.half_diagonal_m() + pedestrian_box.half_diagonal_m(),
+        all_move_m,
+    );
     #[cfg(test)]
     let range = if state.ungated { f64::INFINITY } else { range };
     for (_, _, &kind, mut pb, pose, _) in &mut bodies {

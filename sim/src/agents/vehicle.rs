@@ -156,7 +156,7 @@ pub fn nearest_in_corridor(
     let window = range_m + own_length_m;
     let mut best: Option<(f64, f64)> = None;
     for o in obstacles {
-        let half_diag = 0.5 * o.footprint.length_m.hypot(o.footprint.width_m);
+        let half_diag = o.footprint.half_diagonal_m();
         // Anything wholly behind the vehicle cannot be ahead along the path.
         if (o.position - here).dot(heading) < -own_length_m - half_diag {
             continue;

@@ -239,7 +239,7 @@ const MAX_FOOTPRINT_DIAGONAL_M: f64 = 20.0;
 /// The first agent in `grid` whose footprint a footprint `fp` at `(p, h)` would overlap.
 fn overlapping<'g>(grid: &'g AgentGrid, p: DVec2, h: f64, fp: &Footprint) -> Option<&'g GridEntry> {
     let half = |f: &Footprint| DVec2::new(0.5 * f.length_m, 0.5 * f.width_m);
-    let reach = 0.5 * (fp.length_m.hypot(fp.width_m) + MAX_FOOTPRINT_DIAGONAL_M);
+    let reach = fp.half_diagonal_m() + 0.5 * MAX_FOOTPRINT_DIAGONAL_M;
     grid.near(p, reach).find(|e| {
         boxes_overlap(
             (p, h, half(fp)),
