@@ -262,33 +262,56 @@ fn attend(q: &[f32], kv: &[f32], ignore: &[bool], ctx: &mut [f32]) {
         .iter()
         .map(|&ig| if ig { f32::NEG_INFINITY } else { 0.0 })
         .collect();
-    let mut scores = vec![0.0f32; lk];
+    // Each query's attention weights of all heads, [head][key].
+    let mut weights = vec![0.0f32; HEADS * lk];
     for (qi, out) in q.chunks_exact(EMBED).zip(ctx.chunks_exact_mut(EMBED)) {
-        for h in 0..HEADS {
-            scores.fill(0.0);
-            for d in h * HEAD_DIM..(h + 1) * HEAD_DIM {
-                let qd = qi[d];
-                for (s, kd) in scores.iter_mut().zip(&kt[d * lk..][..lk]) {
-                    *s += qd * kd;
+        for (h, scores) in weights.chunks_exact_mut(lk).enumerate() {
+            let dims = h * HEAD_DIM..(h + 1) * HEAD_DIM;
+            // Eight keys at a time, their sums held in registers across the head's dimensions.
+            let mut chunks = scores.chunks_exact_mut(8);
+            for (c, chunk) in chunks.by_ref().enumerate() {
+                let mut acc = [0.0f32; 8];
+                for d in dims.clone() {
+                    let qd = qi[d];
+                    for (a, kd) in acc.iter_mut().zip(&kt[d * lk + 8 * c..][..8]) {
+                        *a += qd * kd;
+                    }
                 }
+                chunk.copy_from_slice(&acc);
+            }
+            let done = lk - chunks.into_remainder().len();
+            for j in done..lk {
+                scores[j] = dims.clone().fold(0.0, |a, d| a + qi[d] * kt[d * lk + j]);
             }
             for (s, o) in scores.iter_mut().zip(&off) {
                 *s += o;
             }
-            let max = lanes(&scores, f32::NEG_INFINITY, f32::max);
+            let max = lanes(scores, f32::NEG_INFINITY, f32::max);
             for (s, k) in scores.iter_mut().zip(&keep) {
                 *s = exp_nonpositive(*s - max) * k;
             }
-            let sum = lanes(&scores, 0.0, |a, b| a + b);
-            let inv = 1.0 / sum;
-            let head = &mut out[h * HEAD_DIM..][..HEAD_DIM];
-            head.fill(0.0);
-            for (s, vj) in scores.iter().zip(kv.chunks_exact(2 * EMBED)) {
-                let w = s * inv;
-                for (o, vv) in head.iter_mut().zip(&vj[EMBED + h * HEAD_DIM..][..HEAD_DIM]) {
+            let inv = 1.0 / lanes(scores, 0.0, |a, b| a + b);
+            for s in scores.iter_mut() {
+                *s *= inv;
+            }
+        }
+        // All heads at once: each key's 64 values scaled by its eight heads' weights, so the
+        // eight heads' accumulators are independent.
+        let mut acc = [[0.0f32; HEAD_DIM]; HEADS];
+        for (j, vj) in kv.chunks_exact(2 * EMBED).enumerate() {
+            for (h, (acc_h, v_h)) in acc
+                .iter_mut()
+                .zip(vj[EMBED..].chunks_exact(HEAD_DIM))
+                .enumerate()
+            {
+                let w = weights[h * lk + j];
+                for (o, vv) in acc_h.iter_mut().zip(v_h) {
                     *o += w * vv;
                 }
             }
+        }
+        for (o, a) in out.chunks_exact_mut(HEAD_DIM).zip(&acc) {
+            o.copy_from_slice(a);
         }
     }
 }

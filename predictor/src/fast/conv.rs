@@ -1,10 +1,14 @@
-//! The decoder layers, channel-last ([h][w][c]): stride-1 convolutions by Winograd tiles and
-//! stride-2 transposed convolutions as four phase-stacked 2×2 correlations, each with its
-//! BatchNorm folded in and LeakyReLU applied.
+//! The decoder layers, channel-last ([h][w][c]): stride-1 convolutions by Winograd tiles (or,
+//! with fewer than eight output channels, directly) and stride-2 transposed convolutions as four
+//! phase-stacked 2×2 correlations, each with its BatchNorm folded in and LeakyReLU applied.
+//!
+//! Each layer reads its input already zero-padded the way it needs ([`Padded`]) and writes its
+//! output straight into the next layer's padded input, so no layer copies its input.
 
 use burn::module::Param;
 use burn::tensor::Tensor;
 
+use super::direct::{Direct, direct};
 use super::isa::Isa;
 use super::linalg::{Mat, matmul_small};
 use super::winograd::{Epilogue, Shape, Tiling, input_tiles, output_tiles, transform_filters};
@@ -14,9 +18,50 @@ use crate::model::{ConvBlock, UpBlock};
 /// Per-worker buffers reused across layers and samples.
 #[derive(Default)]
 pub(super) struct Scratch {
-    padded: Vec<f32>,
     v: Vec<f32>,
     prod: Vec<f32>,
+}
+
+/// A channel-last image as a layer reads or writes it: `h` × `w` × `c` values at row and
+/// column `pad` of a `rows` × `cols` buffer whose other entries are zero.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub(super) struct Padded {
+    /// Image rows.
+    pub h: usize,
+    /// Image columns.
+    pub w: usize,
+    /// Channels.
+    pub c: usize,
+    /// Zero rows and columns before the image.
+    pub pad: usize,
+    /// Buffer rows (image, padding and whatever the tiling reads beyond).
+    pub rows: usize,
+    /// Buffer columns.
+    pub cols: usize,
+}
+
+impl Padded {
+    /// An unpadded `h` × `w` × `c` image.
+    pub(super) fn dense(h: usize, w: usize, c: usize) -> Self {
+        Self {
+            h,
+            w,
+            c,
+            pad: 0,
+            rows: h,
+            cols: w,
+        }
+    }
+
+    /// Values in the buffer.
+    pub(super) fn len(&self) -> usize {
+        self.rows * self.cols * self.c
+    }
+
+    /// Index of channel 0 of image pixel (y, x).
+    pub(super) fn at(&self, y: usize, x: usize) -> usize {
+        ((y + self.pad) * self.cols + x + self.pad) * self.c
+    }
 }
 
 /// The first `n` elements of `buf`, grown (never shrunk) so that layers of different sizes do not
@@ -97,41 +142,41 @@ impl Tiled {
         (h + 2 * self.pad + 1 - self.r, w + 2 * self.pad + 1 - self.r)
     }
 
-    /// Correlates x [h][w][cin] and writes `e`'s output into `y`.
+    /// The padded input the tiles read for an `h` × `w` image.
+    fn input(&self, h: usize, w: usize) -> Padded {
+        let (alpha, m) = self.shape.dims();
+        let (ho, wo) = self.out_dims(h, w);
+        Padded {
+            h,
+            w,
+            c: self.cin,
+            pad: self.pad,
+            rows: ho.div_ceil(m) * m + alpha - m,
+            cols: wo.div_ceil(m) * m + alpha - m,
+        }
+    }
+
+    /// Correlates the padded input `x` (laid out as `xin`) and writes `e`'s output into `y`.
     fn run(
         &self,
         isa: Isa,
         x: &[f32],
-        (h, w): (usize, usize),
+        xin: Padded,
         s: &mut Scratch,
         e: &Epilogue<'_>,
         y: &mut [f32],
     ) {
         let (alpha, m) = self.shape.dims();
-        let (cin, cout, p) = (self.cin, self.cout, self.pad);
-        let (ho, wo) = self.out_dims(h, w);
+        let (cin, cout) = (self.cin, self.cout);
+        let (ho, wo) = self.out_dims(xin.h, xin.w);
         let tiles = (ho.div_ceil(m), wo.div_ceil(m));
         let n = tiles.0 * tiles.1;
-        let (ph, pw) = (tiles.0 * m + alpha - m, tiles.1 * m + alpha - m);
-        let padded = grow(&mut s.padded, ph * pw * cin);
-        for (py, row) in padded.chunks_exact_mut(pw * cin).enumerate() {
-            match py.checked_sub(p).filter(|&iy| iy < h) {
-                Some(iy) => {
-                    let (left, rest) = row.split_at_mut(p * cin);
-                    let (mid, right) = rest.split_at_mut(w * cin);
-                    left.fill(0.0);
-                    mid.copy_from_slice(&x[iy * w * cin..][..w * cin]);
-                    right.fill(0.0);
-                }
-                None => row.fill(0.0),
-            }
-        }
         let v = grow(&mut s.v, alpha * alpha * n * cin);
         let input = Tiling {
             channels: cin,
             tiles,
         };
-        input_tiles(isa, self.shape, input, padded, pw, v);
+        input_tiles(isa, self.shape, input, &x[..xin.len()], xin.cols, v);
         let prod = grow(&mut s.prod, alpha * alpha * n * cout);
         for a in 0..alpha {
             for b in 0..alpha {
@@ -153,15 +198,32 @@ impl Tiled {
     }
 }
 
-/// One decoder layer, channel-last ([h][w][cin] → [ho][wo][cout]): a Winograd correlation, then
-/// bias (folded BatchNorm) and LeakyReLU, placed by the epilogue.
+/// How a layer correlates its input.
+enum Correlation {
+    Tiled(Tiled),
+    Direct(Direct),
+}
+
+impl Correlation {
+    fn out_dims(&self, h: usize, w: usize) -> (usize, usize) {
+        let (pad, r) = match self {
+            Self::Tiled(t) => (t.pad, t.r),
+            Self::Direct(d) => (d.pad(), d.r()),
+        };
+        (h + 2 * pad + 1 - r, w + 2 * pad + 1 - r)
+    }
+}
+
+/// One decoder layer, channel-last ([h][w][cin] → [ho][wo][cout]): a correlation, then bias
+/// (folded BatchNorm) and LeakyReLU, placed by the epilogue.
 ///
-/// Conv2d (stride 1, square kernel) is the correlation itself. ConvTranspose2d (k4, stride 2):
+/// Conv2d (stride 1, square kernel) is the correlation itself: by Winograd tiles, or directly
+/// where there are fewer than eight output channels. ConvTranspose2d (k4, stride 2):
 /// output phase (ey, ex), the parity of (oy + pad, ox + pad), is a 2×2 correlation of the input
 /// padded by one with the taps (ey + 2 − 2dy, ex + 2 − 2dx); the four phases are stacked as
 /// output channels of one correlation and interleaved by the epilogue.
 pub(super) struct Layer {
-    tiled: Tiled,
+    corr: Correlation,
     b: Vec<f32>,
     cout: usize,
     /// 1: convolution; 2: transposed convolution (phases).
@@ -172,7 +234,7 @@ pub(super) struct Layer {
 
 impl Layer {
     /// A convolution from weights [cout][cin][r][r] (BatchNorm already folded) and bias [cout],
-    /// tiled for `size` × `size` inputs.
+    /// tiled for `size` × `size` inputs where it has eight output channels or more.
     fn conv(
         w: &[f32],
         b: Vec<f32>,
@@ -182,8 +244,32 @@ impl Layer {
         pad: usize,
         size: usize,
     ) -> Self {
+        let corr = if cout < 8 {
+            Correlation::Direct(Direct::new(w, cin, cout, r, pad))
+        } else {
+            Correlation::Tiled(Tiled::new(w, cin, cout, r, pad, size + 2 * pad + 1 - r))
+        };
+        Self::with(corr, b, cout)
+    }
+
+    /// A convolution by Winograd tiles whatever its channels.
+    #[cfg(test)]
+    fn conv_tiled(
+        w: &[f32],
+        b: Vec<f32>,
+        cin: usize,
+        cout: usize,
+        r: usize,
+        pad: usize,
+        size: usize,
+    ) -> Self {
+        let tiled = Tiled::new(w, cin, cout, r, pad, size + 2 * pad + 1 - r);
+        Self::with(Correlation::Tiled(tiled), b, cout)
+    }
+
+    fn with(corr: Correlation, b: Vec<f32>, cout: usize) -> Self {
         Self {
-            tiled: Tiled::new(w, cin, cout, r, pad, size + 2 * pad + 1 - r),
+            corr,
             b,
             cout,
             stride: 1,
@@ -217,7 +303,7 @@ impl Layer {
             }
         }
         Self {
-            tiled: Tiled::new(&stacked, cin, 4 * cout, 2, 1, size + 1),
+            corr: Correlation::Tiled(Tiled::new(&stacked, cin, 4 * cout, 2, 1, size + 1)),
             b,
             cout,
             stride: 2,
@@ -258,7 +344,7 @@ impl Layer {
     }
 
     fn out_dims(&self, h: usize, w: usize) -> (usize, usize) {
-        let (qh, qw) = self.tiled.out_dims(h, w);
+        let (qh, qw) = self.corr.out_dims(h, w);
         (
             self.stride * qh - 2 * self.crop,
             self.stride * qw - 2 * self.crop,
@@ -270,8 +356,53 @@ impl Layer {
         self.out_dims(size, size).0
     }
 
-    /// x [h][w][cin] → y [ho][wo][cout]; returns (ho, wo).
-    pub(super) fn forward(
+    /// How this layer reads an `h` × `w` input.
+    pub(super) fn input(&self, h: usize, w: usize) -> Padded {
+        match &self.corr {
+            Correlation::Tiled(t) => t.input(h, w),
+            Correlation::Direct(d) => d.input(h, w),
+        }
+    }
+
+    /// `x` (laid out as `xin`, which must be [`Self::input`]) → `y`, laid out as `yout`: its
+    /// image must be this layer's output, and only the image is written (every value of it, so
+    /// stale values do not survive and the zeros around it stay).
+    pub(super) fn run(
+        &self,
+        isa: Isa,
+        x: &[f32],
+        xin: Padded,
+        s: &mut Scratch,
+        y: &mut [f32],
+        yout: Padded,
+    ) {
+        debug_assert_eq!(xin, self.input(xin.h, xin.w));
+        debug_assert_eq!((yout.h, yout.w, yout.c), {
+            let (ho, wo) = self.out_dims(xin.h, xin.w);
+            (ho, wo, self.cout)
+        });
+        let y = &mut y[..yout.len()];
+        match &self.corr {
+            Correlation::Tiled(t) => {
+                let e = Epilogue {
+                    cout: self.cout,
+                    bias: &self.b,
+                    valid: t.out_dims(xin.h, xin.w),
+                    stride: self.stride,
+                    crop: self.crop,
+                    out: yout,
+                };
+                t.run(isa, x, xin, s, &e, y);
+            }
+            Correlation::Direct(d) => {
+                direct(isa, &x[..xin.len()], xin, d, &self.b, y, yout);
+            }
+        }
+    }
+
+    /// x [h][w][cin] → y [ho][wo][cout], both unpadded; returns (ho, wo).
+    #[cfg(test)]
+    fn forward(
         &self,
         isa: Isa,
         x: &[f32],
@@ -279,19 +410,18 @@ impl Layer {
         s: &mut Scratch,
         y: &mut Vec<f32>,
     ) -> (usize, usize) {
+        let xin = self.input(h, w);
+        let mut padded = vec![0.0f32; xin.len()];
+        let c = xin.c;
+        for iy in 0..h {
+            padded[xin.at(iy, 0)..][..w * c].copy_from_slice(&x[iy * w * c..][..w * c]);
+        }
         let (ho, wo) = self.out_dims(h, w);
-        let e = Epilogue {
-            cout: self.cout,
-            bias: &self.b,
-            valid: self.tiled.out_dims(h, w),
-            stride: self.stride,
-            crop: self.crop,
-            out: (ho, wo),
-        };
-        // Every element is written (for a transposed convolution, each output pixel is one phase
-        // of one position); stale values from an earlier layer do not survive.
-        let y = grow(y, ho * wo * self.cout);
-        self.tiled.run(isa, x, (h, w), s, &e, y);
+        let yout = Padded::dense(ho, wo, self.cout);
+        if y.len() < yout.len() {
+            y.resize(yout.len(), 0.0);
+        }
+        self.run(isa, &padded, xin, s, y, yout);
         (ho, wo)
     }
 }
@@ -317,20 +447,29 @@ mod tests {
             .collect()
     }
 
+    /// Both ways of computing a convolution (Winograd tiles and the direct kernel, which
+    /// `Layer::conv` picks below eight output channels) equal the definition.
     #[test]
-    fn winograd_conv_equals_direct_convolution() {
+    fn winograd_and_direct_conv_equal_the_definition() {
+        type Build = fn(&[f32], Vec<f32>, usize, usize, usize, usize, usize) -> Layer;
+        let builds: [(&str, Build); 2] = [("chosen", Layer::conv), ("tiled", Layer::conv_tiled)];
         for isa in Isa::available() {
-            for (cin, cout, r, pad, h, w) in [
+            for ((cin, cout, r, pad, h, w), (way, build)) in [
                 (3, 4, 3, 1, 18, 18),
                 (5, 2, 5, 0, 36, 36),
                 (2, 3, 3, 0, 7, 9),
                 (4, 1, 5, 2, 5, 6),
                 (16, 8, 3, 1, 12, 12),
-            ] {
+                (8, 1, 3, 0, 32, 32),
+                (8, 3, 3, 1, 11, 13),
+            ]
+            .into_iter()
+            .flat_map(|case| builds.map(|b| (case, b)))
+            {
                 let wt = values(cout * cin * r * r, 1);
                 let b = values(cout, 2);
                 let x = values(cin * h * w, 3);
-                let conv = Layer::conv(&wt, b.clone(), cin, cout, r, pad, h);
+                let conv = build(&wt, b.clone(), cin, cout, r, pad, h);
                 // Stale values must not survive: every output is written.
                 let mut y = vec![f32::NAN; 40_000];
                 let (ho, wo) = conv.forward(isa, &x, (h, w), &mut Scratch::default(), &mut y);
@@ -358,11 +497,57 @@ mod tests {
                                 let got = y[(oy * wo + ox) * cout + co];
                                 assert!(
                                     (got - leaky(acc)).abs() < 1e-4,
-                                    "{isa:?} r {r} ({co},{oy},{ox}): {got} vs {}",
+                                    "{isa:?} {way} r {r} ({co},{oy},{ox}): {got} vs {}",
                                     leaky(acc)
                                 );
                             }
                         }
+                    }
+                }
+            }
+        }
+    }
+
+    /// A layer writing into a padded buffer (the next layer's input) writes its image there,
+    /// exactly as into a dense one, and leaves every other value untouched.
+    #[test]
+    fn layers_write_their_image_into_a_padded_buffer_and_nothing_else() {
+        let isa = Isa::detect();
+        let tiled = Layer::conv_tiled(&values(16 * 8 * 9, 7), values(16, 8), 8, 16, 3, 1, 12);
+        let direct = Layer::conv(&values(3 * 8 * 9, 9), values(3, 10), 8, 3, 3, 1, 12);
+        let up = Layer::transposed(&values(8 * 8 * 16, 11), values(8, 12), 8, 8, 1, 12);
+        for layer in [tiled, direct, up] {
+            let x = values(8 * 12 * 12, 13);
+            let mut dense = Vec::new();
+            let mut s = Scratch::default();
+            let (ho, wo) = layer.forward(isa, &x, (12, 12), &mut s, &mut dense);
+            let c = dense.len() / (ho * wo);
+            let yout = Padded {
+                h: ho,
+                w: wo,
+                c,
+                pad: 2,
+                rows: ho + 5,
+                cols: wo + 3,
+            };
+            let mut y = vec![0.5f32; yout.len()];
+            let xin = layer.input(12, 12);
+            let mut padded = vec![0.0f32; xin.len()];
+            for iy in 0..12 {
+                padded[xin.at(iy, 0)..][..12 * 8].copy_from_slice(&x[iy * 12 * 8..][..12 * 8]);
+            }
+            layer.run(isa, &padded, xin, &mut s, &mut y, yout);
+            for row in 0..yout.rows {
+                for col in 0..yout.cols {
+                    let inside = (2..2 + ho).contains(&row) && (2..2 + wo).contains(&col);
+                    for ch in 0..c {
+                        let got = y[(row * yout.cols + col) * c + ch];
+                        let want = if inside {
+                            dense[((row - 2) * wo + col - 2) * c + ch]
+                        } else {
+                            0.5
+                        };
+                        assert_eq!(got.to_bits(), want.to_bits(), "({row},{col},{ch})");
                     }
                 }
             }

@@ -90,9 +90,8 @@ pub(super) fn matmul(c: &mut [f32], c_rs: usize, a: Mat<'_>, b: Mat<'_>) {
 /// LeakyReLU in place.
 pub(super) fn leaky(x: &mut [f32]) {
     for v in x {
-        if *v < 0.0 {
-            *v *= SLOPE;
-        }
+        // A select, not a conditional store, so that the loop vectorises.
+        *v = if *v < 0.0 { *v * SLOPE } else { *v };
     }
 }
 /// Eight f32 lanes (one AVX2 register).
@@ -121,49 +120,72 @@ impl F8 {
     }
 }
 
-/// `c[m×n]` (rows `c_rs` apart) = a[m×k] (rows `a_rs` apart) · b[k×n] (dense) for n a multiple
-/// of 8: blocks of 4 rows × 16 (or 8) columns accumulate in registers over the whole k loop.
-/// For the small, many Winograd products this avoids the general GEMM's per-call setup.
 /// Rows per register block (6 × 16 columns = 12 accumulators).
 const ROWS: usize = 6;
 
+/// Rows `i0 .. i0 + R` of `c = a · b` (see [`small_gemm`]): R rows × 16 (or 8) columns
+/// accumulate in registers over the whole k loop.
+#[inline(always)]
+fn row_block<const R: usize, const FMA: bool>(
+    c: &mut [f32],
+    c_rs: usize,
+    a: &[f32],
+    a_rs: usize,
+    b: &[f32],
+    [i0, k, n]: [usize; 3],
+) {
+    let zero = F8([0.0; 8]);
+    let ar: [&[f32]; R] = std::array::from_fn(|r| &a[(i0 + r) * a_rs..][..k]);
+    let mut j0 = 0;
+    while j0 + 16 <= n {
+        let mut acc = [[zero; 2]; R];
+        for kk in 0..k {
+            let b0 = F8::load(&b[kk * n + j0..]);
+            let b1 = F8::load(&b[kk * n + j0 + 8..]);
+            for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
+                acc_r[0] = acc_r[0].fma::<FMA>(a_r[kk], b0);
+                acc_r[1] = acc_r[1].fma::<FMA>(a_r[kk], b1);
+            }
+        }
+        for (r, acc_r) in acc.iter().enumerate() {
+            let dst = &mut c[(i0 + r) * c_rs + j0..][..16];
+            dst[..8].copy_from_slice(&acc_r[0].0);
+            dst[8..].copy_from_slice(&acc_r[1].0);
+        }
+        j0 += 16;
+    }
+    if j0 < n {
+        let mut acc = [zero; R];
+        for kk in 0..k {
+            let b0 = F8::load(&b[kk * n + j0..]);
+            for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
+                *acc_r = acc_r.fma::<FMA>(a_r[kk], b0);
+            }
+        }
+        for (r, acc_r) in acc.iter().enumerate() {
+            c[(i0 + r) * c_rs + j0..][..8].copy_from_slice(&acc_r.0);
+        }
+    }
+}
+
 kernel! {
+    /// `c[m×n]` (rows `c_rs` apart) = a[m×k] (rows `a_rs` apart) · b[k×n] (dense) for n a
+    /// multiple of 8, in register blocks of [`ROWS`] rows and a block of the remaining rows.
+    /// For the small, many Winograd products this avoids the general GEMM's per-call setup.
     fn small_gemm(c: &mut [f32], c_rs: usize, a: &[f32], a_rs: usize, b: &[f32], mkn: [usize; 3]) {
     let [m, k, n] = mkn;
-    let zero = F8([0.0; 8]);
-    for i0 in (0..m).step_by(ROWS) {
-        // Rows past the end repeat the last row; their results are not stored.
-        let ar: [&[f32]; ROWS] = std::array::from_fn(|r| &a[(i0 + r).min(m - 1) * a_rs..][..k]);
-        let mut j0 = 0;
-        while j0 + 16 <= n {
-            let mut acc = [[zero; 2]; ROWS];
-            for kk in 0..k {
-                let b0 = F8::load(&b[kk * n + j0..]);
-                let b1 = F8::load(&b[kk * n + j0 + 8..]);
-                for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
-                    acc_r[0] = acc_r[0].fma::<FMA>(a_r[kk], b0);
-                    acc_r[1] = acc_r[1].fma::<FMA>(a_r[kk], b1);
-                }
-            }
-            for (r, acc_r) in acc.iter().enumerate().take(m - i0) {
-                let dst = &mut c[(i0 + r) * c_rs + j0..][..16];
-                dst[..8].copy_from_slice(&acc_r[0].0);
-                dst[8..].copy_from_slice(&acc_r[1].0);
-            }
-            j0 += 16;
-        }
-        if j0 < n {
-            let mut acc = [zero; ROWS];
-            for kk in 0..k {
-                let b0 = F8::load(&b[kk * n + j0..]);
-                for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
-                    *acc_r = acc_r.fma::<FMA>(a_r[kk], b0);
-                }
-            }
-            for (r, acc_r) in acc.iter().enumerate().take(m - i0) {
-                c[(i0 + r) * c_rs + j0..][..8].copy_from_slice(&acc_r.0);
-            }
-        }
+    let mut i0 = 0;
+    while i0 + ROWS <= m {
+        row_block::<ROWS, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]);
+        i0 += ROWS;
+    }
+    match m - i0 {
+        1 => row_block::<1, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        2 => row_block::<2, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        3 => row_block::<3, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        4 => row_block::<4, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        5 => row_block::<5, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        _ => {}
     }
 }
 }

@@ -6,8 +6,10 @@
 //! also uses), the decoder channel-last with the stride-1 convolutions by Winograd tiles
 //! (`winograd`: F(4,3) / F(6,3) need 2.25 / 1.8 multiplications per output instead of 9 for 3×3,
 //! F(4,5) 4 instead of 25 for 5×5) and the transposed convolutions as phase-stacked F(5,2)
-//! correlations; the tiles' small products run on a register-blocked kernel (`linalg`). Parity
-//! with burn is tested to 1e-4 on the golden cases.
+//! correlations; the tiles' small products run on a register-blocked kernel (`linalg`). The last
+//! layer (one output channel) is a direct correlation (`direct`). Every layer reads its input
+//! already zero-padded for its tiles and writes its output into the next layer's padded input,
+//! so no activation is copied. Parity with burn is tested to 1e-4 on the golden cases.
 //!
 //! A batch runs in groups of up to [`GROUP`] samples: the encoders' linear layers on all rows of
 //! the group at once (one GEMM per layer), the decoder one sample at a time. (The decoder's tiles
@@ -17,6 +19,7 @@
 
 mod attention;
 mod conv;
+mod direct;
 mod isa;
 mod linalg;
 mod winograd;
@@ -28,7 +31,7 @@ use burn::tensor::Tensor;
 use rayon::prelude::*;
 
 use attention::{Enc, Lin};
-use conv::{Layer, Scratch};
+use conv::{Layer, Padded, Scratch};
 
 use crate::default_weights::WeightsId;
 use crate::error::PredictorError;
@@ -48,12 +51,29 @@ fn param<const D: usize>(p: &Param<Tensor<D>>) -> Vec<f32> {
     values(p.val())
 }
 
-/// Per-thread buffers: layer scratch and the two activation buffers the decoder alternates.
+/// Per-thread buffers: layer scratch and the decoder's activations, each laid out as the layer
+/// that reads it needs.
 #[derive(Default)]
 struct Workspace {
     scratch: Scratch,
-    x: Vec<f32>,
-    y: Vec<f32>,
+    acts: Vec<(Padded, Vec<f32>)>,
+}
+
+/// One zero-padded buffer per layout in `acts`; a buffer is zeroed again only where its layout
+/// changed (the layers write images only, so the zeros around them stay).
+fn activations<'a>(
+    acts: &'a mut Vec<(Padded, Vec<f32>)>,
+    layouts: &[Padded],
+) -> &'a mut [(Padded, Vec<f32>)] {
+    acts.truncate(layouts.len());
+    for (i, &layout) in layouts.iter().enumerate() {
+        match acts.get_mut(i) {
+            Some(act) if act.0 == layout => {}
+            Some(act) => *act = (layout, vec![0.0; layout.len()]),
+            None => acts.push((layout, vec![0.0; layout.len()])),
+        }
+    }
+    acts
 }
 
 thread_local! {
@@ -69,6 +89,8 @@ pub struct FastSnapshot {
     map: Enc,
     /// ConvT, Conv × 2, ConvT, Conv × 4.
     decoder: Vec<Layer>,
+    /// Each decoder layer's input layout, then the decoder's output (30 × 30, unpadded).
+    layouts: Vec<Padded>,
     post: Lin,
     id: Option<WeightsId>,
     isa: Isa,
@@ -132,19 +154,23 @@ impl FastSnapshot {
         ];
         let mut size = SOCIAL_ROWS;
         let mut decoder = Vec::with_capacity(blocks.len());
+        let mut layouts = Vec::with_capacity(blocks.len() + 1);
         for block in blocks {
             let layer = match block {
                 Block::Up(u) => Layer::from_up(u, size),
                 Block::Conv(c) => Layer::from_conv(c, size),
             };
+            layouts.push(layer.input(size, size));
             size = layer.out_size(size);
             decoder.push(layer);
         }
         debug_assert_eq!(size, OUT_STEPS);
+        layouts.push(Padded::dense(OUT_STEPS, OUT_STEPS, 1));
         Self {
             social: Enc::from(&m.scenario_encoder),
             map: Enc::from(&m.map_encoder),
             decoder,
+            layouts,
             post: Lin::from(&m.decoder_post),
             id: None,
             isa: Isa::detect(),
@@ -172,22 +198,27 @@ impl FastSnapshot {
                 .forward(isa, &s_embed, SOCIAL_ROWS, &m_embed, MAP_ROWS, &m_ignore),
             g * SOCIAL_ROWS,
         );
-        let Workspace { scratch, x, y } = ws;
+        let Workspace { scratch, acts } = ws;
+        let acts = activations(acts, &self.layouts);
         let fused = SOCIAL_ROWS * SOCIAL_ROWS;
         for ((m, s), out) in mapm
             .chunks_exact(fused)
             .zip(scen.chunks_exact(fused))
             .zip(out.chunks_exact_mut(OUT_STEPS * 2))
         {
-            x.clear();
-            x.extend(m.iter().zip(s).flat_map(|(m, s)| [*m, *s]));
-            let mut size = (SOCIAL_ROWS, SOCIAL_ROWS);
-            for layer in &self.decoder {
-                size = layer.forward(isa, x, size, scratch, y);
-                std::mem::swap(x, y);
+            let (first, input) = &mut acts[0];
+            for (i, (m, s)) in m.iter().zip(s).enumerate() {
+                let at = first.at(i / SOCIAL_ROWS, i % SOCIAL_ROWS);
+                input[at..at + 2].copy_from_slice(&[*m, *s]);
             }
-            debug_assert_eq!(size, (OUT_STEPS, OUT_STEPS));
-            let y = self.post.forward(&x[..OUT_STEPS * OUT_STEPS], OUT_STEPS);
+            for (i, layer) in self.decoder.iter().enumerate() {
+                let (done, next) = acts.split_at_mut(i + 1);
+                let (xin, x) = &done[i];
+                let (yout, y) = &mut next[0];
+                layer.run(isa, x, *xin, scratch, y, *yout);
+            }
+            let (_, y) = &acts[self.decoder.len()];
+            let y = self.post.forward(&y[..OUT_STEPS * OUT_STEPS], OUT_STEPS);
             for (o, pair) in out.chunks_exact_mut(2).zip(y.chunks_exact(2)) {
                 o[0] = pair[0].tanh();
                 o[1] = pair[1].max(0.0);

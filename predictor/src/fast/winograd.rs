@@ -13,6 +13,7 @@
 //! tested against the matrices derived here. Tiles are channel-last: the kernels work on vectors
 //! of eight channels (one AVX2 register), compiled for the instruction set [`super::Isa`] picks.
 
+use super::conv::Padded;
 use super::isa::kernel;
 use super::linalg::SLOPE;
 
@@ -319,8 +320,8 @@ pub(super) struct Epilogue<'a> {
     pub stride: usize,
     /// Rows and columns cut at the top left (transposed-convolution padding).
     pub crop: usize,
-    /// Output size.
-    pub out: (usize, usize),
+    /// Where the output image goes (its size and its place in the buffer).
+    pub out: Padded,
 }
 
 /// `Aᵀ P A` of every tile of the GEMM products `prod` ([a][tile][b][c]), with bias and
@@ -363,7 +364,7 @@ fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: u
                 let Some(oy) = (u * e.stride + gy).checked_sub(e.crop) else {
                     continue;
                 };
-                if u >= e.valid.0 || oy >= e.out.0 {
+                if u >= e.valid.0 || oy >= e.out.h {
                     continue;
                 }
                 for (j, row) in K::output(*h).into_iter().enumerate() {
@@ -371,10 +372,10 @@ fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: u
                     let Some(ox) = (v * e.stride + gx).checked_sub(e.crop) else {
                         continue;
                     };
-                    if v < e.valid.1 && ox < e.out.1 {
+                    if v < e.valid.1 && ox < e.out.w {
                         (row + bias)
                             .leaky()
-                            .store(&mut out[(oy * e.out.1 + ox) * e.cout + ch..]);
+                            .store(&mut out[e.out.at(oy, ox) + ch..]);
                     }
                 }
             }
