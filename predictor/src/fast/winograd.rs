@@ -92,6 +92,15 @@ impl<const L: usize> V<L> {
     fn store(self, d: &mut [f32]) {
         d[..L].copy_from_slice(&self.0);
     }
+
+    /// `self · a + b`, fused where `FMA`.
+    #[inline(always)]
+    fn mul_add<const FMA: bool>(mut self, a: f32, b: Self) -> Self {
+        for (x, y) in self.0.iter_mut().zip(b.0) {
+            *x = if FMA { x.mul_add(a, y) } else { *x * a + y };
+        }
+        self
+    }
 }
 
 impl<const L: usize> std::ops::Add for V<L> {
@@ -127,13 +136,13 @@ impl<const L: usize> std::ops::Mul<V<L>> for f32 {
     }
 }
 
-/// One tile shape's transforms written out with shared sub-expressions; each equals the
-/// product with [`input_matrix`] / [`output_matrix`] (tested).
+/// One tile shape's transforms written out with shared sub-expressions (multiply-adds fused
+/// where `FMA`); each equals the product with [`input_matrix`] / [`output_matrix`] (tested).
 trait Kernel<const A: usize, const M: usize> {
     /// Bᵀ d for one column of the tile.
-    fn input<const L: usize>(d: [V<L>; A]) -> [V<L>; A];
+    fn input<const L: usize, const FMA: bool>(d: [V<L>; A]) -> [V<L>; A];
     /// Aᵀ p for one column of the tile.
-    fn output<const L: usize>(p: [V<L>; A]) -> [V<L>; M];
+    fn output<const L: usize, const FMA: bool>(p: [V<L>; A]) -> [V<L>; M];
 }
 
 /// α = 6, m = 4.
@@ -146,114 +155,117 @@ struct F8x4;
 struct F8x6;
 
 #[inline(always)]
-fn input6<const L: usize>(d: [V<L>; 6]) -> [V<L>; 6] {
+fn input6<const L: usize, const FMA: bool>(d: [V<L>; 6]) -> [V<L>; 6] {
     let [d0, d1, d2, d3, d4, d5] = d;
     let (s12, t12) = (d1 + d2, d1 - d2);
     let (s34, t34) = (d3 + d4, d4 - d3);
     let (t42, t31) = (d4 - d2, d3 - d1);
     [
-        4.0 * d0 - 5.0 * d2 + d4,
-        s34 - 4.0 * s12,
-        t34 + 4.0 * t12,
-        t42 + 2.0 * t31,
-        t42 - 2.0 * t31,
-        4.0 * d1 - 5.0 * d3 + d5,
+        d0.mul_add::<FMA>(4.0, d2.mul_add::<FMA>(-5.0, d4)),
+        s12.mul_add::<FMA>(-4.0, s34),
+        t12.mul_add::<FMA>(4.0, t34),
+        t31.mul_add::<FMA>(2.0, t42),
+        t31.mul_add::<FMA>(-2.0, t42),
+        d1.mul_add::<FMA>(4.0, d3.mul_add::<FMA>(-5.0, d5)),
     ]
 }
 
 impl Kernel<6, 4> for F6x4 {
     #[inline(always)]
-    fn input<const L: usize>(d: [V<L>; 6]) -> [V<L>; 6] {
-        input6(d)
+    fn input<const L: usize, const FMA: bool>(d: [V<L>; 6]) -> [V<L>; 6] {
+        input6::<L, FMA>(d)
     }
 
     #[inline(always)]
-    fn output<const L: usize>(p: [V<L>; 6]) -> [V<L>; 4] {
+    fn output<const L: usize, const FMA: bool>(p: [V<L>; 6]) -> [V<L>; 4] {
         let [p0, p1, p2, p3, p4, p5] = p;
         let (s12, t12, s34, t34) = (p1 + p2, p1 - p2, p3 + p4, p3 - p4);
         [
             p0 + s12 + s34,
-            t12 + 2.0 * t34,
-            s12 + 4.0 * s34,
-            t12 + 8.0 * t34 + p5,
+            t34.mul_add::<FMA>(2.0, t12),
+            s34.mul_add::<FMA>(4.0, s12),
+            t34.mul_add::<FMA>(8.0, t12 + p5),
         ]
     }
 }
 
 impl Kernel<6, 5> for F6x5 {
     #[inline(always)]
-    fn input<const L: usize>(d: [V<L>; 6]) -> [V<L>; 6] {
-        input6(d)
+    fn input<const L: usize, const FMA: bool>(d: [V<L>; 6]) -> [V<L>; 6] {
+        input6::<L, FMA>(d)
     }
 
     #[inline(always)]
-    fn output<const L: usize>(p: [V<L>; 6]) -> [V<L>; 5] {
+    fn output<const L: usize, const FMA: bool>(p: [V<L>; 6]) -> [V<L>; 5] {
         let [p0, p1, p2, p3, p4, p5] = p;
         let (s12, t12, s34, t34) = (p1 + p2, p1 - p2, p3 + p4, p3 - p4);
         [
             p0 + s12 + s34,
-            t12 + 2.0 * t34,
-            s12 + 4.0 * s34,
-            t12 + 8.0 * t34,
-            s12 + 16.0 * s34 + p5,
+            t34.mul_add::<FMA>(2.0, t12),
+            s34.mul_add::<FMA>(4.0, s12),
+            t34.mul_add::<FMA>(8.0, t12),
+            s34.mul_add::<FMA>(16.0, s12 + p5),
         ]
     }
 }
 
 #[inline(always)]
-fn input8<const L: usize>(d: [V<L>; 8]) -> [V<L>; 8] {
+fn input8<const L: usize, const FMA: bool>(d: [V<L>; 8]) -> [V<L>; 8] {
     let [d0, d1, d2, d3, d4, d5, d6, d7] = d;
-    let (a1, a2) = (d1 + d5 - 4.25 * d3, d2 + d6 - 4.25 * d4);
-    let (b1, b2) = (0.5 * d1 - 2.5 * d3 + 2.0 * d5, 0.25 * d2 - 1.25 * d4 + d6);
-    let (c1, c2) = (2.0 * d1 - 2.5 * d3 + 0.5 * d5, 4.0 * d2 - 5.0 * d4 + d6);
+    let a1 = d3.mul_add::<FMA>(-4.25, d1 + d5);
+    let a2 = d4.mul_add::<FMA>(-4.25, d2 + d6);
+    let b1 = d1.mul_add::<FMA>(0.5, d3.mul_add::<FMA>(-2.5, d5 + d5));
+    let b2 = d2.mul_add::<FMA>(0.25, d4.mul_add::<FMA>(-1.25, d6));
+    let c1 = d5.mul_add::<FMA>(0.5, d3.mul_add::<FMA>(-2.5, d1 + d1));
+    let c2 = d2.mul_add::<FMA>(4.0, d4.mul_add::<FMA>(-5.0, d6));
     [
-        d6 - d0 + 5.25 * (d2 - d4),
+        (d2 - d4).mul_add::<FMA>(5.25, d6 - d0),
         a2 + a1,
         a2 - a1,
         b2 + b1,
         b2 - b1,
         c2 + c1,
         c2 - c1,
-        d7 - d1 + 5.25 * (d3 - d5),
+        (d3 - d5).mul_add::<FMA>(5.25, d7 - d1),
     ]
 }
 
 impl Kernel<8, 4> for F8x4 {
     #[inline(always)]
-    fn input<const L: usize>(d: [V<L>; 8]) -> [V<L>; 8] {
-        input8(d)
+    fn input<const L: usize, const FMA: bool>(d: [V<L>; 8]) -> [V<L>; 8] {
+        input8::<L, FMA>(d)
     }
 
     #[inline(always)]
-    fn output<const L: usize>(p: [V<L>; 8]) -> [V<L>; 4] {
+    fn output<const L: usize, const FMA: bool>(p: [V<L>; 8]) -> [V<L>; 4] {
         let [p0, p1, p2, p3, p4, p5, p6, p7] = p;
         let (s12, t12, s34, t34, s56, t56) = (p1 + p2, p1 - p2, p3 + p4, p3 - p4, p5 + p6, p5 - p6);
         [
             p0 + s12 + s34 + s56,
-            t12 + 2.0 * t34 + 0.5 * t56,
-            s12 + 4.0 * s34 + 0.25 * s56,
-            t12 + 8.0 * t34 + 0.125 * t56 + p7,
+            t34.mul_add::<FMA>(2.0, t56.mul_add::<FMA>(0.5, t12)),
+            s34.mul_add::<FMA>(4.0, s56.mul_add::<FMA>(0.25, s12)),
+            t34.mul_add::<FMA>(8.0, t56.mul_add::<FMA>(0.125, t12 + p7)),
         ]
     }
 }
 
 impl Kernel<8, 6> for F8x6 {
     #[inline(always)]
-    fn input<const L: usize>(d: [V<L>; 8]) -> [V<L>; 8] {
-        input8(d)
+    fn input<const L: usize, const FMA: bool>(d: [V<L>; 8]) -> [V<L>; 8] {
+        input8::<L, FMA>(d)
     }
 
     #[inline(always)]
-    fn output<const L: usize>(p: [V<L>; 8]) -> [V<L>; 6] {
+    fn output<const L: usize, const FMA: bool>(p: [V<L>; 8]) -> [V<L>; 6] {
         let [p0, p1, p2, p3, p4, p5, p6, p7] = p;
         let (s12, t12, s34, t34, s56, t56) = (p1 + p2, p1 - p2, p3 + p4, p3 - p4, p5 + p6, p5 - p6);
         [
             p0 + s12 + s34 + s56,
-            t12 + 2.0 * t34 + 0.5 * t56,
-            s12 + 4.0 * s34 + 0.25 * s56,
-            t12 + 8.0 * t34 + 0.125 * t56,
-            s12 + 16.0 * s34 + 0.0625 * s56,
-            t12 + 32.0 * t34 + 0.031_25 * t56 + p7,
+            t34.mul_add::<FMA>(2.0, t56.mul_add::<FMA>(0.5, t12)),
+            s34.mul_add::<FMA>(4.0, s56.mul_add::<FMA>(0.25, s12)),
+            t34.mul_add::<FMA>(8.0, t56.mul_add::<FMA>(0.125, t12)),
+            s34.mul_add::<FMA>(16.0, s56.mul_add::<FMA>(0.0625, s12)),
+            t34.mul_add::<FMA>(32.0, t56.mul_add::<FMA>(0.031_25, t12 + p7)),
         ]
     }
 }
@@ -270,7 +282,13 @@ pub(super) struct Tiling {
 /// `Bᵀ d B` of every tile of the padded image `img` ([rows][pw][c], tiles m apart) into `v`,
 /// laid out [a][tile][b][c] so that position ξ = (a, b) is a GEMM operand with row stride α·c.
 #[inline(always)]
-fn input_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>(
+fn input_kernel<
+    K: Kernel<A, M>,
+    const A: usize,
+    const M: usize,
+    const L: usize,
+    const FMA: bool,
+>(
     t: Tiling,
     img: &[f32],
     pw: usize,
@@ -293,13 +311,13 @@ fn input_kernel<K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>
                     for (dk, row) in d.iter_mut().zip(&rows) {
                         *dk = V::load(&row[kx * c + cb..]);
                     }
-                    for (a, row) in K::input(d).into_iter().enumerate() {
+                    for (a, row) in K::input::<L, FMA>(d).into_iter().enumerate() {
                         half[a][kx] = row;
                     }
                 }
                 for (a, h) in half.iter().enumerate() {
                     let dst = &mut v[(a * n_tiles + tile) * A * c..][..A * c];
-                    for (b, row) in K::input(*h).into_iter().enumerate() {
+                    for (b, row) in K::input::<L, FMA>(*h).into_iter().enumerate() {
                         row.store(&mut dst[b * c + cb..]);
                     }
                 }
@@ -327,7 +345,14 @@ pub(super) struct Epilogue<'a> {
 /// `Aᵀ P A` of every tile of the GEMM products `prod` ([a][tile][b][c]), with bias and
 /// LeakyReLU, written into `out` ([oy][ox][cout]) as `e` places it.
 #[inline(always)]
-fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: usize>(
+fn output_kernel<
+    'e,
+    K: Kernel<A, M>,
+    const A: usize,
+    const M: usize,
+    const L: usize,
+    const FMA: bool,
+>(
     t: Tiling,
     e: &Epilogue<'e>,
     prod: &[f32],
@@ -355,7 +380,7 @@ fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: u
                 for (pa, row) in p.iter_mut().zip(&rows) {
                     *pa = V::load(&row[b * c + cb..]);
                 }
-                for (i, row) in K::output(p).into_iter().enumerate() {
+                for (i, row) in K::output::<L, FMA>(p).into_iter().enumerate() {
                     half[i][b] = row;
                 }
             }
@@ -367,7 +392,7 @@ fn output_kernel<'e, K: Kernel<A, M>, const A: usize, const M: usize, const L: u
                 if u >= e.valid.0 || oy >= e.out.h {
                     continue;
                 }
-                for (j, row) in K::output(*h).into_iter().enumerate() {
+                for (j, row) in K::output::<L, FMA>(*h).into_iter().enumerate() {
                     let v = v0 + j;
                     let Some(ox) = (v * e.stride + gx).checked_sub(e.crop) else {
                         continue;
@@ -432,14 +457,14 @@ kernel! {
 pub(super) fn input_tiles(shape: Shape, t: Tiling, img: &[f32], pw: usize, v: &mut [f32]) {
     let wide = t.channels.is_multiple_of(8);
     match (shape, wide) {
-        (Shape::A6M4, true) => input_kernel::<F6x4, 6, 4, 8>(t, img, pw, v),
-        (Shape::A6M4, false) => input_kernel::<F6x4, 6, 4, 1>(t, img, pw, v),
-        (Shape::A6M5, true) => input_kernel::<F6x5, 6, 5, 8>(t, img, pw, v),
-        (Shape::A6M5, false) => input_kernel::<F6x5, 6, 5, 1>(t, img, pw, v),
-        (Shape::A8M4, true) => input_kernel::<F8x4, 8, 4, 8>(t, img, pw, v),
-        (Shape::A8M4, false) => input_kernel::<F8x4, 8, 4, 1>(t, img, pw, v),
-        (Shape::A8M6, true) => input_kernel::<F8x6, 8, 6, 8>(t, img, pw, v),
-        (Shape::A8M6, false) => input_kernel::<F8x6, 8, 6, 1>(t, img, pw, v),
+        (Shape::A6M4, true) => input_kernel::<F6x4, 6, 4, 8, FMA>(t, img, pw, v),
+        (Shape::A6M4, false) => input_kernel::<F6x4, 6, 4, 1, FMA>(t, img, pw, v),
+        (Shape::A6M5, true) => input_kernel::<F6x5, 6, 5, 8, FMA>(t, img, pw, v),
+        (Shape::A6M5, false) => input_kernel::<F6x5, 6, 5, 1, FMA>(t, img, pw, v),
+        (Shape::A8M4, true) => input_kernel::<F8x4, 8, 4, 8, FMA>(t, img, pw, v),
+        (Shape::A8M4, false) => input_kernel::<F8x4, 8, 4, 1, FMA>(t, img, pw, v),
+        (Shape::A8M6, true) => input_kernel::<F8x6, 8, 6, 8, FMA>(t, img, pw, v),
+        (Shape::A8M6, false) => input_kernel::<F8x6, 8, 6, 1, FMA>(t, img, pw, v),
     }
 }
 }
@@ -455,14 +480,14 @@ pub(super) fn output_tiles(
 ) {
     let wide = e.cout.is_multiple_of(8);
     match (shape, wide) {
-        (Shape::A6M4, true) => output_kernel::<F6x4, 6, 4, 8>(t, e, prod, out),
-        (Shape::A6M4, false) => output_kernel::<F6x4, 6, 4, 1>(t, e, prod, out),
-        (Shape::A6M5, true) => output_kernel::<F6x5, 6, 5, 8>(t, e, prod, out),
-        (Shape::A6M5, false) => output_kernel::<F6x5, 6, 5, 1>(t, e, prod, out),
-        (Shape::A8M4, true) => output_kernel::<F8x4, 8, 4, 8>(t, e, prod, out),
-        (Shape::A8M4, false) => output_kernel::<F8x4, 8, 4, 1>(t, e, prod, out),
-        (Shape::A8M6, true) => output_kernel::<F8x6, 8, 6, 8>(t, e, prod, out),
-        (Shape::A8M6, false) => output_kernel::<F8x6, 8, 6, 1>(t, e, prod, out),
+        (Shape::A6M4, true) => output_kernel::<F6x4, 6, 4, 8, FMA>(t, e, prod, out),
+        (Shape::A6M4, false) => output_kernel::<F6x4, 6, 4, 1, FMA>(t, e, prod, out),
+        (Shape::A6M5, true) => output_kernel::<F6x5, 6, 5, 8, FMA>(t, e, prod, out),
+        (Shape::A6M5, false) => output_kernel::<F6x5, 6, 5, 1, FMA>(t, e, prod, out),
+        (Shape::A8M4, true) => output_kernel::<F8x4, 8, 4, 8, FMA>(t, e, prod, out),
+        (Shape::A8M4, false) => output_kernel::<F8x4, 8, 4, 1, FMA>(t, e, prod, out),
+        (Shape::A8M6, true) => output_kernel::<F8x6, 8, 6, 8, FMA>(t, e, prod, out),
+        (Shape::A8M6, false) => output_kernel::<F8x6, 8, 6, 1, FMA>(t, e, prod, out),
     }
 }
 }
@@ -560,21 +585,25 @@ mod tests {
     fn kernel_matches<K: Kernel<A, M>, const A: usize, const M: usize>() {
         let d: [V<1>; A] = std::array::from_fn(|i| V([0.7 - (i as f32 * 2.3).cos()]));
         let bt = input_matrix::<A>();
-        for (row, got) in bt.iter().zip(K::input(d)) {
-            let want: f32 = row.iter().zip(&d).map(|(c, v)| c * v.0[0]).sum();
-            assert!(
-                (got.0[0] - want).abs() < 1e-5,
-                "α {A} input: {} vs {want}",
-                got.0[0]
-            );
-        }
-        for (row, got) in output_matrix::<A, M>().iter().zip(K::output(d)) {
-            let want: f32 = row.iter().zip(&d).map(|(c, v)| c * v.0[0]).sum();
-            assert!(
-                (got.0[0] - want).abs() < 1e-5,
-                "α {A} m {M} output: {} vs {want}",
-                got.0[0]
-            );
+        let inputs = [K::input::<1, false>(d), K::input::<1, true>(d)];
+        let outputs = [K::output::<1, false>(d), K::output::<1, true>(d)];
+        for (fused, (input, output)) in inputs.into_iter().zip(outputs).enumerate() {
+            for (row, got) in bt.iter().zip(input) {
+                let want: f32 = row.iter().zip(&d).map(|(c, v)| c * v.0[0]).sum();
+                assert!(
+                    (got.0[0] - want).abs() < 1e-5,
+                    "α {A} input (fused {fused}): {} vs {want}",
+                    got.0[0]
+                );
+            }
+            for (row, got) in output_matrix::<A, M>().iter().zip(output) {
+                let want: f32 = row.iter().zip(&d).map(|(c, v)| c * v.0[0]).sum();
+                assert!(
+                    (got.0[0] - want).abs() < 1e-5,
+                    "α {A} m {M} output (fused {fused}): {} vs {want}",
+                    got.0[0]
+                );
+            }
         }
     }
 
