@@ -64,6 +64,14 @@ impl Direct {
     }
 }
 
+/// Eight values from the start of `s` (one vector register).
+#[inline(always)]
+fn load(s: &[f32]) -> [f32; 8] {
+    let mut v = [0.0f32; 8];
+    v.copy_from_slice(&s[..8]);
+    v
+}
+
 /// Output pixels whose sums run side by side.
 const PIXELS: usize = 8;
 
@@ -94,10 +102,15 @@ pub(super) fn direct(
                     let xr: [&[f32]; PIXELS] =
                         std::array::from_fn(|p| &x[start + p.min(n - 1) * xin.c..][..run]);
                     for k in (0..lanes).step_by(8) {
-                        let wv = &wr[k..][..8];
+                        let wv = load(&wr[k..]);
                         for (acc_p, xp) in acc.iter_mut().zip(&xr) {
-                            for ((a, wl), xl) in acc_p.iter_mut().zip(wv).zip(&xp[k..][..8]) {
-                                *a = if FMA { wl.mul_add(*xl, *a) } else { wl * xl + *a };
+                            let xv = load(&xp[k..]);
+                            for l in 0..8 {
+                                acc_p[l] = if FMA {
+                                    wv[l].mul_add(xv[l], acc_p[l])
+                                } else {
+                                    wv[l] * xv[l] + acc_p[l]
+                                };
                             }
                         }
                     }
