@@ -244,16 +244,18 @@ impl Layer {
         pad: usize,
         size: usize,
     ) -> Self {
-        let corr = if cout < 8 {
-            Correlation::Direct(Direct::new(w, cin, cout, r, pad))
+        if cout < 8 {
+            Self::with(
+                Correlation::Direct(Direct::new(w, cin, cout, r, pad)),
+                b,
+                cout,
+            )
         } else {
-            Correlation::Tiled(Tiled::new(w, cin, cout, r, pad, size + 2 * pad + 1 - r))
-        };
-        Self::with(corr, b, cout)
+            Self::conv_tiled(w, b, cin, cout, r, pad, size)
+        }
     }
 
     /// A convolution by Winograd tiles whatever its channels.
-    #[cfg(test)]
     fn conv_tiled(
         w: &[f32],
         b: Vec<f32>,
