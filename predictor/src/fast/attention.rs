@@ -5,7 +5,7 @@
 use burn::nn::Linear;
 
 use super::isa::{Isa, kernel};
-use super::linalg::{Mat, leaky, matmul};
+use super::linalg::{Mat, leaky, matmul, matmul_small};
 use super::param;
 
 const EMBED: usize = 64;
@@ -244,67 +244,69 @@ fn layer_norm(x: &mut [f32], gamma: &[f32], beta: &[f32]) {
 }
 }
 
-kernel! {
 /// Masked scaled dot-product attention over all heads: `ctx` [lq × 64] from `q` [lq × 64] and
 /// `kv` [lk × (64 keys | 64 values)]; key j takes no weight where `ignore[j]`.
-fn attend(q: &[f32], kv: &[f32], ignore: &[bool], ctx: &mut [f32]) {
-    let lk = ignore.len();
+fn attend(isa: Isa, q: &[f32], kv: &[f32], ignore: &[bool], ctx: &mut [f32]) {
+    let (lq, lk) = (q.len() / EMBED, ignore.len());
+    // Keys transposed ([dim][key]), pre-scaled and padded to whole vectors, so that each head's
+    // scores of all queries are one register-blocked product.
+    let lkp = lk.next_multiple_of(8);
     let scale = 1.0 / (HEAD_DIM as f32).sqrt();
-    // Keys transposed ([dim][key]) and pre-scaled, so scores vectorise over keys.
-    let mut kt = vec![0.0f32; EMBED * lk];
+    let mut kt = vec![0.0f32; EMBED * lkp];
     for (j, row) in kv.chunks_exact(2 * EMBED).enumerate() {
         for (d, kd) in row[..EMBED].iter().enumerate() {
-            kt[d * lk + j] = kd * scale;
+            kt[d * lkp + j] = kd * scale;
         }
     }
-    let keep: Vec<f32> = ignore.iter().map(|&ig| f32::from(u8::from(!ig))).collect();
-    let off: Vec<f32> = ignore
-        .iter()
-        .map(|&ig| if ig { f32::NEG_INFINITY } else { 0.0 })
-        .collect();
-    // Each query's attention weights of all heads, [head][key].
-    let mut weights = vec![0.0f32; HEADS * lk];
-    for (qi, out) in q.chunks_exact(EMBED).zip(ctx.chunks_exact_mut(EMBED)) {
-        for (h, scores) in weights.chunks_exact_mut(lk).enumerate() {
-            let dims = h * HEAD_DIM..(h + 1) * HEAD_DIM;
-            // Eight keys at a time, their sums held in registers across the head's dimensions.
-            let mut chunks = scores.chunks_exact_mut(8);
-            for (c, chunk) in chunks.by_ref().enumerate() {
-                let mut acc = [0.0f32; 8];
-                for d in dims.clone() {
-                    let qd = qi[d];
-                    for (a, kd) in acc.iter_mut().zip(&kt[d * lk + 8 * c..][..8]) {
-                        *a += qd * kd;
-                    }
-                }
-                chunk.copy_from_slice(&acc);
-            }
-            let done = lk - chunks.into_remainder().len();
-            for j in done..lk {
-                scores[j] = dims.clone().fold(0.0, |a, d| a + qi[d] * kt[d * lk + j]);
-            }
-            for (s, o) in scores.iter_mut().zip(&off) {
-                *s += o;
-            }
-            let max = lanes(scores, f32::NEG_INFINITY, f32::max);
-            for (s, k) in scores.iter_mut().zip(&keep) {
-                *s = exp_nonpositive(*s - max) * k;
-            }
-            let inv = 1.0 / lanes(scores, 0.0, |a, b| a + b);
-            for s in scores.iter_mut() {
-                *s *= inv;
-            }
+    // Scores [head][query][key].
+    let mut scores = vec![0.0f32; HEADS * lq * lkp];
+    for (h, s) in scores.chunks_exact_mut(lq * lkp).enumerate() {
+        matmul_small(
+            isa,
+            s,
+            lkp,
+            Mat::strided(&q[h * HEAD_DIM..], lq, HEAD_DIM, EMBED),
+            Mat::rm(&kt[h * HEAD_DIM * lkp..][..HEAD_DIM * lkp], HEAD_DIM, lkp),
+        );
+    }
+    softmax_values(isa, &mut scores, kv, ignore, ctx);
+}
+
+kernel! {
+/// `ctx` from the scores [head][query][key (padded to whole vectors)]: masked softmax over the
+/// keys, then the values weighted by it, all eight heads of a query at once.
+fn softmax_values(scores: &mut [f32], kv: &[f32], ignore: &[bool], ctx: &mut [f32]) {
+    let (lq, lk) = (ctx.len() / EMBED, ignore.len());
+    let lkp = scores.len() / (HEADS * lq);
+    let (mut keep, mut off) = (vec![0.0f32; lkp], vec![f32::NEG_INFINITY; lkp]);
+    for ((k, o), &ig) in keep.iter_mut().zip(&mut off).zip(ignore) {
+        if !ig {
+            (*k, *o) = (1.0, 0.0);
         }
-        // All heads at once: each key's 64 values scaled by its eight heads' weights, so the
-        // eight heads' accumulators are independent.
+    }
+    for s in scores.chunks_exact_mut(lkp) {
+        for (s, o) in s.iter_mut().zip(&off) {
+            *s += o;
+        }
+        let max = lanes(s, f32::NEG_INFINITY, f32::max);
+        for (s, k) in s.iter_mut().zip(&keep) {
+            *s = exp_nonpositive(*s - max) * k;
+        }
+        let inv = 1.0 / lanes(s, 0.0, |a, b| a + b);
+        for s in s.iter_mut() {
+            *s *= inv;
+        }
+    }
+    for (qi, out) in ctx.chunks_exact_mut(EMBED).enumerate() {
+        // Each key's 64 values scaled by its eight heads' weights: eight independent sums.
         let mut acc = [[0.0f32; HEAD_DIM]; HEADS];
-        for (j, vj) in kv.chunks_exact(2 * EMBED).enumerate() {
+        for (j, vj) in kv.chunks_exact(2 * EMBED).take(lk).enumerate() {
             for (h, (acc_h, v_h)) in acc
                 .iter_mut()
                 .zip(vj[EMBED..].chunks_exact(HEAD_DIM))
                 .enumerate()
             {
-                let w = weights[h * lk + j];
+                let w = scores[(h * lq + qi) * lkp + j];
                 for (o, vv) in acc_h.iter_mut().zip(v_h) {
                     *o += w * vv;
                 }
