@@ -105,6 +105,11 @@ fn fold_bias(bias: Option<&Param<Tensor<1>>>, scale: &[f32], shift: &[f32]) -> V
         .collect()
 }
 
+/// Output size of an r×r correlation of an `h` × `w` image zero-padded by `pad`.
+fn correlated(h: usize, w: usize, r: usize, pad: usize) -> (usize, usize) {
+    (h + 2 * pad + 1 - r, w + 2 * pad + 1 - r)
+}
+
 /// A stride-1 multi-channel correlation by Winograd tiles, before bias and activation.
 struct Tiled {
     /// Transformed filters `U[ξ][ci][co]` for the α² tile positions ξ.
@@ -139,7 +144,7 @@ impl Tiled {
     }
 
     fn out_dims(&self, h: usize, w: usize) -> (usize, usize) {
-        (h + 2 * self.pad + 1 - self.r, w + 2 * self.pad + 1 - self.r)
+        correlated(h, w, self.r, self.pad)
     }
 
     /// The padded input the tiles read for an `h` × `w` image.
@@ -206,11 +211,10 @@ enum Correlation {
 
 impl Correlation {
     fn out_dims(&self, h: usize, w: usize) -> (usize, usize) {
-        let (pad, r) = match self {
-            Self::Tiled(t) => (t.pad, t.r),
-            Self::Direct(d) => (d.pad(), d.r()),
-        };
-        (h + 2 * pad + 1 - r, w + 2 * pad + 1 - r)
+        match self {
+            Self::Tiled(t) => t.out_dims(h, w),
+            Self::Direct(d) => correlated(h, w, d.r(), d.pad()),
+        }
     }
 }
 
@@ -402,6 +406,18 @@ impl Layer {
         }
     }
 
+    /// The unpadded x [h][w][cin] laid out as this layer reads it.
+    #[cfg(test)]
+    fn padded_input(&self, x: &[f32], (h, w): (usize, usize)) -> (Padded, Vec<f32>) {
+        let xin = self.input(h, w);
+        let mut padded = vec![0.0f32; xin.len()];
+        let c = xin.c;
+        for iy in 0..h {
+            padded[xin.at(iy, 0)..][..w * c].copy_from_slice(&x[iy * w * c..][..w * c]);
+        }
+        (xin, padded)
+    }
+
     /// x [h][w][cin] → y [ho][wo][cout], both unpadded; returns (ho, wo).
     #[cfg(test)]
     fn forward(
@@ -412,12 +428,7 @@ impl Layer {
         s: &mut Scratch,
         y: &mut Vec<f32>,
     ) -> (usize, usize) {
-        let xin = self.input(h, w);
-        let mut padded = vec![0.0f32; xin.len()];
-        let c = xin.c;
-        for iy in 0..h {
-            padded[xin.at(iy, 0)..][..w * c].copy_from_slice(&x[iy * w * c..][..w * c]);
-        }
+        let (xin, padded) = self.padded_input(x, (h, w));
         let (ho, wo) = self.out_dims(h, w);
         let yout = Padded::dense(ho, wo, self.cout);
         if y.len() < yout.len() {
@@ -533,11 +544,7 @@ mod tests {
                 cols: wo + 3,
             };
             let mut y = vec![0.5f32; yout.len()];
-            let xin = layer.input(12, 12);
-            let mut padded = vec![0.0f32; xin.len()];
-            for iy in 0..12 {
-                padded[xin.at(iy, 0)..][..12 * 8].copy_from_slice(&x[iy * 12 * 8..][..12 * 8]);
-            }
+            let (xin, padded) = layer.padded_input(&x, (12, 12));
             layer.run(isa, &padded, xin, &mut s, &mut y, yout);
             for row in 0..yout.rows {
                 for col in 0..yout.cols {
