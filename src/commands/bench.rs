@@ -102,7 +102,8 @@ pub struct PredictArgs {
     /// Inference engine: the burn graph (flex backend) or the fused CPU path.
     #[arg(long, value_enum, default_value = "fast")]
     pub engine: Engine,
-    /// The fast engine's kernels: `portable` or `avx2+fma` (default: the widest this CPU has).
+    /// The fast engine's kernels: `portable`, `avx2+fma` or `avx512` (default: the widest this CPU
+    /// has).
     #[arg(long)]
     pub isa: Option<crossloop_predictor::fast::Isa>,
     /// Samples whose encoder rows the fast engine runs as one product (1…8).

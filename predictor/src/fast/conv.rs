@@ -475,11 +475,22 @@ mod tests {
                 (16, 8, 3, 1, 12, 12),
                 (8, 1, 3, 0, 32, 32),
                 (8, 3, 3, 1, 11, 13),
+                // Channel counts that AVX-512 runs sixteen to a vector.
+                (16, 16, 3, 1, 18, 18),
+                (32, 16, 5, 0, 12, 12),
+                (32, 16, 3, 1, 12, 12),
+                (16, 32, 3, 1, 8, 10),
             ]
             .into_iter()
             .flat_map(|case| builds.map(|b| (case, b)))
             {
-                let wt = values(cout * cin * r * r, 1);
+                // Wide layers get smaller weights, so that their sums (and f32 rounding) stay
+                // the size of the narrow layers'.
+                let scale = if cin >= 16 { 0.25 } else { 1.0 };
+                let wt: Vec<f32> = values(cout * cin * r * r, 1)
+                    .iter()
+                    .map(|v| v * scale)
+                    .collect();
                 let b = values(cout, 2);
                 let x = values(cin * h * w, 3);
                 let conv = build(&wt, b.clone(), cin, cout, r, pad, h);
@@ -566,7 +577,12 @@ mod tests {
     #[test]
     fn phase_transposed_conv_equals_scatter_definition() {
         for isa in Isa::available() {
-            for (cin, cout, pad, h, w) in [(2, 3, 0, 8, 8), (3, 2, 1, 5, 7), (8, 8, 1, 6, 6)] {
+            for (cin, cout, pad, h, w) in [
+                (2, 3, 0, 8, 8),
+                (3, 2, 1, 5, 7),
+                (8, 8, 1, 6, 6),
+                (16, 16, 1, 5, 5),
+            ] {
                 let wt = values(cin * cout * 16, 4);
                 let b = values(cout, 5);
                 let x = values(cin * h * w, 6);

@@ -94,15 +94,15 @@ pub(super) fn leaky(x: &mut [f32]) {
         *v = if *v < 0.0 { *v * SLOPE } else { *v };
     }
 }
-/// Eight f32 lanes (one AVX2 register).
+/// L f32 lanes (one register: L = 8 on AVX2, 16 on AVX-512).
 #[derive(Clone, Copy)]
-struct F8([f32; 8]);
+struct F<const L: usize>([f32; L]);
 
-impl F8 {
+impl<const L: usize> F<L> {
     #[inline(always)]
     fn load(s: &[f32]) -> Self {
-        let mut v = [0.0f32; 8];
-        v.copy_from_slice(&s[..8]);
+        let mut v = [0.0f32; L];
+        v.copy_from_slice(&s[..L]);
         Self(v)
     }
 
@@ -120,52 +120,73 @@ impl F8 {
     }
 }
 
-/// Rows per register block (6 × 16 columns = 12 accumulators).
+/// Rows per register block (6 × 2 vectors = 12 accumulators).
 const ROWS: usize = 6;
 
-/// Rows `i0 .. i0 + R` of `c = a · b` (see [`small_gemm`]): R rows × 16 (or 8) columns
-/// accumulate in registers over the whole k loop.
+/// Rows `i0 .. i0 + R` of `c = a · b` (see [`small_gemm`]) for columns `j0 ..` in blocks of two
+/// L-lane vectors, then one: R rows × 2L (or L) columns accumulate in registers over the whole k
+/// loop. Returns the first column it left (n rounded down to a multiple of L).
 #[inline(always)]
-fn row_block<const R: usize, const FMA: bool>(
+fn row_block<const R: usize, const L: usize, const FMA: bool>(
     c: &mut [f32],
     c_rs: usize,
     a: &[f32],
     a_rs: usize,
     b: &[f32],
     [i0, k, n]: [usize; 3],
-) {
-    let zero = F8([0.0; 8]);
+    mut j0: usize,
+) -> usize {
+    let zero = F([0.0; L]);
     let ar: [&[f32]; R] = std::array::from_fn(|r| &a[(i0 + r) * a_rs..][..k]);
-    let mut j0 = 0;
-    while j0 + 16 <= n {
+    while j0 + 2 * L <= n {
         let mut acc = [[zero; 2]; R];
         for kk in 0..k {
-            let b0 = F8::load(&b[kk * n + j0..]);
-            let b1 = F8::load(&b[kk * n + j0 + 8..]);
+            let b0 = F::<L>::load(&b[kk * n + j0..]);
+            let b1 = F::<L>::load(&b[kk * n + j0 + L..]);
             for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
                 acc_r[0] = acc_r[0].fma::<FMA>(a_r[kk], b0);
                 acc_r[1] = acc_r[1].fma::<FMA>(a_r[kk], b1);
             }
         }
         for (r, acc_r) in acc.iter().enumerate() {
-            let dst = &mut c[(i0 + r) * c_rs + j0..][..16];
-            dst[..8].copy_from_slice(&acc_r[0].0);
-            dst[8..].copy_from_slice(&acc_r[1].0);
+            let dst = &mut c[(i0 + r) * c_rs + j0..][..2 * L];
+            dst[..L].copy_from_slice(&acc_r[0].0);
+            dst[L..].copy_from_slice(&acc_r[1].0);
         }
-        j0 += 16;
+        j0 += 2 * L;
     }
-    if j0 < n {
+    if j0 + L <= n {
         let mut acc = [zero; R];
         for kk in 0..k {
-            let b0 = F8::load(&b[kk * n + j0..]);
+            let b0 = F::<L>::load(&b[kk * n + j0..]);
             for (acc_r, a_r) in acc.iter_mut().zip(&ar) {
                 *acc_r = acc_r.fma::<FMA>(a_r[kk], b0);
             }
         }
         for (r, acc_r) in acc.iter().enumerate() {
-            c[(i0 + r) * c_rs + j0..][..8].copy_from_slice(&acc_r.0);
+            c[(i0 + r) * c_rs + j0..][..L].copy_from_slice(&acc_r.0);
         }
+        j0 += L;
     }
+    j0
+}
+
+/// Rows `i0 .. i0 + R` of `c = a · b`, all columns: 16-lane blocks where `WIDE`, then 8-lane.
+#[inline(always)]
+fn rows<const R: usize, const FMA: bool, const WIDE: bool>(
+    c: &mut [f32],
+    c_rs: usize,
+    a: &[f32],
+    a_rs: usize,
+    b: &[f32],
+    ikn: [usize; 3],
+) {
+    let j0 = if WIDE {
+        row_block::<R, 16, FMA>(c, c_rs, a, a_rs, b, ikn, 0)
+    } else {
+        0
+    };
+    row_block::<R, 8, FMA>(c, c_rs, a, a_rs, b, ikn, j0);
 }
 
 kernel! {
@@ -176,15 +197,15 @@ kernel! {
     let [m, k, n] = mkn;
     let mut i0 = 0;
     while i0 + ROWS <= m {
-        row_block::<ROWS, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]);
+        rows::<ROWS, FMA, WIDE>(c, c_rs, a, a_rs, b, [i0, k, n]);
         i0 += ROWS;
     }
     match m - i0 {
-        1 => row_block::<1, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
-        2 => row_block::<2, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
-        3 => row_block::<3, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
-        4 => row_block::<4, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
-        5 => row_block::<5, FMA>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        1 => rows::<1, FMA, WIDE>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        2 => rows::<2, FMA, WIDE>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        3 => rows::<3, FMA, WIDE>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        4 => rows::<4, FMA, WIDE>(c, c_rs, a, a_rs, b, [i0, k, n]),
+        5 => rows::<5, FMA, WIDE>(c, c_rs, a, a_rs, b, [i0, k, n]),
         _ => {}
     }
 }
@@ -236,6 +257,7 @@ mod tests {
                 (13, 16, 24),
                 (9, 32, 40),
                 (36, 5, 128),
+                (11, 7, 56),
                 (25, 8, 1),
                 (4, 3, 5),
                 (3, 4, 12),

@@ -15,7 +15,8 @@
 //! the group at once (one GEMM per layer), the decoder one sample at a time. (The decoder's tiles
 //! of several samples as one product per tile position were measured slower: a sample's
 //! transformed tiles already fill the L2 cache.) Groups run in parallel on the rayon pool; the
-//! kernels are compiled for the instruction set [`Isa`] picks.
+//! kernels are compiled for the instruction set [`Isa`] picks (AVX-512: products and transforms
+//! sixteen channels to a vector where the channels divide evenly).
 
 mod attention;
 mod conv;

@@ -451,20 +451,35 @@ impl Shape {
     }
 }
 
+/// Channels per vector for `c` channels: 16 where `WIDE` (AVX-512) and they divide evenly,
+/// else 8 where they do, else 1.
+#[inline(always)]
+fn lanes<const WIDE: bool>(c: usize) -> usize {
+    if WIDE && c.is_multiple_of(16) {
+        16
+    } else if c.is_multiple_of(8) {
+        8
+    } else {
+        1
+    }
+}
+
 kernel! {
-/// Input transform of every tile (see [`input_kernel`]); channels in vectors of eight when they
-/// divide evenly.
+/// Input transform of every tile (see [`input_kernel`]); channels in vectors of [`lanes`].
 pub(super) fn input_tiles(shape: Shape, t: Tiling, img: &[f32], pw: usize, v: &mut [f32]) {
-    let wide = t.channels.is_multiple_of(8);
-    match (shape, wide) {
-        (Shape::A6M4, true) => input_kernel::<F6x4, 6, 4, 8, FMA>(t, img, pw, v),
-        (Shape::A6M4, false) => input_kernel::<F6x4, 6, 4, 1, FMA>(t, img, pw, v),
-        (Shape::A6M5, true) => input_kernel::<F6x5, 6, 5, 8, FMA>(t, img, pw, v),
-        (Shape::A6M5, false) => input_kernel::<F6x5, 6, 5, 1, FMA>(t, img, pw, v),
-        (Shape::A8M4, true) => input_kernel::<F8x4, 8, 4, 8, FMA>(t, img, pw, v),
-        (Shape::A8M4, false) => input_kernel::<F8x4, 8, 4, 1, FMA>(t, img, pw, v),
-        (Shape::A8M6, true) => input_kernel::<F8x6, 8, 6, 8, FMA>(t, img, pw, v),
-        (Shape::A8M6, false) => input_kernel::<F8x6, 8, 6, 1, FMA>(t, img, pw, v),
+    match (shape, lanes::<WIDE>(t.channels)) {
+        (Shape::A6M4, 16) => input_kernel::<F6x4, 6, 4, 16, FMA>(t, img, pw, v),
+        (Shape::A6M4, 8) => input_kernel::<F6x4, 6, 4, 8, FMA>(t, img, pw, v),
+        (Shape::A6M4, _) => input_kernel::<F6x4, 6, 4, 1, FMA>(t, img, pw, v),
+        (Shape::A6M5, 16) => input_kernel::<F6x5, 6, 5, 16, FMA>(t, img, pw, v),
+        (Shape::A6M5, 8) => input_kernel::<F6x5, 6, 5, 8, FMA>(t, img, pw, v),
+        (Shape::A6M5, _) => input_kernel::<F6x5, 6, 5, 1, FMA>(t, img, pw, v),
+        (Shape::A8M4, 16) => input_kernel::<F8x4, 8, 4, 16, FMA>(t, img, pw, v),
+        (Shape::A8M4, 8) => input_kernel::<F8x4, 8, 4, 8, FMA>(t, img, pw, v),
+        (Shape::A8M4, _) => input_kernel::<F8x4, 8, 4, 1, FMA>(t, img, pw, v),
+        (Shape::A8M6, 16) => input_kernel::<F8x6, 8, 6, 16, FMA>(t, img, pw, v),
+        (Shape::A8M6, 8) => input_kernel::<F8x6, 8, 6, 8, FMA>(t, img, pw, v),
+        (Shape::A8M6, _) => input_kernel::<F8x6, 8, 6, 1, FMA>(t, img, pw, v),
     }
 }
 }
@@ -478,16 +493,19 @@ pub(super) fn output_tiles(
     prod: &[f32],
     out: &mut [f32],
 ) {
-    let wide = e.cout.is_multiple_of(8);
-    match (shape, wide) {
-        (Shape::A6M4, true) => output_kernel::<F6x4, 6, 4, 8, FMA>(t, e, prod, out),
-        (Shape::A6M4, false) => output_kernel::<F6x4, 6, 4, 1, FMA>(t, e, prod, out),
-        (Shape::A6M5, true) => output_kernel::<F6x5, 6, 5, 8, FMA>(t, e, prod, out),
-        (Shape::A6M5, false) => output_kernel::<F6x5, 6, 5, 1, FMA>(t, e, prod, out),
-        (Shape::A8M4, true) => output_kernel::<F8x4, 8, 4, 8, FMA>(t, e, prod, out),
-        (Shape::A8M4, false) => output_kernel::<F8x4, 8, 4, 1, FMA>(t, e, prod, out),
-        (Shape::A8M6, true) => output_kernel::<F8x6, 8, 6, 8, FMA>(t, e, prod, out),
-        (Shape::A8M6, false) => output_kernel::<F8x6, 8, 6, 1, FMA>(t, e, prod, out),
+    match (shape, lanes::<WIDE>(e.cout)) {
+        (Shape::A6M4, 16) => output_kernel::<F6x4, 6, 4, 16, FMA>(t, e, prod, out),
+        (Shape::A6M4, 8) => output_kernel::<F6x4, 6, 4, 8, FMA>(t, e, prod, out),
+        (Shape::A6M4, _) => output_kernel::<F6x4, 6, 4, 1, FMA>(t, e, prod, out),
+        (Shape::A6M5, 16) => output_kernel::<F6x5, 6, 5, 16, FMA>(t, e, prod, out),
+        (Shape::A6M5, 8) => output_kernel::<F6x5, 6, 5, 8, FMA>(t, e, prod, out),
+        (Shape::A6M5, _) => output_kernel::<F6x5, 6, 5, 1, FMA>(t, e, prod, out),
+        (Shape::A8M4, 16) => output_kernel::<F8x4, 8, 4, 16, FMA>(t, e, prod, out),
+        (Shape::A8M4, 8) => output_kernel::<F8x4, 8, 4, 8, FMA>(t, e, prod, out),
+        (Shape::A8M4, _) => output_kernel::<F8x4, 8, 4, 1, FMA>(t, e, prod, out),
+        (Shape::A8M6, 16) => output_kernel::<F8x6, 8, 6, 16, FMA>(t, e, prod, out),
+        (Shape::A8M6, 8) => output_kernel::<F8x6, 8, 6, 8, FMA>(t, e, prod, out),
+        (Shape::A8M6, _) => output_kernel::<F8x6, 8, 6, 1, FMA>(t, e, prod, out),
     }
 }
 }
