@@ -11,7 +11,7 @@
 # written into the repository; everything lives in a temporary directory (kept with --keep).
 #
 # Usage: bench/avx512_emulated.sh [--keep] [--timeout SECONDS]
-# Needs root for apt-get (Debian/Ubuntu). Takes about 10 minutes plus the release build.
+# Needs root for apt-get (Debian/Ubuntu). Takes about 25 minutes plus the release build.
 set -euo pipefail
 
 keep=0

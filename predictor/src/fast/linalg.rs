@@ -87,6 +87,22 @@ pub(super) fn matmul(c: &mut [f32], c_rs: usize, a: Mat<'_>, b: Mat<'_>) {
     }
 }
 
+/// N slices of `s`, `len` long, starting at `start`, `start + stride`, … (bounds-checked once
+/// each; a plain loop, so that it inlines into the kernels, where `array::from_fn` did not).
+#[inline(always)]
+pub(super) fn strided_rows<const N: usize>(
+    s: &[f32],
+    start: usize,
+    stride: usize,
+    len: usize,
+) -> [&[f32]; N] {
+    let mut rows = [&s[..0]; N];
+    for (i, row) in rows.iter_mut().enumerate() {
+        *row = &s[start + i * stride..][..len];
+    }
+    rows
+}
+
 /// LeakyReLU in place.
 pub(super) fn leaky(x: &mut [f32]) {
     for v in x {
@@ -137,7 +153,7 @@ fn row_block<const R: usize, const L: usize, const FMA: bool>(
     mut j0: usize,
 ) -> usize {
     let zero = F([0.0; L]);
-    let ar: [&[f32]; R] = std::array::from_fn(|r| &a[(i0 + r) * a_rs..][..k]);
+    let ar: [&[f32]; R] = strided_rows(a, i0 * a_rs, a_rs, k);
     while j0 + 2 * L <= n {
         let mut acc = [[zero; 2]; R];
         for kk in 0..k {

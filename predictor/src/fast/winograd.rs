@@ -15,7 +15,7 @@
 
 use super::conv::Padded;
 use super::isa::kernel;
-use super::linalg::SLOPE;
+use super::linalg::{SLOPE, strided_rows};
 
 /// Finite interpolation points in the order they are used (α − 1 of them).
 const POINTS: [f64; 7] = [0.0, 1.0, -1.0, 2.0, -2.0, 0.5, -0.5];
@@ -305,7 +305,7 @@ fn input_kernel<
             let tile = yy * tx + xx;
             let origin = ((yy * M) * pw + xx * M) * c;
             // The tile's α rows, each bounds-checked once.
-            let rows: [&[f32]; A] = std::array::from_fn(|ky| &img[origin + ky * pw * c..][..A * c]);
+            let rows: [&[f32]; A] = strided_rows(img, origin, pw * c, A * c);
             for cb in (0..c).step_by(L) {
                 for kx in 0..A {
                     for (dk, row) in d.iter_mut().zip(&rows) {
@@ -366,8 +366,7 @@ fn output_kernel<
     for tile in 0..n_tiles {
         let (u0, v0) = ((tile / tx) * M, (tile % tx) * M);
         // The tile's products at each of the α rows of positions, each bounds-checked once.
-        let rows: [&[f32]; A] =
-            std::array::from_fn(|a| &prod[(a * n_tiles + tile) * A * c..][..A * c]);
+        let rows: [&[f32]; A] = strided_rows(prod, tile * A * c, n_tiles * A * c, A * c);
         for cb in (0..c).step_by(L) {
             let (group, ch) = (cb / e.cout, cb % e.cout);
             let (gy, gx) = if e.stride == 1 {
