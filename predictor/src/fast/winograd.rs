@@ -463,23 +463,29 @@ fn lanes<const WIDE: bool>(c: usize) -> usize {
     }
 }
 
+/// `kernel::<K, α, m, lanes, FMA>(args)` for the tile shape and lane count given: one arm per
+/// shape (and its written-out kernel) and vector width.
+macro_rules! by_shape {
+    ($kernel:ident, $shape:expr, $lanes:expr, $args:tt) => {
+        by_shape!(@arms $kernel, $shape, $lanes, $args,
+            [A6M4 F6x4 6 4] [A6M5 F6x5 6 5] [A8M4 F8x4 8 4] [A8M6 F8x6 8 6])
+    };
+    (@arms $kernel:ident, $shape:expr, $lanes:expr, $args:tt,
+        $([$s:ident $k:ident $a:literal $m:literal])*) => {
+        match ($shape, $lanes) {
+            $(
+                (Shape::$s, 16) => $kernel::<$k, $a, $m, 16, FMA> $args,
+                (Shape::$s, 8) => $kernel::<$k, $a, $m, 8, FMA> $args,
+                (Shape::$s, _) => $kernel::<$k, $a, $m, 1, FMA> $args,
+            )*
+        }
+    };
+}
+
 kernel! {
 /// Input transform of every tile (see [`input_kernel`]); channels in vectors of [`lanes`].
 pub(super) fn input_tiles(shape: Shape, t: Tiling, img: &[f32], pw: usize, v: &mut [f32]) {
-    match (shape, lanes::<WIDE>(t.channels)) {
-        (Shape::A6M4, 16) => input_kernel::<F6x4, 6, 4, 16, FMA>(t, img, pw, v),
-        (Shape::A6M4, 8) => input_kernel::<F6x4, 6, 4, 8, FMA>(t, img, pw, v),
-        (Shape::A6M4, _) => input_kernel::<F6x4, 6, 4, 1, FMA>(t, img, pw, v),
-        (Shape::A6M5, 16) => input_kernel::<F6x5, 6, 5, 16, FMA>(t, img, pw, v),
-        (Shape::A6M5, 8) => input_kernel::<F6x5, 6, 5, 8, FMA>(t, img, pw, v),
-        (Shape::A6M5, _) => input_kernel::<F6x5, 6, 5, 1, FMA>(t, img, pw, v),
-        (Shape::A8M4, 16) => input_kernel::<F8x4, 8, 4, 16, FMA>(t, img, pw, v),
-        (Shape::A8M4, 8) => input_kernel::<F8x4, 8, 4, 8, FMA>(t, img, pw, v),
-        (Shape::A8M4, _) => input_kernel::<F8x4, 8, 4, 1, FMA>(t, img, pw, v),
-        (Shape::A8M6, 16) => input_kernel::<F8x6, 8, 6, 16, FMA>(t, img, pw, v),
-        (Shape::A8M6, 8) => input_kernel::<F8x6, 8, 6, 8, FMA>(t, img, pw, v),
-        (Shape::A8M6, _) => input_kernel::<F8x6, 8, 6, 1, FMA>(t, img, pw, v),
-    }
+    by_shape!(input_kernel, shape, lanes::<WIDE>(t.channels), (t, img, pw, v))
 }
 }
 
@@ -492,20 +498,7 @@ pub(super) fn output_tiles(
     prod: &[f32],
     out: &mut [f32],
 ) {
-    match (shape, lanes::<WIDE>(e.cout)) {
-        (Shape::A6M4, 16) => output_kernel::<F6x4, 6, 4, 16, FMA>(t, e, prod, out),
-        (Shape::A6M4, 8) => output_kernel::<F6x4, 6, 4, 8, FMA>(t, e, prod, out),
-        (Shape::A6M4, _) => output_kernel::<F6x4, 6, 4, 1, FMA>(t, e, prod, out),
-        (Shape::A6M5, 16) => output_kernel::<F6x5, 6, 5, 16, FMA>(t, e, prod, out),
-        (Shape::A6M5, 8) => output_kernel::<F6x5, 6, 5, 8, FMA>(t, e, prod, out),
-        (Shape::A6M5, _) => output_kernel::<F6x5, 6, 5, 1, FMA>(t, e, prod, out),
-        (Shape::A8M4, 16) => output_kernel::<F8x4, 8, 4, 16, FMA>(t, e, prod, out),
-        (Shape::A8M4, 8) => output_kernel::<F8x4, 8, 4, 8, FMA>(t, e, prod, out),
-        (Shape::A8M4, _) => output_kernel::<F8x4, 8, 4, 1, FMA>(t, e, prod, out),
-        (Shape::A8M6, 16) => output_kernel::<F8x6, 8, 6, 16, FMA>(t, e, prod, out),
-        (Shape::A8M6, 8) => output_kernel::<F8x6, 8, 6, 8, FMA>(t, e, prod, out),
-        (Shape::A8M6, _) => output_kernel::<F8x6, 8, 6, 1, FMA>(t, e, prod, out),
-    }
+    by_shape!(output_kernel, shape, lanes::<WIDE>(e.cout), (t, e, prod, out))
 }
 }
 
