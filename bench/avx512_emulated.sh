@@ -7,11 +7,11 @@
 # DQ, VL) booting a Debian Linux 5.10 kernel (package linux-image-5.10.0-30-amd64 from bullseye:
 # 6.x kernels reject Bochs 2.7's XSAVE sizes and turn AVX off; `noxsaves`, because Bochs's
 # compacted XSAVES corrupts vector state across context switches) with an initramfs that holds
-# busybox, the test binaries and `crossloop`, their shared libraries and ../shared. Nothing is
+# busybox, the test binaries, their shared libraries and ../shared. Nothing is
 # written into the repository; everything lives in a temporary directory (kept with --keep).
 #
 # Usage: bench/avx512_emulated.sh [--keep] [--timeout SECONDS]
-# Needs root for apt-get (Debian/Ubuntu). Takes about 25 minutes plus the release build.
+# Needs root for apt-get (Debian/Ubuntu). Takes about 10 minutes plus the release build.
 set -euo pipefail
 
 keep=0
@@ -59,7 +59,6 @@ for l in sys.stdin:
         print(m["executable"])')
 done
 [[ ${#bins[@]} -eq 2 ]] || { echo "expected 2 test binaries, got ${#bins[@]}" >&2; exit 1; }
-(cd "$root" && cargo build --release -q)
 
 echo "== initramfs"
 fs="$work/rootfs"
@@ -73,21 +72,18 @@ for b in "${bins[@]}"; do
     [[ -f "$lib" ]] && cp -n --parents "$lib" "$fs/"
   done
 done
-strip -o "$fs/tests/crossloop" "$root/target/release/crossloop"
 cat >"$fs/init" <<EOF
 #!/bin/busybox sh
 /bin/busybox mount -t proc proc /proc
 /bin/busybox mount -t sysfs sys /sys
 /bin/busybox mount -t devtmpfs dev /dev
 /bin/busybox mount -t tmpfs tmp /tmp
-export PATH=/bin HOME=/tmp RUST_BACKTRACE=1 CROSSLOOP_REQUIRE_SHARED=1
+export PATH=/bin HOME=/tmp RUST_BACKTRACE=1 CROSSLOOP_REQUIRE_SHARED=1 CROSSLOOP_EXPECT_ISA=avx512
 echo "EMU cpu flags: \$(/bin/busybox grep -m1 -o 'avx512[a-z]*' /proc/cpuinfo | /bin/busybox tr '\n' ' ')"
 cd $root/predictor
 /tests/crossloop_predictor --test-threads 1 fast; echo "EMU exit predictor: \$?"
 cd $root
 /tests/tests --test-threads 1 snapshot_model; echo "EMU exit tests: \$?"
-# The engine runs on the AVX-512 kernels (an emulator's rate, not a speed figure).
-/tests/crossloop bench predict --isa avx512 --batch 8 --seconds 1 2>&1 | /bin/busybox sed 's/^/EMU /'
 /bin/busybox sync
 /bin/busybox sleep 2
 /bin/busybox poweroff -f
@@ -129,7 +125,7 @@ EOF
 printf 'c\nquit\n' | timeout "$timeout_s" bochs -q -f "$work/bochsrc" >"$work/bochs.out" 2>&1 || true
 grep -a -E "^EMU|^test |test result|panicked|FAILED|SKIPPED" "$work/serial.txt" || true
 grep -a -q "avx512f" "$work/serial.txt" || { echo "the emulated CPU did not report AVX-512" >&2; exit 1; }
-grep -a -q "EMU exit predictor: 0" "$work/serial.txt" && grep -a -q "EMU exit tests: 0" "$work/serial.txt" &&
-  grep -a -q "EMU Fast (avx512)" "$work/serial.txt" ||
+grep -a -q "the_expected_instruction_set_is_detected ... ok" "$work/serial.txt" &&
+  grep -a -q "EMU exit predictor: 0" "$work/serial.txt" && grep -a -q "EMU exit tests: 0" "$work/serial.txt" ||
   { echo "AVX-512 parity tests failed or did not finish (see $work/serial.txt)" >&2; exit 1; }
 echo "AVX-512 parity tests passed in the emulator"

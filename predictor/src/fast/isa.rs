@@ -123,4 +123,22 @@ mod tests {
         assert_eq!(Isa::available()[0], Isa::Portable);
         assert!(Isa::detect().supported());
     }
+
+    /// The widest instruction set available is the one detected, and one named in
+    /// `CROSSLOOP_EXPECT_ISA` (set by `bench/avx512_emulated.sh`) is available: a run meant for
+    /// the AVX-512 kernels fails instead of testing only the narrower ones.
+    #[test]
+    fn the_expected_instruction_set_is_detected() {
+        let available = Isa::available();
+        assert_eq!(available.last(), Some(&Isa::detect()));
+        if let Ok(name) = std::env::var("CROSSLOOP_EXPECT_ISA") {
+            let isa: Isa = name
+                .parse()
+                .expect("CROSSLOOP_EXPECT_ISA names an instruction set");
+            assert!(
+                available.contains(&isa),
+                "{name} expected, available: {available:?}"
+            );
+        }
+    }
 }
