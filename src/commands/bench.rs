@@ -112,9 +112,13 @@ pub struct PredictArgs {
     /// Timed seconds (after one warm-up second).
     #[arg(long, default_value_t = 3.0)]
     pub seconds: f64,
-    /// Print one JSON object.
+    /// Print one JSON object (the weights, the rate and, with `--stages`, the stages).
     #[arg(long)]
     pub json: bool,
+    /// Then time the fast engine stage by stage on one thread (encoders, each decoder layer,
+    /// output): microseconds per sample, share, and the decoder products' GFLOP/s.
+    #[arg(long)]
+    pub stages: bool,
 }
 
 /// Snapshot inference engine.
@@ -449,12 +453,18 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
         args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 3600.0,
         "--seconds must be in (0, 3600]"
     );
+    anyhow::ensure!(
+        !args.stages || matches!(args.engine, Engine::Fast),
+        "--stages times the fast engine's stages (--engine fast)"
+    );
     rayon::ThreadPoolBuilder::new()
         .num_threads(args.threads)
         .build_global()?;
     let device = Device::flex();
     let (model, id) = super::model::load_weights(args.weights.as_deref())?;
-    print(&format!("weights: {id}\n"))?;
+    if !args.json {
+        print(&format!("weights: {id}\n"))?;
+    }
     let mut fast =
         crossloop_predictor::fast::FastSnapshot::from_model(&model).with_group(args.group);
     if let Some(isa) = args.isa {
@@ -505,11 +515,23 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
     let (n, secs) = run_for(args.seconds)?;
     let ms_per_batch = secs * 1e3 / n as f64;
     let samples_per_s = (n * args.batch) as f64 / secs;
+    let profile = if args.stages {
+        Some(stage_profile(&fast, &input, args.seconds)?)
+    } else {
+        None
+    };
     if args.json {
-        print(&format!(
-            "{}\n",
-            serde_json::json!({"batch": args.batch, "threads": args.threads, "isa": isa, "samples_per_s": samples_per_s, "ms_per_batch": ms_per_batch})
-        ))?;
+        let mut report = serde_json::json!({"weights": id.to_string(), "batch": args.batch, "threads": args.threads, "isa": isa, "samples_per_s": samples_per_s, "ms_per_batch": ms_per_batch});
+        if let Some(p) = &profile {
+            report["stages"] = p
+                .stages
+                .iter()
+                .map(|s| {
+                    serde_json::json!({"stage": s.name, "us_per_sample": s.seconds / p.samples as f64 * 1e6, "flop_per_sample": s.flop})
+                })
+                .collect();
+        }
+        print(&format!("{report}\n"))?;
     } else {
         print(&format!(
             "{:?} ({isa})  batch {:>4}  threads {}  {:>9.3} ms/batch  {:>8.1} samples/s  {:>6.1} GFLOP/s (direct-equivalent)\n",
@@ -520,8 +542,52 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
             samples_per_s,
             samples_per_s * FLOP_PER_SAMPLE / 1e9
         ))?;
+        if let Some(p) = &profile {
+            print(&stage_table(p))?;
+        }
     }
     Ok(())
+}
+
+/// The fast engine's stage times on `input`, summed over runs for about `seconds`.
+fn stage_profile(
+    fast: &crossloop_predictor::fast::FastSnapshot,
+    input: &crossloop_predictor::model::SnapshotInput,
+    seconds: f64,
+) -> anyhow::Result<crossloop_predictor::fast::Profile> {
+    let t0 = Instant::now();
+    let (_, mut total) = fast.profile(input)?;
+    while t0.elapsed().as_secs_f64() < seconds {
+        let (_, p) = fast.profile(input)?;
+        for (sum, stage) in total.stages.iter_mut().zip(p.stages) {
+            sum.seconds += stage.seconds;
+        }
+        total.samples += p.samples;
+    }
+    Ok(total)
+}
+
+/// Microseconds per sample, share of the total and (decoder layers) products' GFLOP/s.
+fn stage_table(p: &crossloop_predictor::fast::Profile) -> String {
+    let total: f64 = p.stages.iter().map(|s| s.seconds).sum();
+    let per_sample = |secs: f64| secs / p.samples.max(1) as f64;
+    let mut out = String::from(
+        "stage (one thread)                          µs/sample   share   products' GFLOP/s\n",
+    );
+    for s in &p.stages {
+        let rate = s
+            .flop
+            .map(|f| format!("{:>8.1}", f / per_sample(s.seconds) / 1e9))
+            .unwrap_or_default();
+        out += &format!(
+            "{:<44}{:>9.1} {:>6.1} %   {rate}\n",
+            s.name,
+            per_sample(s.seconds) * 1e6,
+            100.0 * s.seconds / total
+        );
+    }
+    out += &format!("{:<44}{:>9.1}\n", "total", per_sample(total) * 1e6);
+    out
 }
 
 /// A crossing with `n` pedestrians walking over the crosswalk and its kerbs in both directions.

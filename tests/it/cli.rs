@@ -155,3 +155,43 @@ fn a_bad_scenario_fails_with_its_file_and_field_and_writes_nothing() {
     );
     assert!(!out.exists());
 }
+
+/// `bench predict --json --stages` prints one JSON object: the weights, the rate and the eleven
+/// stages (encoders, eight decoder layers with their FLOP, output) whose times add up to about
+/// a sample's time.
+#[test]
+fn bench_predict_json_with_stages_is_one_object() {
+    let o = crossloop(&[
+        "bench",
+        "predict",
+        "--batch",
+        "3",
+        "--seconds",
+        "0.2",
+        "--json",
+        "--stages",
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&o.stdout).expect("stdout is one JSON object");
+    assert!(v["weights"].as_str().is_some_and(|w| w.contains("sha256")));
+    let rate = v["samples_per_s"].as_f64().expect("rate");
+    let stages = v["stages"].as_array().expect("stages");
+    assert_eq!(stages.len(), 11);
+    assert_eq!(
+        stages
+            .iter()
+            .filter(|s| s["flop_per_sample"].as_f64().is_some_and(|f| f > 0.0))
+            .count(),
+        8
+    );
+    let us: f64 = stages
+        .iter()
+        .map(|s| s["us_per_sample"].as_f64().expect("time"))
+        .sum();
+    // The same work timed two ways on a shared machine: within a factor of three.
+    let us_rate = 1e6 / rate;
+    assert!(
+        us > us_rate / 3.0 && us < us_rate * 3.0,
+        "stages {us} µs, rate {us_rate} µs per sample"
+    );
+}

@@ -183,6 +183,10 @@ fn absurd_arguments_are_refused_at_once() {
     fails_with(&["map", "inspect", "/dev/zero"], "not a regular file");
     fails_with(&["bench", "tick", "--agents", "10000000"], "at most 10000");
     fails_with(&["bench", "predict", "--group", "9"], "--group must be 1…8");
+    fails_with(
+        &["bench", "predict", "--engine", "burn", "--stages"],
+        "--stages times the fast engine's stages",
+    );
     let dir = tempfile::tempdir().expect("tmp");
     let scen = dir.path().join("s.toml");
     fs::write(

@@ -183,12 +183,8 @@ fn non_finite_or_ragged_inputs_are_errors_in_both_engines() {
     assert!(err.contains("batch of 1"), "{err}");
 }
 
-/// The fast engine's outputs of a sample do not depend on the group it runs in, its place there,
-/// or the number of threads; the portable kernels agree with every wider path to 1e-5.
-#[test]
-fn fast_outputs_do_not_depend_on_grouping_threads_or_kernels() {
-    let (m, _) =
-        crossloop_predictor::default_weights::load(&Device::flex()).expect("embedded weights");
+/// Thirteen samples with 1–4 agents and 20–92 map rows.
+fn varied_batch() -> SnapshotInput {
     let mut input = SnapshotInput::default();
     for k in 0..13 {
         let mut social = [[0.0f32; SOCIAL_COLS]; SOCIAL_ROWS];
@@ -207,6 +203,16 @@ fn fast_outputs_do_not_depend_on_grouping_threads_or_kernels() {
         }
         input.push(&social, &map);
     }
+    input
+}
+
+/// The fast engine's outputs of a sample do not depend on the group it runs in, its place there,
+/// or the number of threads; the portable kernels agree with every wider path to 1e-5.
+#[test]
+fn fast_outputs_do_not_depend_on_grouping_threads_or_kernels() {
+    let (m, _) =
+        crossloop_predictor::default_weights::load(&Device::flex()).expect("embedded weights");
+    let input = varied_batch();
     let alone: Vec<f32> = (0..input.len())
         .flat_map(|i| {
             let one = SnapshotInput {
@@ -242,4 +248,43 @@ fn fast_outputs_do_not_depend_on_grouping_threads_or_kernels() {
             .fold(0.0f32, f32::max);
         assert!(worst < 1e-5, "{}: {worst}", isa.name());
     }
+}
+
+/// The stage profile times every stage (the encoders, each of the eight decoder layers with its
+/// FLOP, the output layer) and gives exactly the outputs of the unprofiled engine.
+#[test]
+fn profiling_times_every_stage_and_changes_no_output() {
+    let (m, _) =
+        crossloop_predictor::default_weights::load(&Device::flex()).expect("embedded weights");
+    let input = varied_batch();
+    let fast = FastSnapshot::from_model(&m);
+    let plain = fast.forward(&input).expect("forward");
+    let (profiled, profile) = fast.profile(&input).expect("profile");
+    assert_eq!(profiled.raw, plain.raw);
+    assert_eq!(profile.samples, input.len());
+    assert_eq!(profile.stages.len(), 2 + 8 + 1);
+    assert!(
+        profile
+            .stages
+            .iter()
+            .all(|s| s.seconds.is_finite() && s.seconds >= 0.0)
+    );
+    assert!(profile.stages.iter().map(|s| s.seconds).sum::<f64>() > 0.0);
+    let decoder = &profile.stages[2..10];
+    assert!(decoder.iter().all(|s| s.flop.is_some_and(|f| f > 0.0)));
+    assert_eq!(
+        decoder
+            .iter()
+            .filter(|s| s.name.contains("Winograd"))
+            .count(),
+        7
+    );
+    assert!(decoder[7].name.starts_with("conv 8→1 3×3, direct"));
+    // conv 32→32 on 36 × 36 by F(6×6, 3×3): 36 tiles of 8 × 8 products of 32 × 32 channels.
+    assert!(
+        decoder[4]
+            .name
+            .starts_with("conv 32→32 3×3, Winograd F(6×6, 3×3)")
+    );
+    assert_eq!(decoder[4].flop, Some(2.0 * (36 * 64 * 32 * 32) as f64));
 }

@@ -362,6 +362,44 @@ impl Layer {
         self.out_dims(size, size).0
     }
 
+    /// What this layer is and how it runs (e.g. `conv 32→16 5×5, Winograd F(4×4, 5×5)`), and
+    /// the multiply-add FLOP it executes for an `h` × `w` input (products only for the tiled
+    /// ones; their transforms come on top).
+    pub(super) fn stage(&self, h: usize, w: usize) -> (String, f64) {
+        let what = if self.stride == 2 {
+            format!("convT {}→{} 4×4/2", self.cin(), self.cout)
+        } else {
+            let r = match &self.corr {
+                Correlation::Tiled(t) => t.r,
+                Correlation::Direct(d) => d.r(),
+            };
+            format!("conv {}→{} {r}×{r}", self.cin(), self.cout)
+        };
+        let (qh, qw) = self.corr.out_dims(h, w);
+        match &self.corr {
+            Correlation::Tiled(t) => {
+                let (alpha, m) = t.shape.dims();
+                let tiles = qh.div_ceil(m) * qw.div_ceil(m);
+                let flop = 2.0 * (tiles * alpha * alpha * t.cin * t.cout) as f64;
+                (
+                    format!("{what}, Winograd F({m}×{m}, {r}×{r})", r = t.r),
+                    flop,
+                )
+            }
+            Correlation::Direct(d) => {
+                let flop = 2.0 * (qh * qw * d.r() * d.r() * d.cin() * self.cout) as f64;
+                (format!("{what}, direct"), flop)
+            }
+        }
+    }
+
+    fn cin(&self) -> usize {
+        match &self.corr {
+            Correlation::Tiled(t) => t.cin,
+            Correlation::Direct(d) => d.cin(),
+        }
+    }
+
     /// How this layer reads an `h` × `w` input.
     pub(super) fn input(&self, h: usize, w: usize) -> Padded {
         match &self.corr {

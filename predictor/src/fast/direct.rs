@@ -46,6 +46,11 @@ impl Direct {
         self.r
     }
 
+    /// Input channels.
+    pub(super) fn cin(&self) -> usize {
+        self.cin
+    }
+
     /// Zero padding.
     pub(super) fn pad(&self) -> usize {
         self.pad

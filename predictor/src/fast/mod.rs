@@ -84,6 +84,44 @@ thread_local! {
 /// Most samples whose encoder rows run through each linear layer as one GEMM.
 pub const GROUP: usize = 8;
 
+/// Where a batch's time went, stage by stage ([`FastSnapshot::profile`]).
+#[derive(Clone, Debug)]
+pub struct Profile {
+    /// The stages in the order they run: the encoders, each decoder layer, the output layer.
+    pub stages: Vec<Stage>,
+    /// Samples run.
+    pub samples: usize,
+}
+
+/// One stage of a [`Profile`].
+#[derive(Clone, Debug)]
+pub struct Stage {
+    /// What it is; a decoder layer also says how it runs (Winograd tile or direct).
+    pub name: String,
+    /// Seconds spent in it over all the samples.
+    pub seconds: f64,
+    /// For a decoder layer: the multiply-add FLOP it executes per sample (a Winograd layer's
+    /// element-wise products summed over input channels; its transforms come on top).
+    pub flop: Option<f64>,
+}
+
+/// A stage clock: the time since the last lap goes to the stage named.
+struct Laps {
+    at: std::time::Instant,
+    seconds: Vec<f64>,
+}
+
+impl Laps {
+    /// Adds the time since the last lap to `stage` (nothing when not profiling).
+    fn lap(laps: &mut Option<Self>, stage: usize) {
+        if let Some(l) = laps {
+            let now = std::time::Instant::now();
+            l.seconds[stage] += (now - l.at).as_secs_f64();
+            l.at = now;
+        }
+    }
+}
+
 /// The fast inference engine.
 pub struct FastSnapshot {
     social: Enc,
@@ -181,7 +219,14 @@ impl FastSnapshot {
 
     /// One group of samples: `social` [g][8][21], `map` [g][100][6] → `out` [g][30][2]; the
     /// encoders' linear layers on all rows of the group at once, the decoder per sample.
-    fn group(&self, social: &[f32], map: &[f32], out: &mut [f32], ws: &mut Workspace) {
+    fn group(
+        &self,
+        social: &[f32],
+        map: &[f32],
+        out: &mut [f32],
+        ws: &mut Workspace,
+        laps: &mut Option<Laps>,
+    ) {
         let isa = self.isa;
         let g = out.len() / (OUT_STEPS * 2);
         let (s_ignore, m_ignore) = crate::model::key_masks(social, map);
@@ -192,6 +237,7 @@ impl FastSnapshot {
                 .forward(isa, &s_embed, SOCIAL_ROWS, &s_embed, SOCIAL_ROWS, &s_ignore),
             g * SOCIAL_ROWS,
         );
+        Laps::lap(laps, 0);
         let m_embed = self.map.embed(isa, map, g * MAP_ROWS);
         let mapm = self.map.post(
             self.map
@@ -199,6 +245,7 @@ impl FastSnapshot {
                 .forward(isa, &s_embed, SOCIAL_ROWS, &m_embed, MAP_ROWS, &m_ignore),
             g * SOCIAL_ROWS,
         );
+        Laps::lap(laps, 1);
         let Workspace { scratch, acts } = ws;
         let acts = activations(acts, &self.layouts);
         let fused = SOCIAL_ROWS * SOCIAL_ROWS;
@@ -217,6 +264,7 @@ impl FastSnapshot {
                 let (xin, x) = &done[i];
                 let (yout, y) = &mut next[0];
                 layer.run(isa, x, *xin, scratch, y, *yout);
+                Laps::lap(laps, 2 + i);
             }
             let (_, y) = &acts[self.decoder.len()];
             let y = self.post.forward(&y[..OUT_STEPS * OUT_STEPS], OUT_STEPS);
@@ -224,7 +272,65 @@ impl FastSnapshot {
                 o[0] = pair[0].tanh();
                 o[1] = pair[1].max(0.0);
             }
+            Laps::lap(laps, 2 + self.decoder.len());
         }
+    }
+
+    /// The network's stages in the order they run, with the FLOP each decoder layer executes
+    /// per sample.
+    fn stages(&self) -> Vec<Stage> {
+        let named = |name: &str| Stage {
+            name: name.to_owned(),
+            seconds: 0.0,
+            flop: None,
+        };
+        let mut stages = vec![named("social encoder"), named("map encoder")];
+        for (layer, xin) in self.decoder.iter().zip(&self.layouts) {
+            let (name, flop) = layer.stage(xin.h, xin.w);
+            stages.push(Stage {
+                name,
+                seconds: 0.0,
+                flop: Some(flop),
+            });
+        }
+        stages.push(named("output: Linear(30→2), tanh | ReLU"));
+        stages
+    }
+
+    /// Runs a batch on this thread, groups one after another as [`Self::forward`] runs them on
+    /// one thread, and times each stage; the outputs are [`Self::forward`]'s.
+    pub fn profile(
+        &self,
+        input: &SnapshotInput,
+    ) -> Result<(SnapshotOutput, Profile), PredictorError> {
+        let n = input.validate()?;
+        let mut raw = vec![0.0f32; n * OUT_STEPS * 2];
+        let mut stages = self.stages();
+        let mut laps = Some(Laps {
+            at: std::time::Instant::now(),
+            seconds: vec![0.0; stages.len()],
+        });
+        let g = n.clamp(1, self.group);
+        WORKSPACE.with_borrow_mut(|ws| {
+            for ((out, s), m) in raw
+                .chunks_mut(g * OUT_STEPS * 2)
+                .zip(input.social.chunks(g * SOCIAL_ROWS * SOCIAL_COLS))
+                .zip(input.map.chunks(g * MAP_ROWS * MAP_COLS))
+            {
+                if let Some(l) = laps.as_mut() {
+                    l.at = std::time::Instant::now();
+                }
+                self.group(s, m, out, ws, &mut laps);
+            }
+        });
+        if let Some(l) = laps {
+            for (stage, secs) in stages.iter_mut().zip(l.seconds) {
+                stage.seconds = secs;
+            }
+        }
+        let out = SnapshotOutput { raw };
+        out.check_finite()?;
+        Ok((out, Profile { stages, samples: n }))
     }
 
     /// Runs the network on a batch (groups of samples in parallel on the current rayon pool).
@@ -239,7 +345,7 @@ impl FastSnapshot {
             .zip(input.social.par_chunks(g * SOCIAL_ROWS * SOCIAL_COLS))
             .zip(input.map.par_chunks(g * MAP_ROWS * MAP_COLS))
             .for_each(|((out, s), m)| {
-                WORKSPACE.with_borrow_mut(|ws| self.group(s, m, out, ws));
+                WORKSPACE.with_borrow_mut(|ws| self.group(s, m, out, ws, &mut None));
             });
         let out = SnapshotOutput { raw };
         out.check_finite()?;
