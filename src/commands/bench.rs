@@ -527,7 +527,7 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
                 .stages
                 .iter()
                 .map(|s| {
-                    serde_json::json!({"stage": s.name, "us_per_sample": s.seconds / p.samples as f64 * 1e6, "flop_per_sample": s.flop})
+                    serde_json::json!({"stage": s.name, "us_per_sample": p.per_sample(s.seconds) * 1e6, "flop_per_sample": s.flop})
                 })
                 .collect();
         }
@@ -570,23 +570,22 @@ fn stage_profile(
 /// Microseconds per sample, share of the total and (decoder layers) products' GFLOP/s.
 fn stage_table(p: &crossloop_predictor::fast::Profile) -> String {
     let total: f64 = p.stages.iter().map(|s| s.seconds).sum();
-    let per_sample = |secs: f64| secs / p.samples.max(1) as f64;
     let mut out = String::from(
         "stage (one thread)                          µs/sample   share   products' GFLOP/s\n",
     );
     for s in &p.stages {
         let rate = s
             .flop
-            .map(|f| format!("{:>8.1}", f / per_sample(s.seconds) / 1e9))
+            .map(|f| format!("{:>8.1}", f / p.per_sample(s.seconds) / 1e9))
             .unwrap_or_default();
         out += &format!(
             "{:<44}{:>9.1} {:>6.1} %   {rate}\n",
             s.name,
-            per_sample(s.seconds) * 1e6,
+            p.per_sample(s.seconds) * 1e6,
             100.0 * s.seconds / total
         );
     }
-    out += &format!("{:<44}{:>9.1}\n", "total", per_sample(total) * 1e6);
+    out += &format!("{:<44}{:>9.1}\n", "total", p.per_sample(total) * 1e6);
     out
 }
 

@@ -93,6 +93,13 @@ pub struct Profile {
     pub samples: usize,
 }
 
+impl Profile {
+    /// `seconds` spent over the whole run as seconds per sample.
+    pub fn per_sample(&self, seconds: f64) -> f64 {
+        seconds / self.samples.max(1) as f64
+    }
+}
+
 /// One stage of a [`Profile`].
 #[derive(Clone, Debug)]
 pub struct Stage {
