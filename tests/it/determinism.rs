@@ -1,10 +1,15 @@
-//! Same seed ⇒ byte-identical reports across builds: the release binary under test and a debug
-//! (dev-profile) build of the same source give the same comparison JSON, Snapshot included.
+//! Same seed ⇒ byte-identical reports across builds: the release binary under test and a second
+//! build of the same source (examples/determinism_twin.rs under the `bench` profile: the
+//! workspace crates unoptimised — the predictor at opt-level 1 — with debug assertions and
+//! overflow checks, the dependencies those of release, so only the workspace crates compile)
+//! give the same comparison JSON, Snapshot included.
 
-use std::path::PathBuf;
+use std::path::{Path, PathBuf};
 use std::process::Command;
 
-fn compare_json(bin: &std::path::Path, out: &std::path::Path) -> Vec<u8> {
+use serde_json::Value;
+
+fn compare_json(bin: &Path, out: &Path) -> Vec<u8> {
     let o = Command::new(bin)
         .args([
             "compare",
@@ -29,32 +34,61 @@ fn compare_json(bin: &std::path::Path, out: &std::path::Path) -> Vec<u8> {
     std::fs::read(out).expect("written")
 }
 
-#[test]
-fn debug_and_release_builds_give_byte_identical_reports() {
-    let root = PathBuf::from(env!("CARGO_MANIFEST_DIR"));
-    // A dev-profile build of this checkout in its own target folder (cached between runs).
-    let target = root.join("target").join("determinism");
+/// Builds the twin in the target folder of the binary under test and returns its path.
+fn build_twin() -> PathBuf {
+    let release = Path::new(env!("CARGO_BIN_EXE_crossloop"));
+    let target = release
+        .parent()
+        .and_then(Path::parent)
+        .expect("the binary lies in TARGET/release");
     let cargo = std::env::var("CARGO").unwrap_or_else(|_| "cargo".into());
-    let built = Command::new(cargo)
-        .args(["build", "--quiet", "--bin", "crossloop", "--target-dir"])
-        .arg(&target)
-        .current_dir(&root)
-        .status()
+    let o = Command::new(cargo)
+        .args([
+            "build",
+            "--quiet",
+            "--profile",
+            "bench",
+            "--example",
+            "determinism_twin",
+            "--message-format",
+            "json",
+            "--target-dir",
+        ])
+        .arg(target)
+        .current_dir(env!("CARGO_MANIFEST_DIR"))
+        .output()
         .expect("cargo runs");
-    assert!(built.success(), "dev build of crossloop failed");
+    assert!(
+        o.status.success(),
+        "the twin build failed: {}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    String::from_utf8_lossy(&o.stdout)
+        .lines()
+        .filter_map(|l| serde_json::from_str::<Value>(l).ok())
+        .filter(|m| m["target"]["name"] == "determinism_twin")
+        .find_map(|m| m["executable"].as_str().map(PathBuf::from))
+        .expect("cargo names the twin's executable")
+}
+
+#[test]
+fn release_and_twin_builds_give_byte_identical_reports() {
+    let twin = build_twin();
+    assert!(
+        std::fs::read(&twin).expect("twin")
+            != std::fs::read(env!("CARGO_BIN_EXE_crossloop")).expect("release"),
+        "the twin is the release binary itself"
+    );
     let dir = tempfile::tempdir().expect("tmp");
     let release = compare_json(
-        std::path::Path::new(env!("CARGO_BIN_EXE_crossloop")),
+        Path::new(env!("CARGO_BIN_EXE_crossloop")),
         &dir.path().join("release.json"),
     );
-    let debug = compare_json(
-        &target.join("debug").join("crossloop"),
-        &dir.path().join("debug.json"),
-    );
+    let other = compare_json(&twin, &dir.path().join("twin.json"));
     assert!(
-        release == debug,
-        "release and debug builds disagree:\n{}\n---\n{}",
+        release == other,
+        "release and twin builds disagree:\n{}\n---\n{}",
         String::from_utf8_lossy(&release),
-        String::from_utf8_lossy(&debug)
+        String::from_utf8_lossy(&other)
     );
 }

@@ -3,6 +3,7 @@
 mod authoring;
 mod av2_data;
 mod browser;
+mod build;
 mod cli;
 mod cli_safety;
 mod closed_loop;
