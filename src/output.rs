@@ -85,7 +85,8 @@ impl Outputs {
         }
     }
 
-    /// Registers `path` as an output; an error if it is an input or an output already claimed.
+    /// Registers `path` as an output; an error if it is an input, an output already claimed, or
+    /// a read-only file (refused before anything is run or written).
     pub fn claim(&mut self, path: &Path) -> anyhow::Result<()> {
         let id = Identity::of(path);
         if let Some((input, _)) = self.inputs.iter().find(|(_, i)| i.same(&id)) {
@@ -102,9 +103,20 @@ impl Outputs {
                 other.display()
             );
         }
+        if fs::metadata(&id.resolved).is_ok_and(|m| m.is_file() && m.permissions().readonly()) {
+            bail!(read_only(path));
+        }
         self.outputs.push((path.to_path_buf(), id));
         Ok(())
     }
+}
+
+/// The refusal of a read-only output.
+fn read_only(path: &Path) -> String {
+    format!(
+        "{}: is read-only; not replaced (make it writable or choose another path)",
+        path.display()
+    )
 }
 
 static TEMP_COUNTER: AtomicU64 = AtomicU64::new(0);
@@ -123,10 +135,7 @@ pub fn write_output(path: &Path, bytes: &[u8]) -> anyhow::Result<()> {
                 .and_then(|()| f.flush())
                 .with_context(|| format!("{}: cannot write", path.display()))
         }
-        Ok(m) if m.permissions().readonly() => bail!(
-            "{}: is read-only; not replaced (make it writable or choose another path)",
-            path.display()
-        ),
+        Ok(m) if m.permissions().readonly() => bail!(read_only(path)),
         Ok(m) => replace(path, &target, bytes, Some(m.permissions())),
         Err(e) if e.kind() == std::io::ErrorKind::NotFound => replace(path, &target, bytes, None),
         Err(e) => Err(e).with_context(|| format!("{}: cannot write", path.display())),
@@ -206,6 +215,11 @@ mod tests {
         let out = dir.path().join("out.json");
         o.claim(&out).expect("a fresh output is fine");
         assert!(o.claim(&out).is_err(), "the same output twice");
+        let locked = dir.path().join("locked.json");
+        fs::write(&locked, "kept").expect("write");
+        fs::set_permissions(&locked, fs::Permissions::from_mode(0o444)).expect("chmod");
+        let e = o.claim(&locked).expect_err("a read-only output");
+        assert!(format!("{e}").contains("is read-only"), "{e}");
     }
 
     #[test]

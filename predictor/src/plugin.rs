@@ -339,11 +339,19 @@ pub fn check_predictions(
                 format!("returned {} points (needs {PREDICTION_STEPS})", traj.len()),
             ));
         }
-        if let Some(k) = traj.iter().position(|p| !p.is_finite()) {
-            return Err((
-                Some(id),
-                format!("point {} is not finite ({})", k + 1, traj[k]),
-            ));
+        let ok = |p: &DVec2| {
+            crossloop_sim::limits::coord_ok(p.x) && crossloop_sim::limits::coord_ok(p.y)
+        };
+        if let Some(k) = traj.iter().position(|p| !ok(p)) {
+            let what = if traj[k].is_finite() {
+                format!(
+                    "is beyond the coordinate limit of ±{} m",
+                    crossloop_sim::limits::MAX_COORD_M
+                )
+            } else {
+                "is not finite".to_string()
+            };
+            return Err((Some(id), format!("point {} {what} ({})", k + 1, traj[k])));
         }
     }
     Ok(())

@@ -240,7 +240,7 @@ mod tests {
             .build()
             .expect("valid");
         let strip = |mut s: Scenario| {
-            s.text.clear();
+            s.text = Default::default();
             s.source = Default::default();
             s.base_dir = Default::default();
             s

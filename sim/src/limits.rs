@@ -59,14 +59,18 @@ pub fn read_text(path: &Path, limit: u64) -> Result<String, SimError> {
             message: "not a regular file".into(),
         });
     }
+    let too_large = || SimError::Limit {
+        path: path.to_path_buf(),
+        message: format!("larger than the limit of {limit} bytes"),
+    };
+    if meta.len() > limit {
+        return Err(too_large());
+    }
     let file = std::fs::File::open(path).map_err(io)?;
-    let mut bytes = Vec::with_capacity(meta.len().min(limit) as usize);
+    let mut bytes = Vec::with_capacity(meta.len() as usize);
     file.take(limit + 1).read_to_end(&mut bytes).map_err(io)?;
     if bytes.len() as u64 > limit {
-        return Err(SimError::Limit {
-            path: path.to_path_buf(),
-            message: format!("larger than the limit of {limit} bytes"),
-        });
+        return Err(too_large());
     }
     String::from_utf8(bytes).map_err(|e| SimError::Limit {
         path: path.to_path_buf(),

@@ -4,7 +4,7 @@
 //! something malformed yields an error message that says which, with the end of its stderr.
 
 use std::collections::VecDeque;
-use std::io::{BufRead, BufReader, Write};
+use std::io::{BufRead, BufReader, Read, Write};
 use std::process::{Child, ChildStdin, Command, Stdio};
 use std::sync::mpsc::{Receiver, RecvTimeoutError};
 use std::sync::{Arc, Mutex};
@@ -19,6 +19,11 @@ pub const DEFAULT_TIMEOUT_S: f64 = 10.0;
 const STDERR_LINES: usize = 10;
 /// Longest excerpt of a malformed answer quoted in an error (characters).
 const EXCERPT_CHARS: usize = 200;
+/// Longest line a peer may write on its standard output (bytes, newline included): a longer one
+/// stops the run with a fault naming the peer (10 000 predicted pedestrians as JSON take ≈ 25 MB).
+pub const MAX_LINE_BYTES: usize = 64 << 20;
+/// Longest part of a standard-error line kept for error messages (bytes); the rest is dropped.
+const STDERR_LINE_BYTES: usize = 4096;
 
 /// How to start a peer: `exec:PROGRAM ARGS…` and the time it may take per answer.
 #[derive(Clone, Debug, PartialEq)]
@@ -84,6 +89,38 @@ fn excerpt(s: &str) -> String {
     e
 }
 
+/// One read of at most a bounded number of bytes from a peer's stream.
+#[derive(Debug, PartialEq)]
+enum Chunk {
+    /// A whole line (or the stream's unterminated last one), newline removed.
+    Line(Vec<u8>),
+    /// `max` bytes of a line that goes on; the next read continues inside that line.
+    Part(Vec<u8>),
+    /// The stream has ended.
+    End,
+}
+
+/// Reads up to the next newline, at most `max` bytes (newline included), so a peer that never
+/// ends its line cannot grow the buffer without bound.
+fn read_chunk(r: &mut impl BufRead, max: usize) -> std::io::Result<Chunk> {
+    let mut bytes = Vec::new();
+    let n = r.take(max as u64).read_until(b'\n', &mut bytes)?;
+    if n == 0 {
+        return Ok(Chunk::End);
+    }
+    if bytes.last() == Some(&b'\n') {
+        bytes.pop();
+        if bytes.last() == Some(&b'\r') {
+            bytes.pop();
+        }
+        return Ok(Chunk::Line(bytes));
+    }
+    if bytes.len() == max {
+        return Ok(Chunk::Part(bytes));
+    }
+    Ok(Chunk::Line(bytes))
+}
+
 impl Peer {
     /// Starts the program of `spec` with piped standard streams.
     pub fn start(spec: &PeerSpec) -> Result<Self, String> {
@@ -98,7 +135,19 @@ impl Peer {
         let stderr = child.stderr.take().ok_or("no stderr")?;
         let (tx, lines) = std::sync::mpsc::channel();
         std::thread::spawn(move || {
-            for line in BufReader::new(stdout).lines() {
+            let mut reader = BufReader::new(stdout);
+            loop {
+                let line = match read_chunk(&mut reader, MAX_LINE_BYTES) {
+                    Ok(Chunk::End) => break,
+                    Ok(Chunk::Line(bytes)) => String::from_utf8(bytes).map_err(|_| {
+                        std::io::Error::new(std::io::ErrorKind::InvalidData, "not UTF-8 text")
+                    }),
+                    Ok(Chunk::Part(_)) => Err(std::io::Error::other(format!(
+                        "it wrote a line longer than the limit of {} MiB",
+                        MAX_LINE_BYTES >> 20
+                    ))),
+                    Err(e) => Err(e),
+                };
                 let end = line.is_err();
                 if tx.send(line).is_err() || end {
                     break;
@@ -108,12 +157,25 @@ impl Peer {
         let tail: Arc<Mutex<StderrTail>> = Arc::default();
         let keep = tail.clone();
         std::thread::spawn(move || {
-            for line in BufReader::new(stderr).lines().map_while(Result::ok) {
-                if let Ok(mut t) = keep.lock() {
-                    if t.lines.len() == STDERR_LINES {
-                        t.lines.pop_front();
+            let mut reader = BufReader::new(stderr);
+            let mut rest_of_long_line = false;
+            while let Ok(chunk) = read_chunk(&mut reader, STDERR_LINE_BYTES) {
+                let (bytes, cut) = match chunk {
+                    Chunk::End => break,
+                    Chunk::Line(bytes) => (bytes, false),
+                    Chunk::Part(bytes) => (bytes, true),
+                };
+                if !std::mem::replace(&mut rest_of_long_line, cut) {
+                    let mut line = String::from_utf8_lossy(&bytes).into_owned();
+                    if cut {
+                        line.push('…');
                     }
-                    t.lines.push_back(line);
+                    if let Ok(mut t) = keep.lock() {
+                        if t.lines.len() == STDERR_LINES {
+                            t.lines.pop_front();
+                        }
+                        t.lines.push_back(line);
+                    }
                 }
             }
             if let Ok(mut t) = keep.lock() {
@@ -181,7 +243,10 @@ impl Peer {
     pub fn receive<T: DeserializeOwned>(&mut self) -> Result<T, String> {
         let line = match self.lines.recv_timeout(self.timeout) {
             Ok(Ok(line)) => line,
-            Ok(Err(e)) => return Err(format!("cannot read its answer: {e}")),
+            Ok(Err(e)) => {
+                let _ = self.child.kill();
+                return Err(format!("cannot read its answer: {e} (killed)"));
+            }
             Err(RecvTimeoutError::Timeout) => {
                 let _ = self.child.kill();
                 return Err(format!(
@@ -245,6 +310,34 @@ impl Peer {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lines_are_read_up_to_a_bound() {
+        let mut r = std::io::Cursor::new(b"ab\r\nabcdefgh\nxyz".to_vec());
+        assert_eq!(
+            read_chunk(&mut r, 4).ok(),
+            Some(Chunk::Line(b"ab".to_vec()))
+        );
+        assert_eq!(
+            read_chunk(&mut r, 4).ok(),
+            Some(Chunk::Part(b"abcd".to_vec()))
+        );
+        assert_eq!(
+            read_chunk(&mut r, 4).ok(),
+            Some(Chunk::Part(b"efgh".to_vec()))
+        );
+        assert_eq!(read_chunk(&mut r, 4).ok(), Some(Chunk::Line(Vec::new())));
+        assert_eq!(
+            read_chunk(&mut r, 4).ok(),
+            Some(Chunk::Line(b"xyz".to_vec()))
+        );
+        assert_eq!(read_chunk(&mut r, 4).ok(), Some(Chunk::End));
+        let mut exact = std::io::Cursor::new(b"abcd\n".to_vec());
+        assert_eq!(
+            read_chunk(&mut exact, 5).ok(),
+            Some(Chunk::Line(b"abcd".to_vec()))
+        );
+    }
 
     #[test]
     fn commands_split_like_a_shell_and_bad_ones_are_refused() {

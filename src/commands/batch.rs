@@ -204,8 +204,20 @@ pub fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
         let old = batch::from_jsonl(&text, &a.out).map_err(anyhow::Error::msg)?;
         let wanted: BTreeMap<usize, String> = jobs.iter().map(|j| (j.index, j.id())).collect();
         let mut done = BTreeSet::new();
-        for r in old {
-            if r.total == total && wanted.get(&r.index) == Some(&r.id) && done.insert(r.index) {
+        for (n, r) in old.into_iter().enumerate() {
+            anyhow::ensure!(
+                r.total == total && wanted.get(&r.index) == Some(&r.id),
+                "{}: record {} (job {} of {}, `{}`) is not a job of this batch{}; --resume \
+                 continues only the batch that wrote the file (choose another --out, or drop \
+                 --resume to replace it)",
+                a.out.display(),
+                n + 1,
+                r.index,
+                r.total,
+                r.id,
+                shard.map_or(String::new(), |(i, k)| format!(" (shard {i}/{k})"))
+            );
+            if done.insert(r.index) {
                 kept.push(r);
             }
         }
@@ -306,6 +318,15 @@ pub fn merge(a: MergeArgs) -> ExitCode {
                 crossloop_sim::limits::read_text(s, crossloop_sim::limits::MAX_MAP_FILE_BYTES)?;
             all.extend(batch::from_jsonl(&text, s).map_err(anyhow::Error::msg)?);
         }
+        anyhow::ensure!(
+            !all.is_empty(),
+            "{}: no records in the shard outputs; nothing to merge",
+            a.shards
+                .iter()
+                .map(|s| s.display().to_string())
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
         batch::merge(all).map_err(anyhow::Error::msg)
     };
     match read() {

@@ -5,7 +5,7 @@ use std::time::Instant;
 use clap::{Args, Subcommand};
 use crossloop_planner::PlannerPlugin;
 use crossloop_sim::geometry::Path;
-use crossloop_sim::limits::{MAX_AGENTS, MAX_JOBS, MAX_TICKS};
+use crossloop_sim::limits::{MAX_AGENTS, MAX_DURATION_S, MAX_JOBS, MAX_TICKS};
 use crossloop_sim::map::builtin;
 use crossloop_sim::perception::SensorModel;
 use crossloop_sim::world::spawn::{
@@ -190,6 +190,7 @@ fn protocol(args: ProtocolArgs) -> anyhow::Result<()> {
         std::time::Duration::from_secs_f64(crossloop_sim::peer::DEFAULT_TIMEOUT_S),
     )
     .map_err(anyhow::Error::msg)?;
+    check_crowd(&[args.pedestrians], args.seconds)?;
     let text = crowd_scenario(args.pedestrians, args.seconds);
     let scenario =
         crossloop_scenarios::Scenario::parse(&text, std::path::Path::new("bench-protocol"))?;
@@ -589,6 +590,19 @@ fn stage_table(p: &crossloop_predictor::fast::Profile) -> String {
     out
 }
 
+/// Checks the crowd's flags: `--pedestrians` at most [`MAX_AGENTS`], `--seconds` in
+/// (0, [`MAX_DURATION_S`]], before a scenario is written from them.
+fn check_crowd(pedestrians: &[usize], seconds: f64) -> anyhow::Result<()> {
+    if let Some(n) = pedestrians.iter().find(|&&n| n > MAX_AGENTS) {
+        anyhow::bail!("--pedestrians {n}: must be at most {MAX_AGENTS}");
+    }
+    anyhow::ensure!(
+        seconds.is_finite() && seconds > 0.0 && seconds <= MAX_DURATION_S,
+        "--seconds {seconds:?}: must be in (0, {MAX_DURATION_S}] s"
+    );
+    Ok(())
+}
+
 /// A crossing with `n` pedestrians walking over the crosswalk and its kerbs in both directions.
 fn crowd_scenario(n: usize, seconds: f64) -> String {
     let mut s = format!(
@@ -611,6 +625,7 @@ fn closed_loop(args: LoopArgs) -> anyhow::Result<()> {
     use crossloop_predictor::plugin::{PredictorPlugin, SnapshotPredictor};
     use crossloop_scenarios::runner::{RunOptions, build};
     use crossloop_sim::profile::{PHASES, TickProfile};
+    check_crowd(&args.pedestrians, args.seconds)?;
     rayon::ThreadPoolBuilder::new()
         .num_threads(1)
         .build_global()?;

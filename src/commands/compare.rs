@@ -89,9 +89,14 @@ pub fn parse_seeds(s: &str) -> anyhow::Result<Vec<u64>> {
 
 /// Checks `--jobs`: 1…[`MAX_JOBS`].
 pub fn check_jobs(jobs: usize) -> anyhow::Result<()> {
+    check_workers("--jobs", jobs)
+}
+
+/// Checks a count of worker threads given with `flag`: 1…[`MAX_JOBS`].
+pub fn check_workers(flag: &str, n: usize) -> anyhow::Result<()> {
     anyhow::ensure!(
-        (1..=MAX_JOBS).contains(&jobs),
-        "--jobs {jobs}: must be 1…{MAX_JOBS}"
+        (1..=MAX_JOBS).contains(&n),
+        "{flag} {n}: must be 1…{MAX_JOBS}"
     );
     Ok(())
 }

@@ -9,6 +9,7 @@ use crossloop_predictor::features::MapVectors;
 use crossloop_predictor::features::windows::benchmark_samples;
 use crossloop_predictor::train::dataset::{DatasetHeader, DatasetWriter, Window, WindowStats};
 use crossloop_scenarios::dataset;
+use crossloop_sim::limits::MAX_DURATION_S;
 use crossloop_sim::map::av2;
 use crossloop_sim::tracks;
 use rayon::prelude::*;
@@ -103,9 +104,13 @@ fn finish(writer: DatasetWriter, out: &Path, stats: &WindowStats) -> anyhow::Res
 fn sim(a: SimArgs) -> anyhow::Result<()> {
     anyhow::ensure!(a.scenarios > 0, "--scenarios must be at least 1");
     anyhow::ensure!(
-        a.duration.is_finite() && a.duration >= 7.0,
-        "--duration must be at least 7 s (one 70-step window)"
+        a.duration.is_finite() && (7.0..=MAX_DURATION_S).contains(&a.duration),
+        "--duration {:?}: must be 7…{MAX_DURATION_S} s (at least one 70-step window)",
+        a.duration
     );
+    if let Some(j) = a.jobs {
+        super::compare::check_jobs(j)?;
+    }
     Outputs::reading([]).claim(&a.features.out)?;
     let f = &a.features;
     let source = format!(

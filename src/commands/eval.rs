@@ -162,12 +162,22 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
     )
     .claim(&a.out)?;
     let log = tracks::av2::load(&a.scenario)?;
+    anyhow::ensure!(
+        log.steps().is_some(),
+        "{}: holds no tracks (no rows): nothing to score",
+        a.scenario.display()
+    );
     let road = av2::load(&a.map)?;
     tracks::av2::check_map(&a.scenario, &log, &a.map, &road)?;
     let map = MapVectors::from_map(&road);
     let mode = Mode::from(a.mode);
     let selection = Selection::from(a.selection);
     let samples = benchmark_samples(&log, mode);
+    anyhow::ensure!(
+        !samples.is_empty(),
+        "{}: no pedestrian track covers a whole 70-step (7 s) window: nothing to score",
+        a.scenario.display()
+    );
     let device = Device::flex();
     let model;
     let mut weights_id = None;
@@ -193,12 +203,6 @@ pub fn run(cmd: EvalCommand) -> anyhow::Result<()> {
         selection,
         a.obs_steps,
     )?;
-    if samples.is_empty() {
-        crate::output::note(&format!(
-            "{}: no pedestrian track covers a whole 70-step (7 s) window: nothing to score",
-            a.scenario.display()
-        ));
-    }
     let mut text = format!(
         "{} samples  ADE {:.4} m  FDE {:.4} m  ({:?}, {:?}, {:?}, k = {})\n",
         report.summary.samples,

@@ -66,6 +66,9 @@ pub struct TrainArgs {
 
 /// Runs the command.
 pub fn run(a: TrainArgs) -> anyhow::Result<()> {
+    if let Some(t) = a.threads {
+        super::compare::check_workers("--threads", t)?;
+    }
     let mut outputs = Outputs::reading([a.data.as_path(), a.val.as_path()]);
     if let Some(out) = &a.out {
         outputs.claim(out)?;

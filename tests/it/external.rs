@@ -97,6 +97,13 @@ fn a_peer_that_crashes_hangs_or_answers_garbage_stops_the_run_naming_tick_and_me
             && err.contains("returned 5 points"),
         "{err}"
     );
+    // Finite but absurd points are a fault like non-finite ones.
+    let err = faulty("far", &[]);
+    assert!(
+        err.contains("tick 13, agent 1: predictor `exec:python3 tests/peers/faulty.py")
+            && err.contains("point 1 is beyond the coordinate limit"),
+        "{err}"
+    );
     let o = crossloop(&[
         "run",
         "builtin:crossing_demo",
@@ -106,6 +113,32 @@ fn a_peer_that_crashes_hangs_or_answers_garbage_stops_the_run_naming_tick_and_me
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(
         !o.status.success() && err.contains("/no/such/peer"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_peer_that_never_ends_its_line_stops_the_run_at_the_line_limit() {
+    // After a valid hello: the answer to tick 13 is an endless line.
+    let err = faulty("endless", &[]);
+    assert!(
+        err.contains("tick 13: predictor `exec:python3 tests/peers/faulty.py")
+            && err.contains("a line longer than the limit of 64 MiB"),
+        "{err}"
+    );
+    // Before any hello: a program that writes without end and never a newline.
+    let o = crossloop(&[
+        "run",
+        "builtin:crossing_demo",
+        "--predictor",
+        r#"exec:sh -c "tr '\000' x < /dev/zero""#,
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert!(
+        o.status.code() == Some(1)
+            && err.contains(
+                "hello: cannot read its answer: it wrote a line longer than the limit of 64 MiB"
+            ),
         "{err}"
     );
 }

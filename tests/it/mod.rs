@@ -2,6 +2,7 @@
 
 mod authoring;
 mod av2_data;
+mod bad_inputs;
 mod browser;
 mod build;
 mod cli;

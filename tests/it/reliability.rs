@@ -117,6 +117,22 @@ fn non_finite_predictions_stop_the_run_instead_of_blinding_the_planner() {
             .collect())
     });
     assert!(msg.contains("point 6 is not finite"), "{msg}");
+    // Finite but absurd: beyond the coordinate limit (±1e7 m) is a fault too.
+    let msg = run_broken(|scene| {
+        Ok(scene
+            .pedestrians
+            .iter()
+            .map(|_| {
+                let mut t = vec![DVec2::new(100.0, 0.0); 60];
+                t[2] = DVec2::new(1e300, 0.0);
+                t
+            })
+            .collect())
+    });
+    assert!(
+        msg.contains("point 3 is beyond the coordinate limit of ±10000000 m"),
+        "{msg}"
+    );
 }
 
 #[test]

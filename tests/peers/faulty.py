@@ -1,4 +1,5 @@
-"""A peer that goes wrong on purpose at tick FROM (argv[2]): crash, hang, garbage, short."""
+"""A peer that goes wrong on purpose at tick FROM (argv[2]): crash, hang, garbage, short, endless
+(a line that never ends), far (finite points beyond the coordinate limit)."""
 
 import os
 import sys
@@ -24,6 +25,12 @@ def predict(hello, tick, tracks, pedestrians):
             sys.stdout.write("this is not json\n")
             sys.stdout.flush()
             time.sleep(3600)
+        if MODE == "endless":
+            chunk = "x" * 65536
+            while True:
+                sys.stdout.write(chunk)
+        if MODE == "far":
+            return [[[1e300, 0.0]] * 60 for _ in pedestrians]
         if MODE == "short":
             return [[[0.0, 0.0]] * 5 for _ in pedestrians]
     return cvm.predict(hello, tick, tracks, pedestrians)

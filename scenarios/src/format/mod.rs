@@ -54,6 +54,8 @@ use crate::ncap::Band;
 
 /// Most variants one scenario file may sweep to.
 pub const MAX_VARIANTS: usize = 10_000;
+/// Most points an `[ncap]` family may carry (a whole Euro NCAP protocol is worth under 100).
+pub const MAX_NCAP_POINTS: f64 = 1_000.0;
 
 /// Converts km/h (file edge) to m/s.
 pub fn kmh_to_mps(kmh: f64) -> f64 {
@@ -728,9 +730,9 @@ pub struct Scenario {
     /// Where the scenario came from (a path or `builtin:NAME`).
     #[serde(skip)]
     pub source: PathBuf,
-    /// The file's text (for locating errors).
+    /// The file's text (for locating errors), shared by its variants.
     #[serde(skip)]
-    pub text: String,
+    pub text: std::sync::Arc<str>,
     /// The swept values of this variant (`speed_kmh=40,impact_pct=25`; empty without a sweep).
     #[serde(skip)]
     pub variant: String,
@@ -764,7 +766,7 @@ impl Scenario {
             }
         })?;
         s.source = path.to_path_buf();
-        s.text = text.to_string();
+        s.text = text.into();
         s.validate()?;
         if let Some(sweep) = &s.sweep {
             sweep::axes(sweep).map_err(|(key, m)| s.sweep_error(&key, m))?;
@@ -930,6 +932,12 @@ impl Scenario {
             )));
         }
         let ticks = (duration_s / self.dt_s).round();
+        if ticks < 1.0 {
+            return Err(bad(format!(
+                "{duration_s:?} s is less than one tick of dt_s = {} s",
+                self.dt_s
+            )));
+        }
         if ticks > limits::MAX_TICKS as f64 {
             return Err(bad(format!(
                 "{ticks} ticks at dt_s = {} is over the limit of {} ticks",
@@ -1290,8 +1298,11 @@ impl Scenario {
             }
         }
         if let Some(n) = &self.ncap {
-            if !(n.points.is_finite() && n.points >= 0.0) {
-                return Err(bad("ncap.points".into(), "must be a finite number ≥ 0"));
+            if !in_range(n.points, 0.0, MAX_NCAP_POINTS) {
+                return Err(bad(
+                    "ncap.points".into(),
+                    &format!("must be a number in 0…{MAX_NCAP_POINTS}"),
+                ));
             }
             if self.ego.is_none() {
                 return Err(bad("ncap".into(), "an NCAP test needs an ego"));

@@ -89,9 +89,18 @@ impl Parser<'_> {
 
     fn id(&self, o: &Map<String, Value>, at: &str, key: &str) -> Result<i64, SimError> {
         match o.get("id") {
-            Some(v) => v
-                .as_i64()
-                .ok_or_else(|| self.err(&format!("{at}.id"), "expected an integer id")),
+            Some(v) => {
+                let id = v
+                    .as_i64()
+                    .ok_or_else(|| self.err(&format!("{at}.id"), "expected an integer id"))?;
+                if key != id.to_string() {
+                    return Err(self.err(
+                        &format!("{at}.id"),
+                        format!("id {id} differs from its key \"{key}\""),
+                    ));
+                }
+                Ok(id)
+            }
             None => key
                 .parse()
                 .map_err(|_| self.err(at, "no `id` field and the key is not an integer")),
@@ -345,6 +354,12 @@ mod tests {
                 LANE_OK.replace("VEHICLE", "TRAM")
             ),
             "lane_segments.7.lane_type",
+        );
+        check_err(
+            &format!(
+                r#"{{"lane_segments":{{"7":{{"id":8,{LANE_OK}}}}},"pedestrian_crossings":{{}},"drivable_areas":{{}}}}"#
+            ),
+            "lane_segments.7.id",
         );
         check_err(
             r#"{"lane_segments":{},"pedestrian_crossings":{"5":{"id":5,"edge1":[{"x":0,"y":0},{"x":1,"y":0},{"x":2,"y":0}],"edge2":[{"x":0,"y":1},{"x":1,"y":1}]}},"drivable_areas":{}}"#,

@@ -236,16 +236,37 @@ pub const EGO_COMFORT_DECEL_MPS2: f64 = 3.0;
 /// Largest footprint diagonal the spawn-overlap search allows for (m; a bus is ≈ 12.2 m).
 const MAX_FOOTPRINT_DIAGONAL_M: f64 = 20.0;
 
-/// The first agent in `grid` whose footprint a footprint `fp` at `(p, h)` would overlap.
-fn overlapping<'g>(grid: &'g AgentGrid, p: DVec2, h: f64, fp: &Footprint) -> Option<&'g GridEntry> {
+/// The first agent in `grid` that `keep` accepts and whose footprint a footprint `fp` at
+/// `(p, h)` would overlap.
+fn overlapping<'g>(
+    grid: &'g AgentGrid,
+    p: DVec2,
+    h: f64,
+    fp: &Footprint,
+    keep: impl Fn(&GridEntry) -> bool,
+) -> Option<&'g GridEntry> {
     let half = |f: &Footprint| DVec2::new(0.5 * f.length_m, 0.5 * f.width_m);
     let reach = fp.half_diagonal_m() + 0.5 * MAX_FOOTPRINT_DIAGONAL_M;
     grid.near(p, reach).find(|e| {
-        boxes_overlap(
-            (p, h, half(fp)),
-            (e.position, e.heading_rad, half(&e.footprint)),
-        )
+        keep(e)
+            && boxes_overlap(
+                (p, h, half(fp)),
+                (e.position, e.heading_rad, half(&e.footprint)),
+            )
     })
+}
+
+/// The fault of an agent spawned overlapping `other`.
+fn overlap_fault(tick: u64, id: AgentId, kind: AgentKind, p: DVec2, other: &GridEntry) -> Fault {
+    Fault {
+        tick,
+        agent: Some(id),
+        what: format!(
+            "{kind:?} spawned at {p} overlapping {:?} {} (move the spawn or delay it)",
+            other.kind, other.id.0
+        )
+        .to_lowercase(),
+    }
 }
 
 /// The position, unit direction, footprint and kind an agent spawns with at time `t_s`.
@@ -290,8 +311,9 @@ fn spawn_pose(spec: &SpawnSpec, t_s: f64) -> (DVec2, DVec2, Footprint, AgentKind
 }
 
 /// Spawns every queued agent whose tick has come. A vehicle whose spawn area is occupied waits
-/// there until it is free; an ego or pedestrian whose footprint would overlap an agent already
-/// there (or spawned in the same tick) is a fault of the run, not a silent collision.
+/// there until it is free, unless its own footprint overlaps an ego or pedestrian spawned in the
+/// same tick; an ego or pedestrian whose footprint would overlap an agent already there (or
+/// spawned in the same tick) is a fault of the run, not a silent collision or delay.
 pub fn spawn_due(
     mut commands: Commands,
     mut queue: ResMut<SpawnQueue>,
@@ -317,6 +339,7 @@ pub fn spawn_due(
         occupied.insert(entry(*id, *kind, pose.position, pose.heading_rad, *fp));
     }
     let pending = std::mem::take(&mut queue.pending);
+    let mut spawned_now: Vec<AgentId> = Vec::new();
     for (tick, id, spec) in pending {
         if tick > clock.tick {
             queue.pending.push((tick, id, spec));
@@ -345,6 +368,12 @@ pub fn spawn_due(
             continue;
         }
         if let SpawnSpec::Vehicle(v) = &spec {
+            let fresh_person =
+                |e: &GridEntry| e.kind != AgentKind::Vehicle && spawned_now.contains(&e.id);
+            if let Some(other) = overlapping(&occupied, p, h, &fp, fresh_person) {
+                fault.raise(overlap_fault(clock.tick, id, kind, p, other));
+                continue;
+            }
             // A vehicle waits until its footprint and its desired gap ahead (IDM s₀ + v·T) are free.
             let idm = IdmDriver::default();
             let ahead = idm.min_gap_m + v.speed_mps * idm.time_headway_s;
@@ -352,23 +381,16 @@ pub fn spawn_due(
                 length_m: fp.length_m + ahead,
                 ..fp
             };
-            if overlapping(&occupied, p + dir * 0.5 * ahead, h, &area).is_some() {
+            if overlapping(&occupied, p + dir * 0.5 * ahead, h, &area, |_| true).is_some() {
                 queue.pending.push((tick, id, spec));
                 continue;
             }
-        } else if let Some(other) = overlapping(&occupied, p, h, &fp) {
-            fault.raise(Fault {
-                tick: clock.tick,
-                agent: Some(id),
-                what: format!(
-                    "{kind:?} spawned at {p} overlapping {:?} {} (move the spawn or delay it)",
-                    other.kind, other.id.0
-                )
-                .to_lowercase(),
-            });
+        } else if let Some(other) = overlapping(&occupied, p, h, &fp, |_| true) {
+            fault.raise(overlap_fault(clock.tick, id, kind, p, other));
             continue;
         }
         occupied.insert(entry(id, kind, p, h, fp));
+        spawned_now.push(id);
         match spec {
             SpawnSpec::Ego(e) => {
                 let mut ego = commands.spawn((
