@@ -14,7 +14,7 @@ pub const MAX_POLYLINE_POINTS: usize = 100_000;
 /// Largest map file read (bytes); AV2 map archives are a few MB.
 pub const MAX_MAP_FILE_BYTES: u64 = 256 << 20;
 /// Largest scenario file read (bytes).
-pub const MAX_SCENARIO_FILE_BYTES: u64 = 16 << 20;
+pub const MAX_SCENARIO_FILE_BYTES: u64 = 4 << 20;
 /// Largest track-log (parquet) file read (bytes).
 pub const MAX_TRACK_FILE_BYTES: u64 = 1 << 30;
 /// Most rows in a track log.

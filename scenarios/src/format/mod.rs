@@ -103,7 +103,7 @@ pub fn perception_overrides(spec: &str) -> Result<Vec<(String, toml::Value)>, St
 /// Errors of reading or validating a scenario.
 #[derive(Debug, thiserror::Error)]
 pub enum ScenarioError {
-    /// The file could not be read, or is not a regular file of at most 16 MiB (names the file).
+    /// The file could not be read, or is not a regular file of at most 4 MiB (names the file).
     #[error(transparent)]
     File(crossloop_sim::SimError),
     /// TOML syntax, an unknown key or a wrong type.
