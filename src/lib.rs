@@ -56,6 +56,12 @@ enum Command {
     Bench(commands::bench::BenchCommand),
     /// Run thousands of randomly drawn variants; fail on any panic, fault or memory growth.
     Soak(commands::soak::SoakArgs),
+    /// Fit the headed walker's parameters to the pedestrians of AV2 logs (a parameter file).
+    Fit(commands::fit::FitArgs),
+    /// How like logged pedestrians a behaviour model moves: rollouts seeded from AV2 logs,
+    /// scored per feature beside constant velocity and the logged oracle (docs/realism.md).
+    /// Exit 0: scored; 1: a failure while scoring; 2: bad input, nothing scored.
+    Realism(commands::realism::RealismArgs),
     /// Run every variant of scenario files with pass/fail (JSON lines, JUnit, shards).
     /// Exit 0: all passed; 1: a run failed; 2: bad input, nothing run.
     Batch(commands::batch::BatchArgs),
@@ -86,6 +92,8 @@ pub fn main_with(registry: Registry) -> ExitCode {
         Some(Command::Bench(c)) => commands::bench::run(c),
         Some(Command::Soak(a)) => commands::soak::run(a),
         Some(Command::Schema(a)) => commands::schema::run(a),
+        Some(Command::Fit(a)) => commands::fit::run(a),
+        Some(Command::Realism(a)) => return commands::realism::run(a),
         Some(Command::Batch(a)) => return commands::batch::run(a),
         Some(Command::Merge(a)) => return commands::batch::merge(a),
     };

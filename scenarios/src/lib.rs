@@ -16,6 +16,7 @@ pub mod runner;
 pub mod soak;
 pub mod study;
 pub mod verdict;
+pub mod walker_params;
 
 pub use format::{Scenario, ScenarioError};
 pub use registry::Registry;

@@ -6,7 +6,7 @@
 use std::path::{Path, PathBuf};
 
 use crossloop_sim::agents::replay::{Handover, HandoverTo, LoggedPath, LoggedState, Replay};
-use crossloop_sim::components::{AgentId, AgentKind, Footprint};
+use crossloop_sim::components::{AgentId, AgentKind};
 use crossloop_sim::geometry::{Path as Polyline, boxes_overlap};
 use crossloop_sim::map::RoadMap;
 use crossloop_sim::record::CollisionRecord;
@@ -99,7 +99,7 @@ pub struct LoggedOverlap {
 /// they are given; AV2 steps are ticks at dt = 0.1 s.
 fn logged_overlaps(log: &TrackLog, first: i64, ids: &[(usize, AgentId)]) -> Vec<LoggedOverlap> {
     let half = |t: ObjectType| {
-        let f = footprint(t);
+        let f = t.footprint();
         DVec2::new(0.5 * f.length_m, 0.5 * f.width_m)
     };
     let reach = |t: ObjectType| half(t).length();
@@ -165,34 +165,6 @@ impl ReplayReport {
                 replayed_at(other, c.tick)
             })
             .count();
-    }
-}
-
-/// The footprint an AV2 object type is given (AV2 logs carry no sizes): car 4.6 × 1.9 m, bus
-/// 12 × 2.55 m, motorcycle 2.2 × 0.8 m, bicycle 1.8 × 0.6 m, pedestrian 0.5 × 0.6 m, and 1 × 1 m
-/// for static, background, construction and unknown objects.
-pub fn footprint(t: ObjectType) -> Footprint {
-    let fp = |length_m, width_m| Footprint { length_m, width_m };
-    match t {
-        ObjectType::Vehicle => Footprint::CAR,
-        ObjectType::Bus => fp(12.0, 2.55),
-        ObjectType::Motorcyclist => fp(2.2, 0.8),
-        ObjectType::Cyclist | ObjectType::RiderlessBicycle => fp(1.8, 0.6),
-        ObjectType::Pedestrian => Footprint::PEDESTRIAN,
-        ObjectType::Static
-        | ObjectType::Background
-        | ObjectType::Construction
-        | ObjectType::Unknown => fp(1.0, 1.0),
-    }
-}
-
-/// The agent kind of an AV2 object type: pedestrians are pedestrians (predicted, and touching
-/// vehicles only); every other road user and object is a vehicle-kind body.
-pub fn kind(t: ObjectType) -> AgentKind {
-    if t == ObjectType::Pedestrian {
-        AgentKind::Pedestrian
-    } else {
-        AgentKind::Vehicle
     }
 }
 
@@ -312,7 +284,7 @@ pub fn queue(
         path: ego_path,
         speed_mps: av0.velocity_mps.dot(heading).max(0.0),
         target_speed_mps: entry.target_speed_kmh.map_or(top_speed(av), kmh_to_mps),
-        footprint: footprint(ObjectType::Vehicle),
+        footprint: ObjectType::Vehicle.footprint(),
         replay: None,
     };
     if entry.ego == ReplayEgo::Log {
@@ -348,8 +320,8 @@ pub fn queue(
             let handover = handover(t, first, entry.agents, from_tick.max(spawn), dt, map);
             record.handover_tick = handover.as_ref().map(|h| h.tick);
             let spec = ReplaySpec {
-                kind: kind(t.object_type),
-                footprint: footprint(t.object_type),
+                kind: t.object_type.agent_kind(),
+                footprint: t.object_type.footprint(),
                 replay: Replay {
                     path: logged,
                     handover,
@@ -540,10 +512,10 @@ mod tests {
     #[test]
     fn every_type_has_a_footprint_and_only_pedestrians_are_pedestrians() {
         for t in ObjectType::ALL {
-            let fp = footprint(t);
+            let fp = t.footprint();
             assert!(fp.length_m > 0.0 && fp.width_m > 0.0, "{t:?}");
             assert_eq!(
-                kind(t) == AgentKind::Pedestrian,
+                t.agent_kind() == AgentKind::Pedestrian,
                 t == ObjectType::Pedestrian
             );
         }

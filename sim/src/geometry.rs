@@ -14,6 +14,15 @@ pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
     (a + ab * t).distance(p)
 }
 
+/// Distance from `p` to an oriented box (centre, heading, half extents along and across the
+/// heading); 0 inside it.
+pub fn point_box_distance(p: DVec2, centre: DVec2, heading_rad: f64, half: DVec2) -> f64 {
+    let u = DVec2::from_angle(heading_rad);
+    let d = p - centre;
+    let local = DVec2::new(d.dot(u), d.dot(u.perp()));
+    (local.abs() - half).max(DVec2::ZERO).length()
+}
+
 /// Heading (rad, from +x, counter-clockwise) of the vector `v`.
 pub fn heading_of(v: DVec2) -> f64 {
     v.y.atan2(v.x)
@@ -226,6 +235,22 @@ pub fn boxes_overlap(a: (DVec2, f64, DVec2), b: (DVec2, f64, DVec2)) -> bool {
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn point_box_distance_is_zero_inside_and_euclidean_outside() {
+        let half = DVec2::new(2.0, 1.0);
+        let h = std::f64::consts::FRAC_PI_2;
+        // A 4 × 2 m box along +y at the origin.
+        assert_eq!(
+            point_box_distance(DVec2::new(0.5, 1.5), DVec2::ZERO, h, half),
+            0.0
+        );
+        assert!(
+            (point_box_distance(DVec2::new(3.0, 0.0), DVec2::ZERO, h, half) - 2.0).abs() < 1e-12
+        );
+        let corner = point_box_distance(DVec2::new(4.0, 6.0), DVec2::ZERO, h, half);
+        assert!((corner - 5.0).abs() < 1e-12, "{corner}");
+    }
 
     #[test]
     fn crossings_with_an_offset_path_and_tails() {

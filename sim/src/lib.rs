@@ -15,6 +15,7 @@ pub mod peer;
 pub mod perception;
 pub mod physics;
 pub mod profile;
+pub mod realism;
 pub mod record;
 pub mod tracks;
 pub mod world;

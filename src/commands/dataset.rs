@@ -169,9 +169,11 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     finish(writer, &f.out, &stats)
 }
 
-fn from_av2(a: Av2Args) -> anyhow::Result<()> {
+/// AV2 scenario files: each path that is a file, and every `scenario_*.parquet` below each
+/// folder (sorted); an error when there is none.
+pub fn scenario_files(paths: &[PathBuf]) -> anyhow::Result<Vec<PathBuf>> {
     let mut files = Vec::new();
-    for p in &a.scenarios {
+    for p in paths {
         if p.is_dir() {
             collect_parquet(p, &mut files)?;
         } else {
@@ -182,6 +184,11 @@ fn from_av2(a: Av2Args) -> anyhow::Result<()> {
         !files.is_empty(),
         "no scenario_*.parquet found in the given folders"
     );
+    Ok(files)
+}
+
+fn from_av2(a: Av2Args) -> anyhow::Result<()> {
+    let files = scenario_files(&a.scenarios)?;
     anyhow::ensure!(
         a.map.is_none() || files.len() == 1,
         "--map names the map of one --scenario file; with several, each map is found beside its parquet"

@@ -6,7 +6,9 @@ use std::os::unix::fs::PermissionsExt;
 use std::path::Path;
 use std::process::Output;
 
-use super::helpers::{crossloop, pit_map, require_shared, s, scenario_files};
+use super::helpers::{
+    SHORT_SCENARIO as SHORT, crossloop, pit_map, require_shared, s, scenario_files,
+};
 
 /// Runs and expects exit `code` with `expect` in the error; no panic.
 fn refused(args: &[&str], code: i32, expect: &str) {
@@ -20,16 +22,6 @@ fn check(args: &[&str], o: &Output, code: i32, expect: &str) {
     assert_eq!(o.status.code(), Some(code), "{args:?}: {err}");
     assert!(err.contains(expect), "{args:?}: `{err}` lacks `{expect}`");
 }
-
-const SHORT: &str = r#"name = "short"
-map = "builtin:straight_crosswalk"
-duration_s = 1.0
-
-[ego]
-start = [20.0, -1.75]
-goal = [190.0, -1.75]
-speed_kmh = 40.0
-"#;
 
 /// Bytes and permission bits of a file.
 fn state(p: &Path) -> (Vec<u8>, u32) {

@@ -6,7 +6,7 @@ use std::fs;
 use std::path::Path;
 use std::process::{Command, Stdio};
 
-use super::helpers::{austin_map, pit_map, scenario_files, shared};
+use super::helpers::{SHORT_SCENARIO as SCENARIO, austin_map, pit_map, scenario_files, shared};
 
 fn crossloop(args: &[&str]) -> std::process::Output {
     Command::new(env!("CARGO_BIN_EXE_crossloop"))
@@ -23,17 +23,6 @@ fn fails_with(args: &[&str], expect: &str) {
     assert!(!err.contains("panicked"), "{args:?} panicked: {err}");
     assert!(err.contains(expect), "{args:?}: `{err}` lacks `{expect}`");
 }
-
-const SCENARIO: &str = r#"
-name = "short"
-map = "builtin:straight_crosswalk"
-duration_s = 1.0
-
-[ego]
-start = [20.0, -1.75]
-goal = [190.0, -1.75]
-speed_kmh = 40.0
-"#;
 
 fn s(p: &Path) -> &str {
     p.to_str().expect("utf8 path")

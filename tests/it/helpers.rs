@@ -2,6 +2,17 @@
 
 use std::path::PathBuf;
 
+/// A one-second run of the ego alone on the built-in crosswalk (`duration_s` on line 3).
+pub const SHORT_SCENARIO: &str = r#"name = "short"
+map = "builtin:straight_crosswalk"
+duration_s = 1.0
+
+[ego]
+start = [20.0, -1.75]
+goal = [190.0, -1.75]
+speed_kmh = 40.0
+"#;
+
 /// Runs the `crossloop` binary in the package root, with `CROSSLOOP_WEIGHTS` unset.
 pub fn crossloop(args: &[&str]) -> std::process::Output {
     std::process::Command::new(env!("CARGO_BIN_EXE_crossloop"))

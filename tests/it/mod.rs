@@ -17,6 +17,7 @@ mod plots;
 mod plugins;
 mod prediction_loop;
 mod properties;
+mod realism;
 mod reliability;
 mod replay;
 mod snapshot_golden;

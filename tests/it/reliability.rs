@@ -103,32 +103,27 @@ fn short_or_missing_predictions_are_errors_naming_the_agent() {
     );
 }
 
+/// The message of a run whose predictor answers a straight trajectory with point `k` set to `bad`.
+fn run_with_bad_point(k: usize, bad: DVec2) -> String {
+    run_broken(move |scene| {
+        Ok(scene
+            .pedestrians
+            .iter()
+            .map(|_| {
+                let mut t = vec![DVec2::new(100.0, 0.0); 60];
+                t[k] = bad;
+                t
+            })
+            .collect())
+    })
+}
+
 #[test]
 fn non_finite_predictions_stop_the_run_instead_of_blinding_the_planner() {
-    let msg = run_broken(|scene| {
-        Ok(scene
-            .pedestrians
-            .iter()
-            .map(|_| {
-                let mut t = vec![DVec2::new(100.0, 0.0); 60];
-                t[5] = DVec2::new(f64::NAN, 0.0);
-                t
-            })
-            .collect())
-    });
+    let msg = run_with_bad_point(5, DVec2::new(f64::NAN, 0.0));
     assert!(msg.contains("point 6 is not finite"), "{msg}");
     // Finite but absurd: beyond the coordinate limit (±1e7 m) is a fault too.
-    let msg = run_broken(|scene| {
-        Ok(scene
-            .pedestrians
-            .iter()
-            .map(|_| {
-                let mut t = vec![DVec2::new(100.0, 0.0); 60];
-                t[2] = DVec2::new(1e300, 0.0);
-                t
-            })
-            .collect())
-    });
+    let msg = run_with_bad_point(2, DVec2::new(1e300, 0.0));
     assert!(
         msg.contains("point 3 is beyond the coordinate limit of ±10000000 m"),
         "{msg}"

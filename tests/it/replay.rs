@@ -54,7 +54,7 @@ fn data_overlaps(
 ) -> Vec<(u64, AgentId, AgentId)> {
     let (first, last) = log.steps().expect("steps");
     let half = |t: ObjectType| {
-        let f = replay::footprint(t);
+        let f = t.footprint();
         DVec2::new(0.5 * f.length_m, 0.5 * f.width_m)
     };
     let mut before = BTreeSet::new();

@@ -11,5 +11,6 @@ pub mod replay;
 pub mod route;
 pub mod trigger;
 pub mod vehicle;
+pub mod walker;
 
 pub use grid::{AgentGrid, GridEntry, Near, index_agents};

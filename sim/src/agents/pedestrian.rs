@@ -359,6 +359,116 @@ fn started(
     true
 }
 
+/// Each vehicle footprint near `p`: distance, outward normal and the way around it.
+pub fn vehicle_contacts(p: DVec2, grid: &AgentGrid, out: &mut Vec<(f64, DVec2, DVec2)>) {
+    out.clear();
+    out.extend(
+        grid.near_vehicles(p, VEHICLE_RANGE_M)
+            .map(|e| footprint_distance(p, e)),
+    );
+}
+
+/// Adds to `accel` the push of the surroundings on a pedestrian at `p` (m/s²): the social force
+/// of the other pedestrians in `grid` (Helbing & Molnár 1995), then the repulsion of the vehicle
+/// footprints `near_cars` ([`vehicle_contacts`]).
+pub fn add_push(
+    accel: &mut DVec2,
+    id: AgentId,
+    p: DVec2,
+    grid: &AgentGrid,
+    near_cars: &[(f64, DVec2, DVec2)],
+) {
+    for other in grid.near(p, SOCIAL_RANGE_M) {
+        if other.id == id || other.kind != AgentKind::Pedestrian {
+            continue;
+        }
+        let d = p - other.position;
+        let dist = d.length();
+        if dist > 1e-6 {
+            *accel += d / dist * SOCIAL_A_MPS2 * ((BODY_DIAMETER_M - dist) / SOCIAL_B_M).exp();
+        }
+    }
+    for &(dist, n, _) in near_cars {
+        *accel += n * VEHICLE_A_MPS2 * ((BODY_RADIUS_M - dist) / VEHICLE_B_M).exp();
+    }
+}
+
+/// Lists one pedestrian's step needs, kept across pedestrians to reuse their allocations.
+#[derive(Default)]
+pub struct Scratch {
+    /// Distance, outward normal and way around of each vehicle footprint near the pedestrian.
+    near_cars: Vec<(f64, DVec2, DVec2)>,
+    /// Normals of the footprints it touches.
+    guards: Vec<DVec2>,
+}
+
+/// The velocity a walking pedestrian at `p` moving at `v` takes this tick (after its trigger and
+/// outside a scripted walk): toward its next waypoint at its desired speed unless traffic or a
+/// hesitation holds it, relaxed over [`RELAXATION_S`], pushed by its neighbours in `grid` (other
+/// pedestrians, vehicle footprints), never into a footprint it touches.
+#[allow(clippy::too_many_arguments)]
+pub fn step(
+    b: &mut PedestrianBehaviour,
+    id: AgentId,
+    p: DVec2,
+    v: DVec2,
+    grid: &AgentGrid,
+    now_s: f64,
+    dt: f64,
+    scratch: &mut Scratch,
+) -> DVec2 {
+    let Scratch { near_cars, guards } = scratch;
+    while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
+        b.next += 1;
+    }
+    change_pace(b);
+    let mut desired = DVec2::ZERO;
+    if hesitating(b, now_s) {
+        // Standing.
+    } else if !b.finished() {
+        desired = match traffic_response(grid, p, b) {
+            Some(d) => d,
+            None => {
+                let to = b.waypoints[b.next] - p;
+                let dist = to.length();
+                // Slow down on the last approach instead of overshooting.
+                let speed = if b.next + 1 == b.waypoints.len() {
+                    b.desired_speed_mps.min(dist / RELAXATION_S)
+                } else {
+                    b.desired_speed_mps
+                };
+                to / dist.max(1e-9) * speed
+            }
+        };
+    }
+    vehicle_contacts(p, grid, near_cars);
+    // Walking into a footprint it touches: walk around it instead, along its side toward
+    // the nearer end.
+    for &(dist, n, around) in near_cars.iter() {
+        if dist < BODY_RADIUS_M + CONTACT_GUARD_M && desired.dot(n) < 0.0 {
+            desired = around * desired.length();
+        }
+    }
+    let mut accel = (desired - v) / RELAXATION_S;
+    add_push(&mut accel, id, p, grid, near_cars);
+    guards.clear();
+    guards.extend(
+        near_cars
+            .iter()
+            .filter(|c| c.0 < BODY_RADIUS_M + CONTACT_GUARD_M)
+            .map(|c| c.1),
+    );
+    let accel = accel.clamp_length_max(b.max_accel_mps2);
+    let mut v = (v + accel * dt).clamp_length_max(b.max_speed_mps);
+    for &n in guards.iter() {
+        let into = v.dot(n);
+        if into < 0.0 {
+            v -= n * into;
+        }
+    }
+    v
+}
+
 /// Sets each pedestrian's velocity for this tick.
 pub fn walk(
     clock: Res<Clock>,
@@ -375,9 +485,7 @@ pub fn walk(
         speed_mps: vel.linear_mps.length(),
         accel_mps2: vel.accel_mps2,
     });
-    // Per-pedestrian scratch lists, kept across pedestrians.
-    let mut near_cars: Vec<(f64, DVec2, DVec2)> = Vec::new();
-    let mut guards: Vec<DVec2> = Vec::new();
+    let mut scratch = Scratch::default();
     for (id, pose, mut vel, mut b) in &mut peds {
         let p = pose.position;
         if !started(
@@ -403,67 +511,16 @@ pub fn walk(
             }
             continue;
         }
-        while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
-            b.next += 1;
-        }
-        change_pace(&mut b);
-        let mut desired = DVec2::ZERO;
-        if hesitating(&mut b, clock.time_s()) {
-            // Standing.
-        } else if !b.finished() {
-            desired = match traffic_response(&grid, p, &mut b) {
-                Some(d) => d,
-                None => {
-                    let to = b.waypoints[b.next] - p;
-                    let dist = to.length();
-                    // Slow down on the last approach instead of overshooting.
-                    let speed = if b.next + 1 == b.waypoints.len() {
-                        b.desired_speed_mps.min(dist / RELAXATION_S)
-                    } else {
-                        b.desired_speed_mps
-                    };
-                    to / dist.max(1e-9) * speed
-                }
-            };
-        }
-        near_cars.clear();
-        near_cars.extend(
-            grid.near_vehicles(p, VEHICLE_RANGE_M)
-                .map(|e| footprint_distance(p, e)),
+        let v = step(
+            &mut b,
+            *id,
+            p,
+            vel.linear_mps,
+            &grid,
+            clock.time_s(),
+            dt,
+            &mut scratch,
         );
-        // Walking into a footprint it touches: walk around it instead, along its side toward
-        // the nearer end.
-        for &(dist, n, around) in &near_cars {
-            if dist < BODY_RADIUS_M + CONTACT_GUARD_M && desired.dot(n) < 0.0 {
-                desired = around * desired.length();
-            }
-        }
-        let mut accel = (desired - vel.linear_mps) / RELAXATION_S;
-        for other in grid.near(p, SOCIAL_RANGE_M) {
-            if other.id == *id || other.kind != AgentKind::Pedestrian {
-                continue;
-            }
-            let d = p - other.position;
-            let dist = d.length();
-            if dist > 1e-6 {
-                accel += d / dist * SOCIAL_A_MPS2 * ((BODY_DIAMETER_M - dist) / SOCIAL_B_M).exp();
-            }
-        }
-        guards.clear();
-        for &(dist, n, _) in &near_cars {
-            accel += n * VEHICLE_A_MPS2 * ((BODY_RADIUS_M - dist) / VEHICLE_B_M).exp();
-            if dist < BODY_RADIUS_M + CONTACT_GUARD_M {
-                guards.push(n);
-            }
-        }
-        let accel = accel.clamp_length_max(b.max_accel_mps2);
-        let mut v = (vel.linear_mps + accel * dt).clamp_length_max(b.max_speed_mps);
-        for &n in &guards {
-            let into = v.dot(n);
-            if into < 0.0 {
-                v -= n * into;
-            }
-        }
         vel.accel_mps2 = (v - vel.linear_mps).length() / dt;
         vel.linear_mps = v;
     }

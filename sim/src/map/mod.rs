@@ -5,6 +5,7 @@ pub mod builtin;
 pub mod conflicts;
 pub mod lane_graph;
 pub mod matching;
+pub mod road_edge;
 pub mod spatial;
 
 use std::collections::BTreeMap;

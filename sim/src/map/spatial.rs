@@ -98,6 +98,13 @@ impl SegmentIndex {
         }
     }
 
+    /// Indexes the given segments.
+    pub fn from_segments(segments: Vec<MapSegment>) -> Self {
+        Self {
+            tree: RTree::bulk_load(segments),
+        }
+    }
+
     /// Every segment within `radius` metres of `p`.
     pub fn within(&self, p: DVec2, radius: f64) -> impl Iterator<Item = &MapSegment> {
         self.tree

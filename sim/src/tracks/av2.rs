@@ -6,6 +6,7 @@ use glam::DVec2;
 use parquet::file::reader::{FileReader, SerializedFileReader};
 use parquet::record::RowAccessor;
 
+use crate::components::{AgentKind, Footprint};
 use crate::error::SimError;
 use crate::limits::{MAX_COORD_M, MAX_TIMESTEP, MAX_TRACK_FILE_BYTES, MAX_TRACK_ROWS, coord_ok};
 
@@ -67,6 +68,31 @@ impl ObjectType {
 
     fn parse(s: &str) -> Option<Self> {
         Self::ALL.into_iter().find(|t| t.name() == s)
+    }
+
+    /// The footprint the type is given (AV2 logs carry no sizes): car 4.6 × 1.9 m, bus
+    /// 12 × 2.55 m, motorcycle 2.2 × 0.8 m, bicycle 1.8 × 0.6 m, pedestrian 0.5 × 0.6 m, and
+    /// 1 × 1 m for static, background, construction and unknown objects.
+    pub fn footprint(self) -> Footprint {
+        let fp = |length_m, width_m| Footprint { length_m, width_m };
+        match self {
+            Self::Vehicle => Footprint::CAR,
+            Self::Bus => fp(12.0, 2.55),
+            Self::Motorcyclist => fp(2.2, 0.8),
+            Self::Cyclist | Self::RiderlessBicycle => fp(1.8, 0.6),
+            Self::Pedestrian => Footprint::PEDESTRIAN,
+            Self::Static | Self::Background | Self::Construction | Self::Unknown => fp(1.0, 1.0),
+        }
+    }
+
+    /// The agent kind of the type: pedestrians are pedestrians (predicted, and touching vehicles
+    /// only); every other road user and object is a vehicle-kind body.
+    pub fn agent_kind(self) -> AgentKind {
+        if self == Self::Pedestrian {
+            AgentKind::Pedestrian
+        } else {
+            AgentKind::Vehicle
+        }
     }
 }
 

@@ -1,0 +1,124 @@
+//! The road's edge: the outline of the union of the drivable areas (an edge two areas share lies
+//! inside the road, not on its edge), and the signed distance of a point to it.
+
+use glam::DVec2;
+
+use super::spatial::{MapSegment, SegmentIndex, SegmentKind};
+use super::{RoadMap, polygon_contains};
+
+/// How far beyond an area's edge (m) the road is looked for to tell a shared edge from the
+/// road's edge.
+const PROBE_M: f64 = 0.05;
+
+/// The road edge of a map, indexed for distance queries.
+#[derive(Clone, Debug)]
+pub struct RoadEdges {
+    edges: SegmentIndex,
+    /// Each drivable area's boundary with its bounding box.
+    areas: Vec<(Vec<DVec2>, DVec2, DVec2)>,
+}
+
+/// Twice the signed area of a ring (positive when counter-clockwise).
+fn twice_area(ring: &[DVec2]) -> f64 {
+    (0..ring.len())
+        .map(|i| ring[i].perp_dot(ring[(i + 1) % ring.len()]))
+        .sum()
+}
+
+impl RoadEdges {
+    /// The edges of `map`'s drivable areas that no other area continues beyond.
+    pub fn of(map: &RoadMap) -> Self {
+        let areas: Vec<(Vec<DVec2>, DVec2, DVec2)> = map
+            .drivable_areas
+            .iter()
+            .map(|a| {
+                let lo = a.boundary.iter().fold(DVec2::INFINITY, |m, p| m.min(*p));
+                let hi = a
+                    .boundary
+                    .iter()
+                    .fold(DVec2::NEG_INFINITY, |m, p| m.max(*p));
+                (a.boundary.clone(), lo, hi)
+            })
+            .collect();
+        let mut edges = Vec::new();
+        for (owner, (ring, _, _)) in areas.iter().enumerate() {
+            let outward = if twice_area(ring) >= 0.0 { 1.0 } else { -1.0 };
+            for i in 0..ring.len() {
+                let (a, b) = (ring[i], ring[(i + 1) % ring.len()]);
+                let d = b - a;
+                let len = d.length();
+                if len < 1e-9 {
+                    continue;
+                }
+                let normal = DVec2::new(d.y, -d.x) / len * outward;
+                let probe = 0.5 * (a + b) + normal * PROBE_M;
+                if !inside(&areas, probe) {
+                    edges.push(MapSegment {
+                        a,
+                        b,
+                        kind: SegmentKind::DrivableArea,
+                        owner,
+                    });
+                }
+            }
+        }
+        Self {
+            edges: SegmentIndex::from_segments(edges),
+            areas,
+        }
+    }
+
+    /// Signed distance (m) from `p` to the road's edge: positive on the carriageway (inside a
+    /// drivable area), negative off it; `None` on a map without drivable areas.
+    pub fn signed_distance(&self, p: DVec2) -> Option<f64> {
+        let d = self.edges.nearest_iter(p).next()?.distance(p);
+        Some(if inside(&self.areas, p) { d } else { -d })
+    }
+}
+
+/// Whether `p` lies in one of the areas (bounding boxes first).
+fn inside(areas: &[(Vec<DVec2>, DVec2, DVec2)], p: DVec2) -> bool {
+    areas
+        .iter()
+        .any(|(ring, lo, hi)| p.cmpge(*lo).all() && p.cmple(*hi).all() && polygon_contains(ring, p))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::map::DrivableArea;
+
+    fn square(id: i64, x0: f64, x1: f64, clockwise: bool) -> DrivableArea {
+        let mut boundary = vec![
+            DVec2::new(x0, 0.0),
+            DVec2::new(x1, 0.0),
+            DVec2::new(x1, 10.0),
+            DVec2::new(x0, 10.0),
+        ];
+        if clockwise {
+            boundary.reverse();
+        }
+        DrivableArea { id, boundary }
+    }
+
+    #[test]
+    fn the_shared_edge_of_two_areas_is_not_the_road_edge() {
+        // Two 10 × 10 m areas side by side (one wound each way) share the edge x = 10.
+        let map = RoadMap::new(
+            "test".into(),
+            Vec::new(),
+            Vec::new(),
+            vec![square(1, 0.0, 10.0, false), square(2, 10.0, 20.0, true)],
+        );
+        let e = RoadEdges::of(&map);
+        let at = |x: f64, y: f64| e.signed_distance(DVec2::new(x, y)).expect("areas");
+        // Beside the shared edge, 5 m from the road's top and bottom edges.
+        assert!((at(10.5, 5.0) - 5.0).abs() < 1e-9, "{}", at(10.5, 5.0));
+        assert!((at(2.0, 5.0) - 2.0).abs() < 1e-9);
+        // Off the road: 3 m beyond its left edge, 1 m below it.
+        assert!((at(-3.0, 5.0) + 3.0).abs() < 1e-9);
+        assert!((at(15.0, -1.0) + 1.0).abs() < 1e-9);
+        let none = RoadMap::new("empty".into(), Vec::new(), Vec::new(), Vec::new());
+        assert!(RoadEdges::of(&none).signed_distance(DVec2::ZERO).is_none());
+    }
+}

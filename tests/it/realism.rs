@@ -1,0 +1,150 @@
+//! `crossloop realism` on a real AV2 log: the oracle is the ceiling, constant velocity, the
+//! straight-leg and the headed walker score below it, every feature is reported, the report is
+//! the same for any `--jobs`, and a log without a pedestrian window, an unknown model or a bad
+//! parameter file is refused. Needs ../shared/av2.
+
+use std::fs;
+
+use serde_json::Value;
+
+use super::helpers::{crossloop, require_shared, s, scenario_files, shared};
+
+fn models(v: &Value) -> Vec<(String, Value)> {
+    v["models"]
+        .as_array()
+        .expect("models")
+        .iter()
+        .map(|m| (m["model"].as_str().expect("name").to_string(), m.clone()))
+        .collect()
+}
+
+#[test]
+fn on_a_real_log_the_oracle_is_the_ceiling_and_every_feature_is_scored() {
+    require_shared!();
+    let dir = tempfile::tempdir().expect("tmp");
+    let log = shared("av2/7fab2350-7eaf-3b7e-a39d-6937a4c1bede");
+    let run = |extra: &[&str], name: &str| {
+        let out = dir.path().join(name);
+        let o = crossloop(
+            &[
+                &["realism", s(&log), "--rollouts", "4", "--out", s(&out)],
+                extra,
+            ]
+            .concat(),
+        );
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (fs::read(&out).expect("report"), text)
+    };
+    let (one, text) = run(&["--jobs", "1"], "one.json");
+    let (two, _) = run(&["--jobs", "2"], "two.json");
+    assert!(one == two, "the report depends on --jobs");
+    assert!(
+        text.contains("meta") && text.contains("headed÷oracle"),
+        "{text}"
+    );
+    let (legs, _) = run(&["--model", "legs"], "legs.json");
+    for (bytes, model) in [(one, "headed"), (legs, "legs")] {
+        let v: Value = serde_json::from_slice(&bytes).expect("json");
+        assert!(v["windows"].as_u64().is_some_and(|n| n > 10), "{v}");
+        let m = models(&v);
+        assert_eq!(
+            m.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(),
+            [model, "cvm", "oracle"]
+        );
+        let meta = |name: &str| {
+            m.iter()
+                .find(|(n, _)| n == name)
+                .and_then(|(_, v)| v["meta"].as_f64())
+                .expect("meta")
+        };
+        for (name, model) in &m {
+            let features = model["features"].as_object().expect("features");
+            assert_eq!(features.len(), 7, "{name}");
+            for (f, l) in features {
+                let l = l.as_f64().unwrap_or_else(|| panic!("{name} {f}: {l}"));
+                assert!(l > 0.0 && l <= 1.0, "{name} {f}: {l}");
+            }
+        }
+        assert!(
+            meta("oracle") > meta("cvm") && meta("oracle") > meta(model),
+            "{v}"
+        );
+        let ratio = v["model_over_oracle"]["meta"].as_f64().expect("ratio");
+        assert!((ratio - meta(model) / meta("oracle")).abs() < 1e-12);
+    }
+}
+
+#[test]
+fn a_log_without_a_pedestrian_window_and_an_unknown_model_are_refused() {
+    require_shared!();
+    use parquet::file::properties::WriterProperties;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::file::writer::SerializedFileWriter;
+    let [log, _] = scenario_files();
+    let dir = tempfile::tempdir().expect("tmp");
+    // The real log's columns with no row, its map beside it.
+    let reader = SerializedFileReader::new(fs::File::open(&log).expect("open")).expect("parquet");
+    let schema = reader.metadata().file_metadata().schema().clone();
+    let empty = dir.path().join("scenario_empty.parquet");
+    SerializedFileWriter::new(
+        fs::File::create(&empty).expect("create"),
+        std::sync::Arc::new(schema),
+        std::sync::Arc::new(WriterProperties::builder().build()),
+    )
+    .and_then(|w| w.close())
+    .expect("written");
+    let map = super::helpers::pit_map();
+    fs::copy(&map, dir.path().join(map.file_name().expect("name"))).expect("map beside");
+    let o = crossloop(&["realism", s(&empty)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("scenario_empty.parquet: no pedestrian has"),
+        "{err}"
+    );
+    let o = crossloop(&["realism", s(&log), "--model", "straight"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--model straight: give one of headed, legs, cvm, oracle"),
+        "{err}"
+    );
+    let params = dir.path().join("walker.toml");
+    fs::write(&params, "speed_mean_mps = 1.3\nturn_tau = 0.4\n").expect("write");
+    let o = crossloop(&["realism", s(&log), "--params", s(&params)]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("walker.toml:2:1") && err.contains("turn_tau"),
+        "{err}"
+    );
+}
+
+#[test]
+fn fit_writes_a_parameter_file_that_the_realism_score_reads() {
+    require_shared!();
+    let dir = tempfile::tempdir().expect("tmp");
+    let params = dir.path().join("walker.toml");
+    let o = crossloop(&["fit", s(&shared("av2")), "--out", s(&params)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let text = fs::read_to_string(&params).expect("written");
+    assert!(text.starts_with("# The headed walker fitted") && text.contains("speed_mean_mps"));
+    let out = dir.path().join("r.json");
+    let log = shared("av2/7fab2350-7eaf-3b7e-a39d-6937a4c1bede");
+    let o = crossloop(&[
+        "realism",
+        s(&log),
+        "--params",
+        s(&params),
+        "--rollouts",
+        "2",
+        "--out",
+        s(&out),
+    ]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let v: Value = serde_json::from_slice(&fs::read(&out).expect("report")).expect("json");
+    let fitted: toml::Table = toml::from_str(&text).expect("toml");
+    let mean = fitted["speed_mean_mps"].as_float().expect("mean");
+    assert_eq!(v["params"]["speed_mean_mps"].as_f64(), Some(mean));
+}
