@@ -48,9 +48,11 @@ pub fn run(a: FitArgs) -> anyhow::Result<()> {
         })
         .collect();
     let comment = format!(
-        "The headed walker fitted by `crossloop fit` to {} pedestrian tracks ({} walking long enough\nfor a preferred speed; {} walking and {} standing samples at 10 Hz; {} stops, {} starts) of\n{}.\nspeed_tau_s and turn_tau_s are not fitted (the built-in values; docs/realism.md).",
+        "The headed walker fitted by `crossloop fit` to {} pedestrian tracks ({} left out as runners;\n{} walking long enough for a preferred speed; fluctuations the medians of {} walking stretches\nof 3 s or more; {} walking and {} standing samples at 10 Hz; {} stops, {} starts) of\n{}.",
         report.tracks,
+        report.runners,
         report.walkers,
+        report.stretches,
         report.walking_samples,
         report.standing_samples,
         report.stops,

@@ -75,6 +75,53 @@ fn on_a_real_log_the_oracle_is_the_ceiling_and_every_feature_is_scored() {
     }
 }
 
+/// The headed walker with its built-in parameters (fitted to the two shared logs, so this is
+/// in-sample: it guards the model and its take-over, not how it generalises) moves more like the
+/// logged pedestrians than the straight-leg walker on every kinematic feature, and reaches 0.85
+/// of the oracle's meta score.
+#[test]
+fn the_fitted_headed_walker_beats_the_straight_legs_and_nears_the_oracle() {
+    require_shared!();
+    let dir = tempfile::tempdir().expect("tmp");
+    let log = shared("av2/7fab2350-7eaf-3b7e-a39d-6937a4c1bede");
+    let run = |model: &str| {
+        let out = dir.path().join(format!("{model}.json"));
+        let o = crossloop(&["realism", s(&log), "--model", model, "--out", s(&out)]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let v: Value = serde_json::from_slice(&fs::read(&out).expect("report")).expect("json");
+        models(&v)
+    };
+    let (headed, legs) = (run("headed"), run("legs"));
+    let feature = |m: &[(String, Value)], model: &str, f: &str| {
+        m.iter()
+            .find(|(n, _)| n == model)
+            .and_then(|(_, v)| v["features"][f].as_f64())
+            .unwrap_or_else(|| panic!("{model} {f}"))
+    };
+    for f in [
+        "speed_mps",
+        "accel_mps2",
+        "yaw_rate_radps",
+        "yaw_accel_radps2",
+    ] {
+        let (h, l) = (feature(&headed, "headed", f), feature(&legs, "legs", f));
+        assert!(h > l, "{f}: headed {h} ≤ legs {l}");
+    }
+    let meta = |model: &str| {
+        headed
+            .iter()
+            .find(|(n, _)| n == model)
+            .and_then(|(_, v)| v["meta"].as_f64())
+            .expect("meta")
+    };
+    assert!(
+        meta("headed") >= 0.85 * meta("oracle"),
+        "headed {} < 0.85 × oracle {}",
+        meta("headed"),
+        meta("oracle")
+    );
+}
+
 #[test]
 fn a_log_without_a_pedestrian_window_and_an_unknown_model_are_refused() {
     require_shared!();

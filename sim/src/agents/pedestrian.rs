@@ -368,6 +368,17 @@ pub fn vehicle_contacts(p: DVec2, grid: &AgentGrid, out: &mut Vec<(f64, DVec2, D
     );
 }
 
+/// The social force on a pedestrian at offset `d` (length `dist`) from another (m/s²;
+/// Helbing & Molnár 1995).
+fn social_force(d: DVec2, dist: f64) -> DVec2 {
+    d / dist * SOCIAL_A_MPS2 * ((BODY_DIAMETER_M - dist) / SOCIAL_B_M).exp()
+}
+
+/// The repulsion of a vehicle footprint at distance `dist` along outward normal `n` (m/s²).
+fn vehicle_force(dist: f64, n: DVec2) -> DVec2 {
+    n * VEHICLE_A_MPS2 * ((BODY_RADIUS_M - dist) / VEHICLE_B_M).exp()
+}
+
 /// Adds to `accel` the push of the surroundings on a pedestrian at `p` (m/s²): the social force
 /// of the other pedestrians in `grid` (Helbing & Molnár 1995), then the repulsion of the vehicle
 /// footprints `near_cars` ([`vehicle_contacts`]).
@@ -385,12 +396,37 @@ pub fn add_push(
         let d = p - other.position;
         let dist = d.length();
         if dist > 1e-6 {
-            *accel += d / dist * SOCIAL_A_MPS2 * ((BODY_DIAMETER_M - dist) / SOCIAL_B_M).exp();
+            *accel += social_force(d, dist);
         }
     }
     for &(dist, n, _) in near_cars {
-        *accel += n * VEHICLE_A_MPS2 * ((BODY_RADIUS_M - dist) / VEHICLE_B_M).exp();
+        *accel += vehicle_force(dist, n);
     }
+}
+
+/// The push on a pedestrian at `p` moving at `v` of only what it closes in on (m/s²): the same
+/// forces as [`add_push`], from each pedestrian and vehicle footprint in `grid` whose distance
+/// to it shrinks. Those it walks beside or stands with, and a parked car it stands at, do not
+/// push it (in AV2 logs groups keep 0.5–1 m and people stand at cars for seconds).
+pub fn closing_push(id: AgentId, p: DVec2, v: DVec2, grid: &AgentGrid) -> DVec2 {
+    let mut accel = DVec2::ZERO;
+    for other in grid.near(p, SOCIAL_RANGE_M) {
+        if other.id == id || other.kind != AgentKind::Pedestrian {
+            continue;
+        }
+        let d = p - other.position;
+        let dist = d.length();
+        if dist > 1e-6 && d.dot(v - other.velocity_mps) < 0.0 {
+            accel += social_force(d, dist);
+        }
+    }
+    for e in grid.near_vehicles(p, VEHICLE_RANGE_M) {
+        let (dist, n, _) = footprint_distance(p, e);
+        if n.dot(v - e.velocity_mps) < 0.0 {
+            accel += vehicle_force(dist, n);
+        }
+    }
+    accel
 }
 
 /// Lists one pedestrian's step needs, kept across pedestrians to reuse their allocations.
@@ -540,6 +576,41 @@ mod tests {
             velocity_mps: DVec2::new(speed, 0.0),
             footprint: Footprint::CAR,
         }
+    }
+
+    #[test]
+    fn only_what_a_pedestrian_closes_in_on_pushes_it() {
+        let other = |x: f64, vx: f64| GridEntry {
+            id: AgentId(2),
+            kind: AgentKind::Pedestrian,
+            position: DVec2::new(x, 0.0),
+            heading_rad: 0.0,
+            velocity_mps: DVec2::new(vx, 0.0),
+            footprint: Footprint::PEDESTRIAN,
+        };
+        let push = |entries: Vec<GridEntry>, p: DVec2, v: DVec2| {
+            let mut grid = AgentGrid::default();
+            grid.extend(entries);
+            closing_push(AgentId(9), p, v, &grid)
+        };
+        let me = DVec2::new(0.0, 0.0);
+        // Walking side by side, 0.8 m apart at the same velocity: no push; standing with a
+        // standing friend: none; walking into a standing one ahead: pushed back.
+        let beside = push(
+            vec![other(0.0, 1.3)],
+            DVec2::new(0.0, 0.8),
+            DVec2::new(1.3, 0.0),
+        );
+        assert_eq!(beside, DVec2::ZERO);
+        assert_eq!(push(vec![other(0.8, 0.0)], me, DVec2::ZERO), DVec2::ZERO);
+        let ahead = push(vec![other(0.8, 0.0)], me, DVec2::new(1.3, 0.0));
+        assert!(ahead.x < -0.5, "{ahead}");
+        // A parked car beside a standing pedestrian does not push; one driving at it does.
+        let at_kerb = DVec2::new(0.0, -0.4);
+        assert_eq!(push(vec![car(0.0, 0.0)], at_kerb, DVec2::ZERO), DVec2::ZERO);
+        let mut coming = car(-4.0, 8.0);
+        coming.position.y = -0.4;
+        assert!(push(vec![coming], DVec2::new(-0.9, -0.4), DVec2::ZERO).x > 0.0);
     }
 
     #[test]

@@ -11,6 +11,10 @@ use serde::{Deserialize, Serialize};
 
 use crate::geometry::wrap_angle;
 
+/// Relaxation time of the social force model (s; Helbing & Molnár 1995): a push `F` adds
+/// `F × τ` to the velocity a walker wants, whatever its own speed's relaxation time.
+const PUSH_RELAXATION_S: f64 = 0.5;
+
 /// Below this speed (m/s) a walker counts as standing (for the fit and the take-over of a
 /// logged pedestrian).
 pub const STANDING_MPS: f64 = 0.2;
@@ -53,25 +57,26 @@ pub struct WalkerParams {
 }
 
 impl Default for WalkerParams {
-    /// Fitted by `crossloop fit ../shared/av2` (docs/realism.md gives the run and the sources
-    /// each number is checked against).
+    /// Fitted by `crossloop fit` to the pedestrians of the two AV2 logs in `../shared/av2`
+    /// (7fab2350, Pittsburgh, and 0a1e6f0a; 29 tracks), rounded; docs/realism.md gives the run and
+    /// the published values each number is checked against.
     fn default() -> Self {
         Self {
-            speed_mean_mps: 1.34,
-            speed_sd_mps: 0.26,
-            speed_tau_s: 0.5,
-            speed_noise_mps: 0.05,
-            speed_noise_tau_s: 2.0,
-            heading_noise_rad: 0.05,
-            heading_noise_tau_s: 2.0,
-            turn_tau_s: 0.5,
-            max_accel_mps2: 1.4,
-            max_decel_mps2: 1.5,
-            max_jerk_mps3: 4.0,
-            max_yaw_rate_radps: 1.5,
-            max_yaw_accel_radps2: 6.0,
-            stop_rate_per_s: 0.01,
-            stand_mean_s: 5.0,
+            speed_mean_mps: 1.26,
+            speed_sd_mps: 0.331,
+            speed_tau_s: 1.18,
+            speed_noise_mps: 0.208,
+            speed_noise_tau_s: 3.42,
+            heading_noise_rad: 0.0166,
+            heading_noise_tau_s: 0.683,
+            turn_tau_s: 0.491,
+            max_accel_mps2: 2.31,
+            max_decel_mps2: 2.74,
+            max_jerk_mps3: 16.4,
+            max_yaw_rate_radps: 1.0,
+            max_yaw_accel_radps2: 3.0,
+            stop_rate_per_s: 0.0344,
+            stand_mean_s: 37.4,
         }
     }
 }
@@ -194,7 +199,8 @@ pub struct Intent {
     /// zero to stand).
     pub speed_cap_mps: f64,
     /// Accelerations from the surroundings (social forces, vehicle footprints; m/s²), added to
-    /// the desired velocity over the speed time constant as in the social force model.
+    /// the desired velocity over the social force model's relaxation time (0.5 s); a push
+    /// turns and slows a walker, never speeds it up, and a standing walker is not pushed.
     pub push_mps2: DVec2,
 }
 
@@ -244,9 +250,14 @@ pub fn step(
     } else {
         DVec2::from_angle(s.heading_rad)
     };
-    let desired = dir * target_speed + intent.push_mps2 * p.speed_tau_s;
+    let push = match s.gait {
+        Gait::Walking => intent.push_mps2 * PUSH_RELAXATION_S,
+        Gait::Standing { .. } => DVec2::ZERO,
+    };
+    let desired = dir * target_speed + push;
+    // A push turns and slows a walker; it never makes it faster than it wants to walk.
     let (want_speed, want_heading) = if desired.length() > 1e-3 {
-        (desired.length(), desired.to_angle())
+        (desired.length().min(target_speed), desired.to_angle())
     } else {
         (0.0, s.heading_rad)
     };

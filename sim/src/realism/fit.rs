@@ -12,10 +12,13 @@ use crate::tracks::av2::{ObjectType, TrackLog};
 
 /// Walking samples a track needs for its own preferred speed.
 const MIN_WALKING_SAMPLES: usize = 10;
+/// Steps a walking stretch needs for its own fluctuations (3 s).
+const MIN_STRETCH_STEPS: usize = 30;
+/// A track whose median walking speed is above this is a runner or a mislabelled cyclist, not
+/// a walker (m/s; the top of the speed bins).
+const MAX_WALKER_MPS: f64 = 3.0;
 /// A run of walking or standing shorter than this (steps) does not count as a stop or a start.
 const MIN_RUN_STEPS: usize = 5;
-/// Half-width of the moving average a heading fluctuation is measured against (steps; 1 s).
-const HEADING_WINDOW: usize = 10;
 /// Percentile of the bounds.
 const BOUND_PERCENTILE: f64 = 99.5;
 /// Floors of the bounds (published values; docs/realism.md): start-up ≈ 0.14 g, a planned stop
@@ -31,8 +34,12 @@ const MIN_YAW_ACCEL_RADPS2: f64 = 3.0;
 pub struct FitReport {
     /// Pedestrian tracks read.
     pub tracks: usize,
+    /// Tracks left out as runners or mislabelled cyclists (median walking speed above 3 m/s).
+    pub runners: usize,
     /// Tracks with enough walking for their own preferred speed.
     pub walkers: usize,
+    /// Walking stretches of at least 3 s (the fluctuations are their medians).
+    pub stretches: usize,
     /// Walking samples (10 Hz).
     pub walking_samples: usize,
     /// Standing samples.
@@ -51,39 +58,119 @@ pub enum FitError {
     TooFewWalkers(usize),
 }
 
-/// The `q`-th percentile (0…100) of `v` (nearest rank; `None` when empty).
+/// The `q`-th percentile (0…100) of the finite values of `v`, interpolated linearly between
+/// ranks (`None` when there is none).
 fn percentile(v: &[f64], q: f64) -> Option<f64> {
     let mut s: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
     if s.is_empty() {
         return None;
     }
     s.sort_by(f64::total_cmp);
-    let i = ((q / 100.0) * (s.len() - 1) as f64).round() as usize;
-    Some(s[i.min(s.len() - 1)])
+    let pos = (q / 100.0).clamp(0.0, 1.0) * (s.len() - 1) as f64;
+    let (lo, hi) = (pos.floor() as usize, pos.ceil() as usize);
+    Some(s[lo] + (s[hi] - s[lo]) * (pos - lo as f64))
 }
 
 fn median(v: &[f64]) -> Option<f64> {
     percentile(v, 50.0)
 }
 
-/// Standard deviation and time constant (from the lag-1 autocorrelation ρ = exp(−Δt/τ)) of
-/// fluctuations given as runs of consecutive values.
-fn spread_and_time(runs: &[Vec<f64>]) -> Option<(f64, f64)> {
-    let (mut n, mut s2, mut lag) = (0usize, 0.0, 0.0);
+/// Largest lag of the structure functions (steps; the 6 s of a rollout).
+const MAX_LAG: usize = 60;
+
+/// Standard deviation σ and time constant τ of an Ornstein–Uhlenbeck process fitted to the
+/// structure function of `runs` (runs of consecutive values): D(h), the mean of
+/// (x(t+h) − x(t))² at lags of 0.1…6 s, fitted by least squares with 2σ²(1 − e^(−h/τ)) over a
+/// log grid of τ in 0.2…20 s. `diff` is the difference of two values (wrapped for angles).
+fn ou_fit(runs: &[Vec<f64>], diff: impl Fn(f64, f64) -> f64) -> Option<(f64, f64)> {
+    let mut d = vec![(0.0, 0usize); MAX_LAG + 1];
     for r in runs {
-        for (i, x) in r.iter().enumerate() {
-            n += 1;
-            s2 += x * x;
-            if let Some(next) = r.get(i + 1) {
-                lag += x * next;
+        for h in 1..=MAX_LAG.min(r.len().saturating_sub(1)) {
+            for t in 0..r.len() - h {
+                let x = diff(r[t + h], r[t]);
+                d[h].0 += x * x;
+                d[h].1 += 1;
             }
         }
     }
-    if n < 2 || s2 <= 0.0 {
+    let lags: Vec<(f64, f64)> = d
+        .iter()
+        .enumerate()
+        .filter(|(_, (_, n))| *n > 0)
+        .map(|(h, (sum, n))| (h as f64 * DT_S, sum / *n as f64))
+        .collect();
+    if lags.is_empty() {
         return None;
     }
-    let rho = (lag / s2).clamp(1e-3, 0.999);
-    Some(((s2 / n as f64).sqrt(), (-DT_S / rho.ln()).clamp(0.2, 20.0)))
+    (0..=60)
+        .map(|k| 0.2 * 100f64.powf(k as f64 / 60.0))
+        .map(|tau| {
+            let g: Vec<f64> = lags
+                .iter()
+                .map(|(h, _)| 2.0 * (1.0 - (-h / tau).exp()))
+                .collect();
+            let var = lags.iter().zip(&g).map(|((_, d), g)| d * g).sum::<f64>()
+                / g.iter().map(|g| g * g).sum::<f64>();
+            let err: f64 = lags
+                .iter()
+                .zip(&g)
+                .map(|((_, d), g)| (d - var * g).powi(2))
+                .sum();
+            (err, var.max(0.0).sqrt(), tau)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, sd, tau)| (sd, tau))
+}
+
+/// The relaxation time τ_r of a first-order lag that follows an Ornstein–Uhlenbeck target of
+/// spread `sd` and time constant `tau` with a rate of change of spread `rate_sd`: the positive
+/// root of τ_r (τ_r + τ) = sd² / rate_sd² (the rate is (target − state) / τ_r), in 0.1…10 s.
+fn relaxation_s(sd: f64, tau: f64, rate_sd: f64) -> Option<f64> {
+    if !(rate_sd > 1e-9 && sd > 1e-9) {
+        return None;
+    }
+    let c = (sd / rate_sd).powi(2);
+    Some(((-tau + (tau * tau + 4.0 * c).sqrt()) / 2.0).clamp(0.1, 10.0))
+}
+
+/// Root mean square of the finite values of `v` (`None` when there is none).
+fn rms(v: &[f64]) -> Option<f64> {
+    let f: Vec<f64> = v.iter().copied().filter(|x| x.is_finite()).collect();
+    (!f.is_empty()).then(|| (f.iter().map(|x| x * x).sum::<f64>() / f.len() as f64).sqrt())
+}
+
+/// One walking stretch's fluctuations: (σ, τ) of speed and of heading, and the root mean
+/// square of its acceleration and yaw rate.
+#[derive(Clone, Copy, Debug)]
+struct Stretch {
+    speed: (f64, f64),
+    heading: (f64, f64),
+    accel_rms: f64,
+    yaw_rate_rms: f64,
+}
+
+impl Stretch {
+    /// The fluctuations of one stretch of (speed, heading, acceleration, yaw rate) samples.
+    fn of(samples: &[(f64, f64, f64, f64)]) -> Option<Self> {
+        if samples.len() < MIN_STRETCH_STEPS {
+            return None;
+        }
+        let pick = |f: fn(&(f64, f64, f64, f64)) -> f64| samples.iter().map(f).collect::<Vec<_>>();
+        Some(Self {
+            speed: ou_fit(&[pick(|s| s.0)], |a, b| a - b)?,
+            heading: ou_fit(&[pick(|s| s.1)], |a, b| wrap_angle(a - b))?,
+            accel_rms: rms(&pick(|s| s.2))?,
+            yaw_rate_rms: rms(&pick(|s| s.3))?,
+        })
+    }
+}
+
+/// Median and the standard deviation estimated from the median absolute deviation
+/// (1.4826 × MAD), robust to the odd track a tracker got wrong.
+fn robust_spread(v: &[f64]) -> Option<(f64, f64)> {
+    let m = median(v)?;
+    let dev: Vec<f64> = v.iter().map(|x| (x - m).abs()).collect();
+    Some((m, 1.4826 * median(&dev)?))
 }
 
 /// Runs of equal `flags`, as (flag, length).
@@ -98,16 +185,48 @@ fn runs(flags: &[bool]) -> Vec<(bool, usize)> {
     out
 }
 
-/// Fits the headed walker to every pedestrian track of `logs`; parameters the tracks cannot
-/// tell (the relaxation and turning time constants) are `base`'s.
+/// A contiguous piece of a track (a missing step splits it): its states and their kinematics.
+struct Piece {
+    states: Vec<(DVec2, f64)>,
+    kinematics: [Vec<f64>; 4],
+}
+
+/// The contiguous pieces of at least 5 steps of `track`.
+fn pieces(track: &crate::tracks::av2::Track) -> Vec<Piece> {
+    let mut out: Vec<Vec<(DVec2, f64)>> = Vec::new();
+    let mut prev = None;
+    for s in &track.states {
+        if prev != Some(s.timestep - 1) {
+            out.push(Vec::new());
+        }
+        if let Some(p) = out.last_mut() {
+            p.push((s.position, s.heading_rad));
+        }
+        prev = Some(s.timestep);
+    }
+    out.into_iter()
+        .filter(|p| p.len() >= 5)
+        .map(|states| Piece {
+            kinematics: kinematics(&states),
+            states,
+        })
+        .collect()
+}
+
+/// Fits the headed walker to the pedestrian tracks of `logs` (runners left out): the preferred
+/// speed over walkers, the fluctuations of the typical walking stretch (medians over stretches,
+/// so a few turning or badly tracked pedestrians do not set them), the relaxation and turning
+/// times that give its acceleration and yaw rate, bounds from high percentiles, and stop and
+/// standing rates. Parameters the tracks cannot tell keep `base`'s values.
 pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitReport), FitError> {
     let mut preferred = Vec::new();
-    let mut speed_runs: Vec<Vec<f64>> = Vec::new();
-    let mut heading_runs: Vec<Vec<f64>> = Vec::new();
+    let mut stretches: Vec<Stretch> = Vec::new();
     let (mut accel, mut jerk, mut yaw_rate, mut yaw_accel) = (vec![], vec![], vec![], vec![]);
     let mut report = FitReport {
         tracks: 0,
+        runners: 0,
         walkers: 0,
+        stretches: 0,
         walking_samples: 0,
         standing_samples: 0,
         stops: 0,
@@ -119,50 +238,45 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
         .flat_map(|l| &l.tracks)
         .filter(|t| t.object_type == ObjectType::Pedestrian)
     {
-        // Contiguous pieces of the track (a missing step splits it).
-        let mut pieces: Vec<Vec<(DVec2, f64)>> = Vec::new();
-        let mut prev = None;
-        for s in &t.states {
-            if prev != Some(s.timestep - 1) {
-                pieces.push(Vec::new());
-            }
-            if let Some(p) = pieces.last_mut() {
-                p.push((s.position, s.heading_rad));
-            }
-            prev = Some(s.timestep);
-        }
         report.tracks += 1;
-        let mut track_walking = Vec::new();
-        for states in pieces.iter().filter(|p| p.len() >= 5) {
-            let [speed, acc, yr, ya] = kinematics(states);
-            let walking: Vec<bool> = speed.iter().map(|&v| v >= STANDING_MPS).collect();
+        let pieces = pieces(t);
+        let track_walking: Vec<f64> = pieces
+            .iter()
+            .flat_map(|p| p.kinematics[0].iter().copied())
+            .filter(|v| *v >= STANDING_MPS)
+            .collect();
+        if median(&track_walking).is_some_and(|m| m > MAX_WALKER_MPS) {
+            report.runners += 1;
+            continue;
+        }
+        for piece in &pieces {
+            let [speed, acc, yr, ya] = &piece.kinematics;
+            let mut flags = Vec::new();
+            let mut stretch = Vec::new();
             for i in 0..speed.len() {
                 if !speed[i].is_finite() {
                     continue;
                 }
-                if walking[i] {
+                let walking = speed[i] >= STANDING_MPS;
+                flags.push(walking);
+                if walking {
                     report.walking_samples += 1;
                     walking_s += DT_S;
-                    track_walking.push(speed[i]);
                     accel.push(acc[i]);
                     yaw_rate.push(yr[i].abs());
                     yaw_accel.push(ya[i].abs());
                     if i + 1 < acc.len() && acc[i].is_finite() && acc[i + 1].is_finite() {
                         jerk.push(((acc[i + 1] - acc[i]) / DT_S).abs());
                     }
-                } else {
-                    report.standing_samples += 1;
-                    standing_s += DT_S;
+                    stretch.push((speed[i], piece.states[i].1, acc[i], yr[i]));
+                    continue;
                 }
+                report.standing_samples += 1;
+                standing_s += DT_S;
+                stretches.extend(Stretch::of(&std::mem::take(&mut stretch)));
             }
-            let finite: Vec<bool> = speed
-                .iter()
-                .zip(&walking)
-                .filter(|(v, _)| v.is_finite())
-                .map(|(_, &w)| w)
-                .collect();
-            let r = runs(&finite);
-            for pair in r.windows(2) {
+            stretches.extend(Stretch::of(&stretch));
+            for pair in runs(&flags).windows(2) {
                 if pair[0].1 >= MIN_RUN_STEPS && pair[1].1 >= MIN_RUN_STEPS {
                     if pair[0].0 {
                         report.stops += 1;
@@ -171,54 +285,40 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
                     }
                 }
             }
-            // Heading fluctuation: the logged heading against its 2 s moving average, over
-            // walking stretches.
-            let mut run = Vec::new();
-            for i in HEADING_WINDOW..states.len().saturating_sub(HEADING_WINDOW) {
-                if !walking[i] {
-                    if run.len() > 1 {
-                        heading_runs.push(std::mem::take(&mut run));
-                    }
-                    run.clear();
-                    continue;
-                }
-                let (sx, sy) = states[i - HEADING_WINDOW..=i + HEADING_WINDOW]
-                    .iter()
-                    .fold((0.0, 0.0), |(x, y), s| (x + s.1.cos(), y + s.1.sin()));
-                run.push(wrap_angle(states[i].1 - sy.atan2(sx)));
-            }
-            if run.len() > 1 {
-                heading_runs.push(run);
-            }
         }
         if track_walking.len() >= MIN_WALKING_SAMPLES {
-            let m = median(&track_walking).unwrap_or(base.speed_mean_mps);
-            preferred.push(m);
-            speed_runs.push(track_walking.iter().map(|v| v - m).collect());
+            preferred.extend(median(&track_walking));
         }
     }
     report.walkers = preferred.len();
+    report.stretches = stretches.len();
     if preferred.len() < 2 {
         return Err(FitError::TooFewWalkers(preferred.len()));
     }
-    let mean = preferred.iter().sum::<f64>() / preferred.len() as f64;
-    let sd = (preferred.iter().map(|v| (v - mean).powi(2)).sum::<f64>()
-        / (preferred.len() - 1) as f64)
-        .sqrt();
-    let (speed_noise, speed_tau) =
-        spread_and_time(&speed_runs).unwrap_or((base.speed_noise_mps, base.speed_noise_tau_s));
-    let (heading_noise, heading_tau) = spread_and_time(&heading_runs)
-        .unwrap_or((base.heading_noise_rad, base.heading_noise_tau_s));
+    let (mean, sd) = robust_spread(&preferred).unwrap_or((base.speed_mean_mps, base.speed_sd_mps));
+    let typical = |f: fn(&Stretch) -> f64| median(&stretches.iter().map(f).collect::<Vec<_>>());
+    let speed_noise = typical(|s| s.speed.0).unwrap_or(base.speed_noise_mps);
+    let speed_noise_tau = typical(|s| s.speed.1).unwrap_or(base.speed_noise_tau_s);
+    let heading_noise = typical(|s| s.heading.0).unwrap_or(base.heading_noise_rad);
+    let heading_tau = typical(|s| s.heading.1).unwrap_or(base.heading_noise_tau_s);
+    let speed_tau = typical(|s| s.accel_rms)
+        .and_then(|a| relaxation_s(speed_noise, speed_noise_tau, a))
+        .unwrap_or(base.speed_tau_s);
+    let turn_tau = typical(|s| s.yaw_rate_rms)
+        .and_then(|w| relaxation_s(heading_noise, heading_tau, w))
+        .unwrap_or(base.turn_tau_s);
     let pos: Vec<f64> = accel.iter().copied().filter(|a| *a > 0.0).collect();
     let neg: Vec<f64> = accel.iter().filter(|a| **a < 0.0).map(|a| -a).collect();
     let bound = |v: &[f64], floor: f64| percentile(v, BOUND_PERCENTILE).unwrap_or(floor).max(floor);
     let params = WalkerParams {
         speed_mean_mps: mean,
         speed_sd_mps: sd,
+        speed_tau_s: speed_tau,
         speed_noise_mps: speed_noise,
-        speed_noise_tau_s: speed_tau,
+        speed_noise_tau_s: speed_noise_tau,
         heading_noise_rad: heading_noise,
         heading_noise_tau_s: heading_tau,
+        turn_tau_s: turn_tau,
         max_accel_mps2: bound(&pos, MIN_ACCEL_MPS2),
         max_decel_mps2: bound(&neg, MIN_DECEL_MPS2),
         max_jerk_mps3: bound(&jerk, MIN_JERK_MPS3),
@@ -234,7 +334,6 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
         } else {
             standing_s.max(base.stand_mean_s)
         },
-        ..*base
     };
     Ok((params, report))
 }
@@ -263,6 +362,16 @@ mod tests {
     }
 
     #[test]
+    fn the_relaxation_time_gives_back_the_spread_of_the_rate() {
+        // A lag of τ_r = 1 s after an OU target of σ = 0.2, τ = 3 s: rate s.d. σ / √(τ_r (τ_r + τ))
+        // = 0.1.
+        let t = relaxation_s(0.2, 3.0, 0.1).expect("relaxation");
+        assert!((t - 1.0).abs() < 1e-12, "{t}");
+        assert_eq!(relaxation_s(0.2, 3.0, 0.0), None);
+        assert_eq!(relaxation_s(0.2, 3.0, 1e-6), Some(10.0));
+    }
+
+    #[test]
     fn preferred_speeds_and_their_spread_come_from_the_tracks() {
         let log = TrackLog {
             scenario_id: "s".into(),
@@ -271,9 +380,9 @@ mod tests {
         };
         let (p, r) = fit(&[log], &WalkerParams::default()).expect("fit");
         assert_eq!((r.tracks, r.walkers), (2, 2));
+        // The median of {1.2, 1.6} and 1.4826 × their median absolute deviation (0.2).
         assert!((p.speed_mean_mps - 1.4).abs() < 1e-9, "{p:?}");
-        // Sample s.d. of {1.2, 1.6}.
-        assert!((p.speed_sd_mps - 0.2828427).abs() < 1e-6);
+        assert!((p.speed_sd_mps - 1.4826 * 0.2).abs() < 1e-9, "{p:?}");
         // Steady walkers: no speed fluctuation, no stops, the bounds at their floors.
         assert!(p.speed_noise_mps < 1e-6 && p.stop_rate_per_s == 0.0);
         assert_eq!(p.max_accel_mps2, MIN_ACCEL_MPS2);
@@ -304,7 +413,7 @@ mod tests {
                 x
             })
             .collect();
-        let (s, t) = spread_and_time(&[run]).expect("estimate");
+        let (s, t) = ou_fit(&[run], |a, b| a - b).expect("estimate");
         assert!((s - sd).abs() < 0.005 && (t - tau).abs() < 0.15, "{s} {t}");
     }
 }

@@ -100,9 +100,11 @@ fn legs(w: &Window, frames: &Frames, p0: DVec2, h0: f64) -> Vec<(DVec2, f64)> {
     out
 }
 
-/// The headed walker taken over at the window's start: its logged position, heading, speed and
-/// yaw rate; its preferred speed the mean over its history when it walks (else drawn); heading
-/// on along its logged direction of motion, pushed by the logged agents around it.
+/// The headed walker taken over at the window's start: its logged position and speed, moving
+/// along its logged direction of motion with its logged yaw rate, its preferred speed the
+/// logged one when it walks (else drawn); heading on that way, pushed by the logged agents
+/// around it. The reported heading keeps the logged offset between the body's heading and the
+/// direction of motion (a tracker's box is seldom exactly aligned with the walk).
 fn headed(
     w: &Window,
     frames: &Frames,
@@ -113,7 +115,6 @@ fn headed(
     let n = w.history.len();
     let (p0, h0) = w.history[n - 1];
     let speed = w.velocity_mps.length();
-    let walked = w.history[0].0.distance(p0) / ((n - 1) as f64 * DT_S);
     let walking = speed >= STANDING_MPS;
     let gait = if walking {
         Gait::Walking
@@ -123,14 +124,20 @@ fn headed(
             until_s: params.stand_mean_s * -(1.0 - u).ln(),
         }
     };
+    let direction = if walking {
+        w.velocity_mps / speed
+    } else {
+        DVec2::from_angle(h0)
+    };
+    let offset = wrap_angle(h0 - direction.to_angle());
     let mut s = WalkerState {
         position: p0,
-        heading_rad: h0,
+        heading_rad: direction.to_angle(),
         speed_mps: speed,
         accel_mps2: 0.0,
         yaw_rate_radps: wrap_angle(h0 - w.history[n - 3].1) / (2.0 * DT_S),
-        preferred_mps: if walking && walked >= STANDING_MPS {
-            walked
+        preferred_mps: if walking {
+            speed
         } else {
             params.draw_speed_mps(rng)
         },
@@ -138,27 +145,19 @@ fn headed(
         heading_noise_rad: 0.0,
         gait,
     };
-    let direction = if walking {
-        w.velocity_mps / speed
-    } else {
-        DVec2::from_angle(h0)
-    };
     let mut grid = AgentGrid::default();
-    let mut near_cars = Vec::new();
     let mut out = Vec::with_capacity(FUTURE_STEPS);
     for k in 0..FUTURE_STEPS {
         grid.clear();
         grid.extend(frames.at(w.start + k as i64).iter().copied());
-        pedestrian::vehicle_contacts(s.position, &grid, &mut near_cars);
-        let mut push = DVec2::ZERO;
-        pedestrian::add_push(&mut push, w.id, s.position, &grid, &near_cars);
+        let push = pedestrian::closing_push(w.id, s.position, s.velocity(), &grid);
         let intent = Intent {
             direction,
             speed_cap_mps: f64::INFINITY,
             push_mps2: push,
         };
         walker::step(&mut s, params, &intent, k as f64 * DT_S, DT_S, rng);
-        out.push((s.position, s.heading_rad));
+        out.push((s.position, wrap_angle(s.heading_rad + offset)));
     }
     out
 }
