@@ -14,18 +14,7 @@ const MAX_PARAMS_FILE_BYTES: u64 = 1 << 20;
 
 /// Parses parameter-file text; `path` names the source in errors.
 pub fn parse(text: &str, path: &Path) -> Result<WalkerParams, ScenarioError> {
-    let p: WalkerParams = toml::from_str(text).map_err(|e| {
-        let line_col = e.span().map(|r| locate::line_col(text, r.start));
-        ScenarioError::Parse {
-            path: path.to_path_buf(),
-            line_col,
-            message: locate::with_line(
-                &locate::with_suggestion(e.message().trim()),
-                text,
-                line_col,
-            ),
-        }
-    })?;
+    let p: WalkerParams = toml::from_str(text).map_err(|e| locate::parse_error(&e, text, path))?;
     p.check()
         .map_err(|(field, message)| ScenarioError::Invalid {
             path: path.to_path_buf(),
@@ -64,7 +53,11 @@ mod tests {
             .expect_err("unknown key")
             .to_string();
         assert!(e.starts_with("w.toml:") && e.contains("turn_tau"), "{e}");
-        let negative = text.replace("turn_tau_s = 0.5", "turn_tau_s = -0.5");
+        let negative = text.replace(
+            &format!("turn_tau_s = {}", p.turn_tau_s),
+            &format!("turn_tau_s = -{}", p.turn_tau_s),
+        );
+        assert_ne!(negative, text);
         let e = parse(&negative, Path::new("w.toml"))
             .expect_err("negative")
             .to_string();
@@ -77,7 +70,11 @@ mod tests {
             e.starts_with(&format!("w.toml:{line}:14: turn_tau_s:")),
             "{e}"
         );
-        let fast = text.replace("speed_mean_mps = 1.34", "speed_mean_mps = 20.0");
+        let fast = text.replace(
+            &format!("speed_mean_mps = {}", p.speed_mean_mps),
+            "speed_mean_mps = 20.0",
+        );
+        assert_ne!(fast, text);
         let e = parse(&fast, Path::new("w.toml"))
             .expect_err("too fast")
             .to_string();

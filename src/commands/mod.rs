@@ -76,9 +76,15 @@ pub enum Record {
     Predictions,
 }
 
-/// Options of a replayed AV2 log (a `scenario_*.parquet`, or a file with `[replay]`).
+/// Options of the agents' models and of a replayed AV2 log (a `scenario_*.parquet`, or a file
+/// with `[replay]`).
 #[derive(clap::Args, Clone, Debug, Default)]
 pub struct ReplayArgs {
+    /// The model of the pedestrians that walk waypoints, instead of the scenario's
+    /// `pedestrian_model`: legs (straight legs at constant speed) or headed (the walker fitted
+    /// to AV2 pedestrians, docs/realism.md); scripted pedestrians keep their profiles.
+    #[arg(long, value_parser = ["legs", "headed"])]
+    pub pedestrian_model: Option<String>,
     /// Replayed logs: the ego driven by the planner from the AV's first state, or the AV replayed
     /// as logged (a fidelity check).
     #[arg(long, value_name = "planner|log")]
@@ -139,6 +145,11 @@ pub fn load_scenario(
     if let Some(spec) = perception {
         scenario.overrides = crossloop_scenarios::format::perception_overrides(spec)
             .map_err(|m| anyhow::anyhow!("--perception {spec}: {m}"))?;
+    }
+    if let Some(m) = &replay.pedestrian_model {
+        scenario
+            .overrides
+            .push(("pedestrian_model".into(), m.clone().into()));
     }
     let replay = replay.overrides();
     if scenario.replay.is_some() {

@@ -182,22 +182,10 @@ fn scenario_and_map_values_that_mean_nothing_are_refused_at_their_place() {
 #[test]
 fn an_av2_log_with_the_schema_and_no_rows_is_refused() {
     require_shared!();
-    use parquet::file::properties::WriterProperties;
-    use parquet::file::reader::{FileReader, SerializedFileReader};
-    use parquet::file::writer::SerializedFileWriter;
     // 10. The same columns as a real log, no row group.
     let [log, _] = scenario_files();
-    let reader = SerializedFileReader::new(fs::File::open(&log).expect("open")).expect("parquet");
-    let schema = reader.metadata().file_metadata().schema().clone();
     let dir = tempfile::tempdir().expect("tmp");
-    let empty = dir.path().join("scenario_empty.parquet");
-    SerializedFileWriter::new(
-        fs::File::create(&empty).expect("create"),
-        std::sync::Arc::new(schema),
-        std::sync::Arc::new(WriterProperties::builder().build()),
-    )
-    .and_then(|w| w.close())
-    .expect("written");
+    let empty = super::helpers::empty_log(&log, dir.path());
     let out = dir.path().join("eval.json");
     refused(
         &[

@@ -95,6 +95,25 @@ pub fn austin_map() -> PathBuf {
 }
 
 /// Both scenario parquet files.
+/// Writes `scenario_empty.parquet` in `dir`: the columns of the real log `log`, no row.
+pub fn empty_log(log: &std::path::Path, dir: &std::path::Path) -> PathBuf {
+    use parquet::file::properties::WriterProperties;
+    use parquet::file::reader::{FileReader, SerializedFileReader};
+    use parquet::file::writer::SerializedFileWriter;
+    let reader =
+        SerializedFileReader::new(std::fs::File::open(log).expect("open")).expect("parquet");
+    let schema = reader.metadata().file_metadata().schema().clone();
+    let empty = dir.join("scenario_empty.parquet");
+    SerializedFileWriter::new(
+        std::fs::File::create(&empty).expect("create"),
+        std::sync::Arc::new(schema),
+        std::sync::Arc::new(WriterProperties::builder().build()),
+    )
+    .and_then(|w| w.close())
+    .expect("written");
+    empty
+}
+
 pub fn scenario_files() -> [PathBuf; 2] {
     [
         shared(

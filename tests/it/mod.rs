@@ -12,6 +12,7 @@ mod determinism;
 mod external;
 mod fuzz_regressions;
 mod helpers;
+mod pedestrian_model;
 mod perception;
 mod plots;
 mod plugins;

@@ -125,22 +125,10 @@ fn the_fitted_headed_walker_beats_the_straight_legs_and_nears_the_oracle() {
 #[test]
 fn a_log_without_a_pedestrian_window_and_an_unknown_model_are_refused() {
     require_shared!();
-    use parquet::file::properties::WriterProperties;
-    use parquet::file::reader::{FileReader, SerializedFileReader};
-    use parquet::file::writer::SerializedFileWriter;
     let [log, _] = scenario_files();
     let dir = tempfile::tempdir().expect("tmp");
     // The real log's columns with no row, its map beside it.
-    let reader = SerializedFileReader::new(fs::File::open(&log).expect("open")).expect("parquet");
-    let schema = reader.metadata().file_metadata().schema().clone();
-    let empty = dir.path().join("scenario_empty.parquet");
-    SerializedFileWriter::new(
-        fs::File::create(&empty).expect("create"),
-        std::sync::Arc::new(schema),
-        std::sync::Arc::new(WriterProperties::builder().build()),
-    )
-    .and_then(|w| w.close())
-    .expect("written");
+    let empty = super::helpers::empty_log(&log, dir.path());
     let map = super::helpers::pit_map();
     fs::copy(&map, dir.path().join(map.file_name().expect("name"))).expect("map beside");
     let o = crossloop(&["realism", s(&empty)]);

@@ -1,7 +1,22 @@
 //! Where in a scenario's text a problem lies: line and column of a TOML error or of a dotted
 //! field path, and a "did you mean" for an unknown key or value.
 
+use std::path::Path;
+
 use toml::de::{DeTable, DeValue};
+
+use super::ScenarioError;
+
+/// A TOML error in `text` (read from `path`) as a parse error naming file, line and column,
+/// with the offending line and a "did you mean" where one fits.
+pub fn parse_error(e: &toml::de::Error, text: &str, path: &Path) -> ScenarioError {
+    let line_col = e.span().map(|r| line_col(text, r.start));
+    ScenarioError::Parse {
+        path: path.to_path_buf(),
+        line_col,
+        message: with_line(&with_suggestion(e.message().trim()), text, line_col),
+    }
+}
 
 /// 1-based line and column of byte `offset` in `text`.
 pub fn line_col(text: &str, offset: usize) -> (usize, usize) {

@@ -681,6 +681,17 @@ pub struct ReplayEntry {
     pub min_pedestrians: usize,
 }
 
+/// The pedestrian model of a scenario (`pedestrian_model`, `--pedestrian-model`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
+#[serde(rename_all = "lowercase")]
+pub enum PedestrianModelName {
+    /// Straight legs at constant speed (the model every scenario walked with before).
+    #[default]
+    Legs,
+    /// The headed walker fitted to AV2 pedestrians (docs/realism.md).
+    Headed,
+}
+
 /// A scenario as written in its file (one variant of it, after a sweep).
 #[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]
@@ -710,6 +721,10 @@ pub struct Scenario {
     /// Parked vehicles and static obstacles.
     #[serde(default)]
     pub obstacle: Vec<ObstacleEntry>,
+    /// The model that moves the pedestrians walking waypoints (default `legs`; scripted ones
+    /// keep their exact profiles under either).
+    #[serde(default)]
+    pub pedestrian_model: PedestrianModelName,
     /// What the ego's sensors see (default: perfect).
     pub perception: Option<PerceptionEntry>,
     /// Static occluders (seen only by perception).
@@ -753,18 +768,8 @@ impl Scenario {
 
     /// Parses and validates scenario TOML; `path` names the source in errors.
     pub fn parse(text: &str, path: &Path) -> Result<Self, ScenarioError> {
-        let mut s: Scenario = toml::from_str(text).map_err(|e| {
-            let line_col = e.span().map(|r| locate::line_col(text, r.start));
-            ScenarioError::Parse {
-                path: path.to_path_buf(),
-                line_col,
-                message: locate::with_line(
-                    &locate::with_suggestion(e.message().trim()),
-                    text,
-                    line_col,
-                ),
-            }
-        })?;
+        let mut s: Scenario =
+            toml::from_str(text).map_err(|e| locate::parse_error(&e, text, path))?;
         s.source = path.to_path_buf();
         s.text = text.into();
         s.validate()?;

@@ -7,6 +7,7 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 
 use super::trigger::{EgoView, ScriptedWalk, StartTrigger};
+use super::walker::{self, HeadedWalker, Intent, PedestrianModel, WalkerParams};
 use super::{AgentGrid, GridEntry};
 use crate::components::{AgentId, AgentKind, Ego, Footprint, Pose, RoutePath, Velocity};
 use crate::record::{ReplayStarts, RunLog, TriggerStart};
@@ -438,22 +439,16 @@ pub struct Scratch {
     guards: Vec<DVec2>,
 }
 
-/// The velocity a walking pedestrian at `p` moving at `v` takes this tick (after its trigger and
-/// outside a scripted walk): toward its next waypoint at its desired speed unless traffic or a
-/// hesitation holds it, relaxed over [`RELAXATION_S`], pushed by its neighbours in `grid` (other
-/// pedestrians, vehicle footprints), never into a footprint it touches.
-#[allow(clippy::too_many_arguments)]
-pub fn step(
+/// The velocity a pedestrian at `p` wants this tick: toward its next waypoint at its desired
+/// speed (slowing on the last approach) unless traffic or a hesitation holds it, around a
+/// vehicle footprint it touches rather than into it. Lists the vehicles near it in `near_cars`.
+fn desired_velocity(
     b: &mut PedestrianBehaviour,
-    id: AgentId,
     p: DVec2,
-    v: DVec2,
     grid: &AgentGrid,
     now_s: f64,
-    dt: f64,
-    scratch: &mut Scratch,
+    near_cars: &mut Vec<(f64, DVec2, DVec2)>,
 ) -> DVec2 {
-    let Scratch { near_cars, guards } = scratch;
     while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
         b.next += 1;
     }
@@ -485,6 +480,26 @@ pub fn step(
             desired = around * desired.length();
         }
     }
+    desired
+}
+
+/// The velocity a walking pedestrian at `p` moving at `v` takes this tick (after its trigger and
+/// outside a scripted walk): the velocity it wants ([`desired_velocity`]), relaxed over
+/// [`RELAXATION_S`], pushed by its neighbours in `grid` (other pedestrians, vehicle
+/// footprints), never into a footprint it touches.
+#[allow(clippy::too_many_arguments)]
+pub fn step(
+    b: &mut PedestrianBehaviour,
+    id: AgentId,
+    p: DVec2,
+    v: DVec2,
+    grid: &AgentGrid,
+    now_s: f64,
+    dt: f64,
+    scratch: &mut Scratch,
+) -> DVec2 {
+    let Scratch { near_cars, guards } = scratch;
+    let desired = desired_velocity(b, p, grid, now_s, near_cars);
     let mut accel = (desired - v) / RELAXATION_S;
     add_push(&mut accel, id, p, grid, near_cars);
     guards.clear();
@@ -505,13 +520,61 @@ pub fn step(
     v
 }
 
+/// The velocity the headed walker `w` takes this tick at `p`, steered by the same decisions as
+/// [`step`]: free walking at its own fluctuating speed (following the pace the pedestrian
+/// wants), slowed or stopped where the decision asks less, pushed by what it closes in on. The
+/// fitted rate of random stops is not used here: a scenario's stops are its author's
+/// (hesitations, kerb waits, gaps).
+#[allow(clippy::too_many_arguments)]
+pub fn step_headed(
+    b: &mut PedestrianBehaviour,
+    w: &mut HeadedWalker,
+    params: &WalkerParams,
+    id: AgentId,
+    p: DVec2,
+    grid: &AgentGrid,
+    now_s: f64,
+    dt: f64,
+    scratch: &mut Scratch,
+) -> DVec2 {
+    let desired = desired_velocity(b, p, grid, now_s, &mut scratch.near_cars);
+    let speed = desired.length();
+    w.state.position = p;
+    w.state.preferred_mps = b.desired_speed_mps;
+    let intent = Intent {
+        direction: desired.normalize_or_zero(),
+        speed_cap_mps: if speed >= b.desired_speed_mps - 1e-9 {
+            f64::INFINITY
+        } else {
+            speed
+        },
+        push_mps2: closing_push(id, p, w.state.velocity(), grid),
+    };
+    let params = WalkerParams {
+        stop_rate_per_s: 0.0,
+        ..*params
+    };
+    walker::step(&mut w.state, &params, &intent, now_s, dt, &mut w.rng);
+    w.state.velocity()
+}
+
 /// Sets each pedestrian's velocity for this tick.
 pub fn walk(
     clock: Res<Clock>,
     grid: Res<AgentGrid>,
     ego: Query<(&Pose, &Velocity, &RoutePath, &Footprint), With<Ego>>,
-    mut peds: Query<(&AgentId, &Pose, &mut Velocity, &mut PedestrianBehaviour), Without<Ego>>,
+    mut peds: Query<
+        (
+            &AgentId,
+            &Pose,
+            &mut Velocity,
+            &mut PedestrianBehaviour,
+            Option<&mut HeadedWalker>,
+        ),
+        Without<Ego>,
+    >,
     replay: Option<Res<ReplayStarts>>,
+    model: Option<Res<PedestrianModel>>,
     mut log: ResMut<RunLog>,
 ) {
     let dt = clock.dt_s;
@@ -522,7 +585,11 @@ pub fn walk(
         accel_mps2: vel.accel_mps2,
     });
     let mut scratch = Scratch::default();
-    for (id, pose, mut vel, mut b) in &mut peds {
+    let headed = match model.as_deref() {
+        Some(PedestrianModel::Headed(p)) => Some(*p),
+        _ => None,
+    };
+    for (id, pose, mut vel, mut b, walker) in &mut peds {
         let p = pose.position;
         if !started(
             &mut b,
@@ -547,16 +614,29 @@ pub fn walk(
             }
             continue;
         }
-        let v = step(
-            &mut b,
-            *id,
-            p,
-            vel.linear_mps,
-            &grid,
-            clock.time_s(),
-            dt,
-            &mut scratch,
-        );
+        let v = match (walker, &headed) {
+            (Some(mut w), Some(params)) => step_headed(
+                &mut b,
+                &mut w,
+                params,
+                *id,
+                p,
+                &grid,
+                clock.time_s(),
+                dt,
+                &mut scratch,
+            ),
+            _ => step(
+                &mut b,
+                *id,
+                p,
+                vel.linear_mps,
+                &grid,
+                clock.time_s(),
+                dt,
+                &mut scratch,
+            ),
+        };
         vel.accel_mps2 = (v - vel.linear_mps).length() / dt;
         vel.linear_mps = v;
     }

@@ -5,8 +5,10 @@
 //! heading; walkers stop now and then and stand for a while. The parameters are fitted to AV2
 //! pedestrian tracks (`crossloop fit`, docs/realism.md).
 
+use bevy_ecs::prelude::*;
 use glam::DVec2;
-use rand::Rng;
+use rand::{Rng, SeedableRng};
+use rand_chacha::ChaCha8Rng;
 use serde::{Deserialize, Serialize};
 
 use crate::geometry::wrap_angle;
@@ -137,6 +139,57 @@ impl WalkerParams {
         let z: f64 = rng.sample(rand_distr::StandardNormal);
         (self.speed_mean_mps + self.speed_sd_mps * z)
             .clamp(0.3, crate::limits::MAX_PEDESTRIAN_SPEED_MPS)
+    }
+}
+
+/// Which model moves the scenario pedestrians that walk waypoints (a scripted pedestrian keeps
+/// its exact profile under either).
+#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+pub enum PedestrianModel {
+    /// The straight-leg walker of `agents::pedestrian` (constant speed along straight legs).
+    #[default]
+    Legs,
+    /// The headed walker with these parameters, steered by the same decisions (waypoints, kerb
+    /// waits, gap acceptance, hesitations).
+    Headed(WalkerParams),
+}
+
+/// A pedestrian the headed walker moves: its state and its own seeded generator.
+#[derive(Component, Clone, Debug)]
+pub struct HeadedWalker {
+    /// Speed, heading and fluctuations.
+    pub state: WalkerState,
+    /// The generator of its fluctuations (one stream per pedestrian, so adding one pedestrian
+    /// changes no other's draws).
+    pub rng: ChaCha8Rng,
+}
+
+impl HeadedWalker {
+    /// A walker at `position` moving at `velocity` with preferred speed `preferred_mps`; its
+    /// generator stream `stream` of the run's `seed`.
+    pub fn new(
+        position: DVec2,
+        velocity: DVec2,
+        preferred_mps: f64,
+        seed: u64,
+        stream: u64,
+    ) -> Self {
+        let mut rng = ChaCha8Rng::seed_from_u64(seed);
+        rng.set_stream(stream);
+        Self {
+            state: WalkerState {
+                position,
+                heading_rad: velocity.y.atan2(velocity.x),
+                speed_mps: velocity.length(),
+                accel_mps2: 0.0,
+                yaw_rate_radps: 0.0,
+                preferred_mps,
+                speed_noise_mps: 0.0,
+                heading_noise_rad: 0.0,
+                gait: Gait::Walking,
+            },
+            rng,
+        }
     }
 }
 

@@ -12,6 +12,7 @@ use crate::agents::pedestrian::{
 use crate::agents::replay::Replay;
 use crate::agents::trigger::{ScriptedWalk, SpeedProfile, StartTrigger};
 use crate::agents::vehicle::{Controls, DriverMemory, IdmDriver};
+use crate::agents::walker::{HeadedWalker, PedestrianModel};
 use crate::agents::{AgentGrid, GridEntry};
 use crate::components::*;
 use crate::error::SimError;
@@ -19,7 +20,7 @@ use crate::fault::{Fault, RunFault};
 use crate::geometry::{Path, boxes_overlap, heading_of};
 use crate::map::RoadMap;
 use crate::perception::tracker::Track;
-use crate::world::{Clock, SimRng};
+use crate::world::{Clock, SimConfig, SimRng};
 
 /// The ego vehicle: a route to follow and a cruise speed.
 #[derive(Clone, Debug)]
@@ -322,7 +323,9 @@ pub fn spawn_due(
     mut rng: ResMut<SimRng>,
     mut fault: ResMut<RunFault>,
     present: Query<(&AgentId, &AgentKind, &Pose, &Footprint)>,
+    (config, model): (Res<SimConfig>, Option<Res<PedestrianModel>>),
 ) {
+    let headed = matches!(model.as_deref(), Some(PedestrianModel::Headed(_)));
     if queue.pending.iter().all(|(t, _, _)| *t > clock.tick) {
         return;
     }
@@ -486,18 +489,22 @@ pub fn spawn_due(
                     last_rate: 1.0,
                     released: false,
                 });
-                commands.spawn((
+                let velocity = if standing {
+                    DVec2::ZERO
+                } else {
+                    dir * s.speed_mps
+                };
+                let walker = (headed && script.is_none()).then(|| {
+                    HeadedWalker::new(p, velocity, s.speed_mps, config.seed, u64::from(id.0))
+                });
+                let mut ped = commands.spawn((
                     (id, AgentKind::Pedestrian, s.footprint),
                     Pose {
                         position: p,
                         heading_rad: h,
                     },
                     Velocity {
-                        linear_mps: if standing {
-                            DVec2::ZERO
-                        } else {
-                            dir * s.speed_mps
-                        },
+                        linear_mps: velocity,
                         accel_mps2: 0.0,
                     },
                     PedestrianBehaviour {
@@ -520,6 +527,9 @@ pub fn spawn_due(
                     (ObservedHistory::default(), Track::default()),
                     Prediction::default(),
                 ));
+                if let Some(w) = walker {
+                    ped.insert(w);
+                }
             }
         }
     }

@@ -1,0 +1,87 @@
+//! `--pedestrian-model` (and the scenario's `pedestrian_model`): the headed walker moves the
+//! pedestrians that walk waypoints, deterministically, within its turning and acceleration
+//! bounds where the straight legs turn on the spot; a bad name is refused.
+
+use std::fs;
+
+use serde_json::Value;
+
+use super::helpers::{crossloop, s};
+
+/// The largest yaw rate (rad/s) and acceleration (m/s²) of the report's pedestrians while they
+/// walk faster than 0.5 m/s.
+fn pedestrian_rates(report: &Value, dt: f64) -> (f64, f64) {
+    let (mut yaw, mut accel) = (0.0f64, 0.0f64);
+    for a in report["agents"].as_array().expect("agents") {
+        if a["kind"] != "pedestrian" {
+            continue;
+        }
+        let p: Vec<[f64; 2]> = serde_json::from_value(a["positions"].clone()).expect("positions");
+        let v: Vec<[f64; 2]> = p
+            .windows(2)
+            .map(|w| [(w[1][0] - w[0][0]) / dt, (w[1][1] - w[0][1]) / dt])
+            .collect();
+        for w in v.windows(2) {
+            let (s0, s1) = (w[0][0].hypot(w[0][1]), w[1][0].hypot(w[1][1]));
+            if s0 < 0.5 || s1 < 0.5 {
+                continue;
+            }
+            let turn = (w[1][1].atan2(w[1][0]) - w[0][1].atan2(w[0][0]) + std::f64::consts::PI)
+                .rem_euclid(std::f64::consts::TAU)
+                - std::f64::consts::PI;
+            yaw = yaw.max(turn.abs() / dt);
+            accel = accel.max((s1 - s0).abs() / dt);
+        }
+    }
+    (yaw, accel)
+}
+
+#[test]
+fn the_headed_walker_turns_within_its_bounds_where_the_legs_snap() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let run = |model: &str, name: &str| {
+        let out = dir.path().join(name);
+        let o = crossloop(&[
+            "run",
+            "builtin:prediction/turner",
+            "--pedestrian-model",
+            model,
+            "--out",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        fs::read(&out).expect("report")
+    };
+    let (one, two, legs) = (
+        run("headed", "one.json"),
+        run("headed", "two.json"),
+        run("legs", "legs.json"),
+    );
+    assert!(one == two, "the same seed gives another report");
+    assert!(one != legs, "the model changed nothing");
+    let headed: Value = serde_json::from_slice(&one).expect("json");
+    let legs: Value = serde_json::from_slice(&legs).expect("json");
+    let dt = headed["dt_s"].as_f64().expect("dt");
+    let (yaw_h, accel_h) = pedestrian_rates(&headed, dt);
+    let (yaw_l, _) = pedestrian_rates(&legs, dt);
+    // The built-in bounds: 1 rad/s, and 2.31 / 2.74 m/s² up and down.
+    assert!(yaw_h <= 1.0 + 1e-6, "headed yaw rate {yaw_h}");
+    assert!(accel_h <= 2.74 + 1e-6, "headed acceleration {accel_h}");
+    assert!(yaw_l > 2.0, "the legs turn on the spot: {yaw_l}");
+}
+
+#[test]
+fn an_unknown_pedestrian_model_is_refused_naming_the_key() {
+    let o = crossloop(&[
+        "run",
+        "builtin:prediction/turner",
+        "--pedestrian-model",
+        "zombie",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("--pedestrian-model") && err.contains("zombie"),
+        "{err}"
+    );
+}
