@@ -558,21 +558,21 @@ pub fn step_headed(
     w.state.velocity()
 }
 
+/// What [`walk`] reads and writes of a pedestrian.
+type WalkingPedestrian<'a> = (
+    &'a AgentId,
+    &'a Pose,
+    &'a mut Velocity,
+    &'a mut PedestrianBehaviour,
+    Option<&'a mut HeadedWalker>,
+);
+
 /// Sets each pedestrian's velocity for this tick.
 pub fn walk(
     clock: Res<Clock>,
     grid: Res<AgentGrid>,
     ego: Query<(&Pose, &Velocity, &RoutePath, &Footprint), With<Ego>>,
-    mut peds: Query<
-        (
-            &AgentId,
-            &Pose,
-            &mut Velocity,
-            &mut PedestrianBehaviour,
-            Option<&mut HeadedWalker>,
-        ),
-        Without<Ego>,
-    >,
+    mut peds: Query<WalkingPedestrian, Without<Ego>>,
     replay: Option<Res<ReplayStarts>>,
     model: Option<Res<PedestrianModel>>,
     mut log: ResMut<RunLog>,

@@ -315,6 +315,7 @@ fn spawn_pose(spec: &SpawnSpec, t_s: f64) -> (DVec2, DVec2, Footprint, AgentKind
 /// there until it is free, unless its own footprint overlaps an ego or pedestrian spawned in the
 /// same tick; an ego or pedestrian whose footprint would overlap an agent already there (or
 /// spawned in the same tick) is a fault of the run, not a silent collision or delay.
+#[allow(clippy::too_many_arguments)]
 pub fn spawn_due(
     mut commands: Commands,
     mut queue: ResMut<SpawnQueue>,
@@ -323,7 +324,8 @@ pub fn spawn_due(
     mut rng: ResMut<SimRng>,
     mut fault: ResMut<RunFault>,
     present: Query<(&AgentId, &AgentKind, &Pose, &Footprint)>,
-    (config, model): (Res<SimConfig>, Option<Res<PedestrianModel>>),
+    config: Res<SimConfig>,
+    model: Option<Res<PedestrianModel>>,
 ) {
     let headed = matches!(model.as_deref(), Some(PedestrianModel::Headed(_)));
     if queue.pending.iter().all(|(t, _, _)| *t > clock.tick) {
