@@ -17,8 +17,9 @@ use rand_distr::{Distribution, Normal};
 
 use crate::builder::ScenarioBuilder;
 use crate::format::{
-    AfterHesitation, EgoEntry, HesitateEntry, KerbWaitEntry, Motion, PedestrianEntry, Position,
-    Scenario, ScenarioError, Side, SpeedChangeEntry, TriggerEntry, VehicleEntry,
+    AfterHesitation, EgoEntry, HesitateEntry, KerbWaitEntry, Motion, PedestrianEntry,
+    PedestrianModelName, Position, Scenario, ScenarioError, Side, SpeedChangeEntry, TriggerEntry,
+    VehicleEntry,
 };
 use crate::runner::{self, RunOptions};
 
@@ -343,12 +344,14 @@ pub fn variant_windows_drawn(
     duration_s: f64,
     mode: Mode,
     selection: Selection,
+    model: PedestrianModelName,
 ) -> Result<Vec<Window>, ScenarioError> {
     let mut attempt = 0;
     loop {
-        match variant(seed, index, attempt, duration_s)
-            .and_then(|s| variant_windows(&s, mode, selection))
-        {
+        match variant(seed, index, attempt, duration_s).and_then(|mut s| {
+            s.pedestrian_model = model;
+            variant_windows(&s, mode, selection)
+        }) {
             Err(_) if attempt + 1 < ATTEMPTS => attempt += 1,
             result => return result,
         }

@@ -58,6 +58,9 @@ pub struct SimArgs {
     /// Parallel runs (default: all cores).
     #[arg(long)]
     pub jobs: Option<usize>,
+    /// The model of the simulated pedestrians (docs/realism.md).
+    #[arg(long, value_enum, default_value = "legs")]
+    pub pedestrian_model: PedestrianModelArg,
     /// Features and output.
     #[command(flatten)]
     pub features: FeatureArgs,
@@ -82,6 +85,24 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
     match cmd {
         DatasetCommand::Sim(a) => sim(a),
         DatasetCommand::Av2(a) => from_av2(a),
+    }
+}
+
+/// The pedestrian model of `dataset sim`.
+#[derive(clap::ValueEnum, Clone, Copy, Debug)]
+pub enum PedestrianModelArg {
+    /// Straight legs at constant speed.
+    Legs,
+    /// The headed walker fitted to AV2 pedestrians.
+    Headed,
+}
+
+impl From<PedestrianModelArg> for crossloop_scenarios::format::PedestrianModelName {
+    fn from(m: PedestrianModelArg) -> Self {
+        match m {
+            PedestrianModelArg::Legs => Self::Legs,
+            PedestrianModelArg::Headed => Self::Headed,
+        }
     }
 }
 
@@ -114,8 +135,15 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     Outputs::reading([]).claim(&a.features.out)?;
     let f = &a.features;
     let source = format!(
-        "crossloop dataset sim --seed {} --first {} --scenarios {} --duration {}",
-        a.seed, a.first, a.scenarios, a.duration
+        "crossloop dataset sim --seed {} --first {} --scenarios {} --duration {}{}",
+        a.seed,
+        a.first,
+        a.scenarios,
+        a.duration,
+        match a.pedestrian_model {
+            PedestrianModelArg::Legs => "",
+            PedestrianModelArg::Headed => " --pedestrian-model headed",
+        }
     );
     let mut writer = DatasetWriter::create(&f.out, &header(f, source))?;
     let bar = indicatif::ProgressBar::new(a.scenarios).with_style(
@@ -138,8 +166,15 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
             chunk
                 .par_iter()
                 .map(|&i| {
-                    let r = dataset::variant_windows_drawn(a.seed, i, a.duration, mode, selection)
-                        .map_err(|e| e.to_string());
+                    let r = dataset::variant_windows_drawn(
+                        a.seed,
+                        i,
+                        a.duration,
+                        mode,
+                        selection,
+                        a.pedestrian_model.into(),
+                    )
+                    .map_err(|e| e.to_string());
                     bar.inc(1);
                     (i, r)
                 })

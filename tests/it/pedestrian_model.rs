@@ -85,3 +85,35 @@ fn an_unknown_pedestrian_model_is_refused_naming_the_key() {
         "{err}"
     );
 }
+
+#[test]
+fn dataset_sim_draws_its_windows_with_the_chosen_model_reproducibly() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let make = |model: &str, name: &str| {
+        let out = dir.path().join(name);
+        let o = crossloop(&[
+            "dataset",
+            "sim",
+            "--scenarios",
+            "3",
+            "--pedestrian-model",
+            model,
+            "--out",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        fs::read(&out).expect("dataset")
+    };
+    let (one, two, legs) = (
+        make("headed", "one.windows"),
+        make("headed", "two.windows"),
+        make("legs", "legs.windows"),
+    );
+    assert!(one == two, "the same seed gives other windows");
+    assert!(one != legs, "the model changed no window");
+    let text = String::from_utf8_lossy(&one);
+    assert!(
+        text.contains("--pedestrian-model headed"),
+        "the header names the model"
+    );
+}
