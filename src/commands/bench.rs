@@ -158,6 +158,9 @@ pub struct TickArgs {
     /// Parked cars between the ego and the pedestrians (occluders).
     #[arg(long, default_value_t = 0)]
     pub occluders: usize,
+    /// The model of the pedestrians (docs/realism.md).
+    #[arg(long, value_enum, default_value = "legs")]
+    pub pedestrian_model: super::dataset::PedestrianModelArg,
 }
 
 /// Sensor model of `bench tick`.
@@ -386,6 +389,12 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
     }
     for &n in &args.agents {
         let mut sim = bench_world(n, args.occluders, 1)?;
+        if let super::dataset::PedestrianModelArg::Headed = args.pedestrian_model {
+            sim.app
+                .insert_resource(crossloop_sim::agents::walker::PedestrianModel::Headed(
+                    crossloop_sim::agents::walker::WalkerParams::default(),
+                ));
+        }
         if let BenchPerception::Realistic = args.perception {
             sim.app.insert_resource(SensorModel::realistic());
         }
@@ -423,6 +432,7 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
                 "{}\n",
                 serde_json::json!({
                     "agents": n, "occluders": args.occluders, "ticks": args.ticks,
+                    "pedestrian_model": format!("{:?}", args.pedestrian_model).to_lowercase(),
                     "ms_per_tick": ms, "perception_ms_per_tick": perception_ms,
                 })
             ))?;
