@@ -360,13 +360,17 @@ fn started(
     true
 }
 
-/// Each vehicle footprint near `p`: distance, outward normal and the way around it.
-pub fn vehicle_contacts(p: DVec2, grid: &AgentGrid, out: &mut Vec<(f64, DVec2, DVec2)>) {
+/// A vehicle footprint near a pedestrian: distance, outward normal, the way around it and the
+/// vehicle's velocity.
+pub type NearCar = (f64, DVec2, DVec2, DVec2);
+
+/// Each vehicle footprint near `p` ([`NearCar`]).
+pub fn vehicle_contacts(p: DVec2, grid: &AgentGrid, out: &mut Vec<NearCar>) {
     out.clear();
-    out.extend(
-        grid.near_vehicles(p, VEHICLE_RANGE_M)
-            .map(|e| footprint_distance(p, e)),
-    );
+    out.extend(grid.near_vehicles(p, VEHICLE_RANGE_M).map(|e| {
+        let (dist, n, around) = footprint_distance(p, e);
+        (dist, n, around, e.velocity_mps)
+    }));
 }
 
 /// The social force on a pedestrian at offset `d` (length `dist`) from another (m/s²;
@@ -383,13 +387,7 @@ fn vehicle_force(dist: f64, n: DVec2) -> DVec2 {
 /// Adds to `accel` the push of the surroundings on a pedestrian at `p` (m/s²): the social force
 /// of the other pedestrians in `grid` (Helbing & Molnár 1995), then the repulsion of the vehicle
 /// footprints `near_cars` ([`vehicle_contacts`]).
-pub fn add_push(
-    accel: &mut DVec2,
-    id: AgentId,
-    p: DVec2,
-    grid: &AgentGrid,
-    near_cars: &[(f64, DVec2, DVec2)],
-) {
+pub fn add_push(accel: &mut DVec2, id: AgentId, p: DVec2, grid: &AgentGrid, near_cars: &[NearCar]) {
     for other in grid.near(p, SOCIAL_RANGE_M) {
         if other.id == id || other.kind != AgentKind::Pedestrian {
             continue;
@@ -400,16 +398,23 @@ pub fn add_push(
             *accel += social_force(d, dist);
         }
     }
-    for &(dist, n, _) in near_cars {
+    for &(dist, n, _, _) in near_cars {
         *accel += vehicle_force(dist, n);
     }
 }
 
 /// The push on a pedestrian at `p` moving at `v` of only what it closes in on (m/s²): the same
-/// forces as [`add_push`], from each pedestrian and vehicle footprint in `grid` whose distance
-/// to it shrinks. Those it walks beside or stands with, and a parked car it stands at, do not
-/// push it (in AV2 logs groups keep 0.5–1 m and people stand at cars for seconds).
-pub fn closing_push(id: AgentId, p: DVec2, v: DVec2, grid: &AgentGrid) -> DVec2 {
+/// forces as [`add_push`], from each pedestrian in `grid` and each vehicle footprint of
+/// `near_cars` ([`vehicle_contacts`]) whose distance to it shrinks. Those it walks beside or
+/// stands with, and a parked car it stands at, do not push it (in AV2 logs groups keep 0.5–1 m
+/// and people stand at cars for seconds).
+pub fn closing_push(
+    id: AgentId,
+    p: DVec2,
+    v: DVec2,
+    grid: &AgentGrid,
+    near_cars: &[NearCar],
+) -> DVec2 {
     let mut accel = DVec2::ZERO;
     for other in grid.near(p, SOCIAL_RANGE_M) {
         if other.id == id || other.kind != AgentKind::Pedestrian {
@@ -421,9 +426,8 @@ pub fn closing_push(id: AgentId, p: DVec2, v: DVec2, grid: &AgentGrid) -> DVec2 
             accel += social_force(d, dist);
         }
     }
-    for e in grid.near_vehicles(p, VEHICLE_RANGE_M) {
-        let (dist, n, _) = footprint_distance(p, e);
-        if n.dot(v - e.velocity_mps) < 0.0 {
+    for &(dist, n, _, car_v) in near_cars {
+        if n.dot(v - car_v) < 0.0 {
             accel += vehicle_force(dist, n);
         }
     }
@@ -434,7 +438,7 @@ pub fn closing_push(id: AgentId, p: DVec2, v: DVec2, grid: &AgentGrid) -> DVec2 
 #[derive(Default)]
 pub struct Scratch {
     /// Distance, outward normal and way around of each vehicle footprint near the pedestrian.
-    near_cars: Vec<(f64, DVec2, DVec2)>,
+    near_cars: Vec<NearCar>,
     /// Normals of the footprints it touches.
     guards: Vec<DVec2>,
 }
@@ -447,7 +451,7 @@ fn desired_velocity(
     p: DVec2,
     grid: &AgentGrid,
     now_s: f64,
-    near_cars: &mut Vec<(f64, DVec2, DVec2)>,
+    near_cars: &mut Vec<NearCar>,
 ) -> DVec2 {
     while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
         b.next += 1;
@@ -475,7 +479,7 @@ fn desired_velocity(
     vehicle_contacts(p, grid, near_cars);
     // Walking into a footprint it touches: walk around it instead, along its side toward
     // the nearer end.
-    for &(dist, n, around) in near_cars.iter() {
+    for &(dist, n, around, _) in near_cars.iter() {
         if dist < BODY_RADIUS_M + CONTACT_GUARD_M && desired.dot(n) < 0.0 {
             desired = around * desired.length();
         }
@@ -522,9 +526,7 @@ pub fn step(
 
 /// The velocity the headed walker `w` takes this tick at `p`, steered by the same decisions as
 /// [`step`]: free walking at its own fluctuating speed (following the pace the pedestrian
-/// wants), slowed or stopped where the decision asks less, pushed by what it closes in on. The
-/// fitted rate of random stops is not used here: a scenario's stops are its author's
-/// (hesitations, kerb waits, gaps).
+/// wants), slowed or stopped where the decision asks less, pushed by what it closes in on.
 #[allow(clippy::too_many_arguments)]
 pub fn step_headed(
     b: &mut PedestrianBehaviour,
@@ -548,13 +550,9 @@ pub fn step_headed(
         } else {
             speed
         },
-        push_mps2: closing_push(id, p, w.state.velocity(), grid),
+        push_mps2: closing_push(id, p, w.state.velocity(), grid, &scratch.near_cars),
     };
-    let params = WalkerParams {
-        stop_rate_per_s: 0.0,
-        ..*params
-    };
-    walker::step(&mut w.state, &params, &intent, now_s, dt, &mut w.rng);
+    walker::step(&mut w.state, params, &intent, now_s, dt, &mut w.rng);
     w.state.velocity()
 }
 
@@ -585,8 +583,13 @@ pub fn walk(
         accel_mps2: vel.accel_mps2,
     });
     let mut scratch = Scratch::default();
+    // The fitted rate of random stops is not used in scenarios: their stops are their author's
+    // (hesitations, kerb waits, gaps).
     let headed = match model.as_deref() {
-        Some(PedestrianModel::Headed(p)) => Some(*p),
+        Some(PedestrianModel::Headed(p)) => Some(WalkerParams {
+            stop_rate_per_s: 0.0,
+            ..*p
+        }),
         _ => None,
     };
     for (id, pose, mut vel, mut b, walker) in &mut peds {
@@ -671,7 +674,9 @@ mod tests {
         let push = |entries: Vec<GridEntry>, p: DVec2, v: DVec2| {
             let mut grid = AgentGrid::default();
             grid.extend(entries);
-            closing_push(AgentId(9), p, v, &grid)
+            let mut cars = Vec::new();
+            vehicle_contacts(p, &grid, &mut cars);
+            closing_push(AgentId(9), p, v, &grid, &cars)
         };
         let me = DVec2::new(0.0, 0.0);
         // Walking side by side, 0.8 m apart at the same velocity: no push; standing with a

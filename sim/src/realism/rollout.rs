@@ -146,11 +146,13 @@ fn headed(
         gait,
     };
     let mut grid = AgentGrid::default();
+    let mut near_cars = Vec::new();
     let mut out = Vec::with_capacity(FUTURE_STEPS);
     for k in 0..FUTURE_STEPS {
         grid.clear();
         grid.extend(frames.at(w.start + k as i64).iter().copied());
-        let push = pedestrian::closing_push(w.id, s.position, s.velocity(), &grid);
+        pedestrian::vehicle_contacts(s.position, &grid, &mut near_cars);
+        let push = pedestrian::closing_push(w.id, s.position, s.velocity(), &grid, &near_cars);
         let intent = Intent {
             direction,
             speed_cap_mps: f64::INFINITY,
