@@ -29,6 +29,12 @@ pub const WALK_SPEED_MPS: (f64, f64) = (1.5, 0.35);
 /// Share of pedestrians that stand (waiting, talking) before they walk, most of them for the
 /// whole run.
 pub const STANDING_SHARE: f64 = 0.45;
+/// How far the walking line of a sidewalk lies from the drivable area's edge (m): the median
+/// of the walkers that go straight along the road in the AV2 log 7fab2350 (2.5 m; 10th–90th
+/// percentile 1.8–2.9 m), docs/realism.md.
+const SIDEWALK_FROM_EDGE_M: f64 = 2.5;
+/// How far a walker strays from that line (m; uniform ±).
+const SIDEWALK_SPREAD_M: f64 = 0.5;
 /// Attempts at drawing a runnable variant (a drawn spawn may overlap another agent).
 const ATTEMPTS: u64 = 8;
 
@@ -81,16 +87,18 @@ fn layouts() -> Vec<Layout> {
                 .collect::<Vec<_>>(),
         )
     };
-    let (s1, t1) = straight(200.0, -7.5, 7.5, &[(-1.75, true), (1.75, false)]);
+    // The drivable areas' edges of the built-in maps: lanes and 2.5 m parking strips.
+    let e = SIDEWALK_FROM_EDGE_M;
+    let (s1, t1) = straight(200.0, -6.0 - e, 6.0 + e, &[(-1.75, true), (1.75, false)]);
     let (s2, t2) = straight(
         400.0,
-        -11.0,
-        7.5,
+        -9.5 - e,
+        6.0 + e,
         &[(-1.75, true), (-5.25, true), (1.75, false)],
     );
     let mut s3 = Vec::new();
-    for (lo, hi) in [(-65.0, -8.0), (8.0, 65.0)] {
-        for side in [-7.5, 7.5] {
+    for (lo, hi) in [(-65.0, -6.0 - e), (6.0 + e, 65.0)] {
+        for side in [-6.0 - e, 6.0 + e] {
             s3.push(Sidewalk {
                 a: v(lo, side),
                 b: v(hi, side),
@@ -182,7 +190,8 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
     let dir = (walk.b - walk.a).normalize();
     let normal = dir.perp();
     let along = |t: f64| walk.a + (walk.b - walk.a) * t.clamp(0.0, 1.0);
-    let jitter = |rng: &mut ChaCha8Rng| normal * rng.random_range(-0.8..0.8);
+    let jitter =
+        |rng: &mut ChaCha8Rng| normal * rng.random_range(-SIDEWALK_SPREAD_M..SIDEWALK_SPREAD_M);
     let speed = speed_kmh(rng);
     let kind = rng.random_range(0..100);
     let mut p = if kind < 30 || layout.crosswalks.is_empty() && kind < 55 {
@@ -191,7 +200,7 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
         let mut w = vec![point(along(t0) + jitter(rng))];
         for k in 1..rng.random_range(1..=3) {
             let t = t0 + (t1 - t0) * k as f64 / 3.0;
-            w.push(point(along(t) + normal * rng.random_range(-2.0..2.0)));
+            w.push(point(along(t) + jitter(rng)));
         }
         w.push(point(along(t1) + jitter(rng)));
         if rng.random_bool(0.4) {
@@ -228,7 +237,7 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
         // Mid-block, straight or diagonal, sometimes waiting for a gap at the kerb.
         let t = rng.random_range(0.05..0.95);
         let start = along(t);
-        let kerb = start + normal * walk.across.signum() * 1.2;
+        let kerb = start + normal * walk.across.signum() * (SIDEWALK_FROM_EDGE_M - 0.3);
         let end = start + normal * walk.across + dir * rng.random_range(-6.0..6.0);
         let mut e = PedestrianEntry::new(
             vec![
@@ -243,7 +252,8 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
     } else {
         // Steps out, stops on the road edge, then goes on or turns back.
         let start = along(rng.random_range(0.05..0.95));
-        let edge = start + normal * walk.across.signum() * rng.random_range(1.5..3.0);
+        let edge = start
+            + normal * walk.across.signum() * (SIDEWALK_FROM_EDGE_M + rng.random_range(0.0..1.5));
         let end = start + normal * walk.across;
         let mut e = PedestrianEntry::new(vec![point(start), point(edge), point(end)], speed);
         e.hesitate = Some(HesitateEntry {

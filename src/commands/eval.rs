@@ -8,7 +8,7 @@ use clap::{Args, Subcommand, ValueEnum};
 use crossloop_predictor::eval::{Predictor, evaluate};
 use crossloop_predictor::features::windows::{Mode, benchmark_samples};
 use crossloop_predictor::features::{MapVectors, Selection};
-use crossloop_predictor::train::dataset::Dataset;
+use crossloop_predictor::train::dataset::{Dataset, MotionClass};
 use crossloop_predictor::train::validate;
 use crossloop_sim::map::av2;
 use crossloop_sim::tracks;
@@ -46,7 +46,7 @@ fn windows(a: WindowsArgs) -> anyhow::Result<()> {
     let mut data = Dataset::open(&a.data)?;
     let (model, id) = super::model::load_weights(a.weights.as_deref())?;
     let v = validate(&model, &mut data)?;
-    let text = format!(
+    let mut text = format!(
         "{} windows of {}\n  snapshot  ADE {:.4} m  FDE {:.4} m   weights: {id}\n  cvm       ADE {:.4} m  FDE {:.4} m\n",
         v.windows,
         a.data.display(),
@@ -55,6 +55,20 @@ fn windows(a: WindowsArgs) -> anyhow::Result<()> {
         v.cvm_ade,
         v.cvm_fde
     );
+    let mut by_motion = serde_json::Map::new();
+    for (class, s) in MotionClass::ALL.iter().zip(v.by_motion) {
+        text += &format!(
+            "  {:<9} {:>6} windows: snapshot ADE {:.4} m, cvm ADE {:.4} m\n",
+            class.name(),
+            s.windows,
+            s.ade,
+            s.cvm_ade
+        );
+        by_motion.insert(
+            class.name().into(),
+            serde_json::json!({"windows": s.windows, "snapshot_ade": s.ade, "cvm_ade": s.cvm_ade}),
+        );
+    }
     if let Some(out) = &a.out {
         let json = serde_json::json!({
             "data": a.data.display().to_string(),
@@ -62,6 +76,7 @@ fn windows(a: WindowsArgs) -> anyhow::Result<()> {
             "weights": id,
             "snapshot": {"ade": v.ade, "fde": v.fde},
             "cvm": {"ade": v.cvm_ade, "fde": v.cvm_fde},
+            "by_motion": by_motion,
         });
         write_output(
             out,

@@ -392,19 +392,77 @@ pub struct WindowStats {
     pub mean_turn_deg: f64,
 }
 
+/// Below this mean speed over the future (m/s) a window's pedestrian counts as standing.
+pub const STANDING_FUTURE_MPS: f64 = 0.1;
+
+/// Mean speed over a window's future: its path length from the last observation over 6 s (m/s).
+pub fn future_speed_mps(future: &[[f32; 2]; FUTURE_STEPS]) -> f64 {
+    let mut prev = [0.0f32, 0.0];
+    let mut length = 0.0f64;
+    for p in future {
+        length += f64::from(p[0] - prev[0]).hypot(f64::from(p[1] - prev[1]));
+        prev = *p;
+    }
+    length / (FUTURE_STEPS as f64 / 10.0)
+}
+
+/// A change of speed (m/s) from the last observed step to the last second of the future beyond
+/// which a moving window's pedestrian counts as slowing or speeding up.
+pub const SPEED_CHANGE_MPS: f64 = 0.3;
+
+/// What a window's pedestrian does over its future, for errors by kind of motion.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum MotionClass {
+    /// Stands (mean speed below [`STANDING_FUTURE_MPS`]).
+    Standing,
+    /// Moves on at about its observed speed.
+    Steady,
+    /// Slows down or stops.
+    Slowing,
+    /// Speeds up or starts.
+    Speeding,
+}
+
+impl MotionClass {
+    /// Every class, in report order.
+    pub const ALL: [Self; 4] = [Self::Standing, Self::Steady, Self::Slowing, Self::Speeding];
+
+    /// Its name in reports.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Standing => "standing",
+            Self::Steady => "steady",
+            Self::Slowing => "slowing",
+            Self::Speeding => "speeding",
+        }
+    }
+
+    /// The class of `w`: the speed of its last observed step against its future's.
+    pub fn of(w: &Window) -> Self {
+        if future_speed_mps(&w.future) < STANDING_FUTURE_MPS {
+            return Self::Standing;
+        }
+        let (prev, last) = w.last_two();
+        let observed = (last - prev).length() * 10.0;
+        let [a, b] = [w.future[FUTURE_STEPS - 11], w.future[FUTURE_STEPS - 1]];
+        let end = f64::from(b[0] - a[0]).hypot(f64::from(b[1] - a[1]));
+        if end < observed - SPEED_CHANGE_MPS {
+            Self::Slowing
+        } else if end > observed + SPEED_CHANGE_MPS {
+            Self::Speeding
+        } else {
+            Self::Steady
+        }
+    }
+}
+
 impl WindowStats {
     /// Statistics of windows' futures ([`Window::future`]).
     pub fn of_futures(futures: &[[[f32; 2]; FUTURE_STEPS]]) -> Self {
         let mut speeds = Vec::new();
         let mut turns = Vec::new();
         for future in futures {
-            let mut prev = [0.0f32, 0.0];
-            let mut length = 0.0f64;
-            for p in future {
-                length += f64::from(p[0] - prev[0]).hypot(f64::from(p[1] - prev[1]));
-                prev = *p;
-            }
-            speeds.push(length / (FUTURE_STEPS as f64 / 10.0));
+            speeds.push(future_speed_mps(future));
             let d = |a: [f32; 2], b: [f32; 2]| (f64::from(b[0] - a[0]), f64::from(b[1] - a[1]));
             let first = d([0.0, 0.0], future[9]);
             let last = d(future[FUTURE_STEPS - 11], future[FUTURE_STEPS - 1]);
@@ -421,7 +479,8 @@ impl WindowStats {
         }
         let mean = speeds.iter().sum::<f64>() / n as f64;
         let sd = (speeds.iter().map(|s| (s - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
-        let standing = speeds.iter().filter(|s| **s < 0.1).count() as f64 / n as f64;
+        let standing =
+            speeds.iter().filter(|s| **s < STANDING_FUTURE_MPS).count() as f64 / n as f64;
         let moving: Vec<f64> = speeds.iter().copied().filter(|s| *s >= 0.3).collect();
         speeds.sort_by(f64::total_cmp);
         Self {

@@ -37,7 +37,7 @@ use crate::features::social::keep_newest;
 use crate::features::windows::{FUTURE_STEPS, OBS_STEPS};
 use crate::model::{OUT_STEPS, Snapshot, SnapshotInput};
 use crate::{cvm, decode};
-use dataset::{Dataset, DatasetError, Window};
+use dataset::{Dataset, DatasetError, MotionClass, Window};
 
 /// The training schedule.
 #[derive(Clone, Debug, PartialEq, Serialize, Deserialize)]
@@ -585,12 +585,27 @@ pub struct Validation {
     pub cvm_ade: f64,
     /// Constant velocity: mean FDE (m).
     pub cvm_fde: f64,
+    /// The same by what the pedestrian does over the future, in [`MotionClass::ALL`] order.
+    pub by_motion: [MotionSplit; 4],
+}
+
+/// ADE of the model and of constant velocity on one class of windows ([`MotionClass`]).
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct MotionSplit {
+    /// Windows of the class.
+    pub windows: usize,
+    /// Mean ADE of the model (m; NaN without windows).
+    pub ade: f64,
+    /// Mean ADE of constant velocity (m; NaN without windows).
+    pub cvm_ade: f64,
 }
 
 /// ADE/FDE of `model` (inference mode) and of constant velocity on every window of `data`.
 pub fn validate(model: &Snapshot, data: &mut Dataset) -> Result<Validation, TrainError> {
     let model = crate::fast::FastSnapshot::from_model(&model.valid().to_device(&Device::flex()));
     let (mut sums, mut n) = ([0.0f64; 4], 0usize);
+    // Per motion class: windows, model ADE, CVM ADE.
+    let mut split = [(0usize, 0.0f64, 0.0f64); 4];
     for start in (0..data.len()).step_by(256) {
         let batch: Vec<Window> = (start..data.len().min(start + 256))
             .map(|i| data.get(i))
@@ -606,16 +621,26 @@ pub fn validate(model: &Snapshot, data: &mut Dataset) -> Result<Validation, Trai
             for (s, v) in sums.iter_mut().zip([a, f, ca, cf]) {
                 *s += v;
             }
+            let class = &mut split[MotionClass::of(w) as usize];
+            class.0 += 1;
+            class.1 += a;
+            class.2 += ca;
             n += 1;
         }
     }
     let mean = |s: f64| if n == 0 { f64::NAN } else { s / n as f64 };
+    let class = |(k, a, c): (usize, f64, f64)| MotionSplit {
+        windows: k,
+        ade: if k == 0 { f64::NAN } else { a / k as f64 },
+        cvm_ade: if k == 0 { f64::NAN } else { c / k as f64 },
+    };
     Ok(Validation {
         windows: n,
         ade: mean(sums[0]),
         fde: mean(sums[1]),
         cvm_ade: mean(sums[2]),
         cvm_fde: mean(sums[3]),
+        by_motion: split.map(class),
     })
 }
 

@@ -550,6 +550,11 @@ pub fn step_headed(
         } else {
             speed
         },
+        goal_m: if b.finished() {
+            f64::INFINITY
+        } else {
+            b.waypoints[b.next].distance(p)
+        },
         push_mps2: closing_push(id, p, w.state.velocity(), grid, &scratch.near_cars),
     };
     walker::step(&mut w.state, params, &intent, now_s, dt, &mut w.rng);
@@ -603,8 +608,17 @@ pub fn walk(
             replay.as_deref(),
             &mut log.starts,
         ) {
+            // Waiting for its start: still, or swaying on its spot under the headed walker.
+            vel.linear_mps = match (walker, &headed) {
+                (Some(mut w), Some(params)) => {
+                    w.state.position = p;
+                    let w = &mut *w;
+                    walker::sway(&mut w.state, params, dt, &mut w.rng);
+                    w.state.velocity()
+                }
+                _ => DVec2::ZERO,
+            };
             vel.accel_mps2 = 0.0;
-            vel.linear_mps = DVec2::ZERO;
             continue;
         }
         if let Some(script) = &mut b.script {

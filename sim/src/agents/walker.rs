@@ -56,6 +56,13 @@ pub struct WalkerParams {
     pub stop_rate_per_s: f64,
     /// Mean time a stopped pedestrian stands before walking on (s; exponential).
     pub stand_mean_s: f64,
+    /// Standard deviation of a standing pedestrian's sway about its spot, per axis (m): body
+    /// sway and shifting weight as the logs' tracks show it.
+    pub sway_m: f64,
+    /// Time constant of the sway's target (s; Ornstein–Uhlenbeck).
+    pub sway_tau_s: f64,
+    /// Time constant of following that target (s).
+    pub sway_lag_s: f64,
 }
 
 impl Default for WalkerParams {
@@ -79,6 +86,9 @@ impl Default for WalkerParams {
             max_yaw_accel_radps2: 3.0,
             stop_rate_per_s: 0.0344,
             stand_mean_s: 37.4,
+            sway_m: 0.0928,
+            sway_tau_s: 3.17,
+            sway_lag_s: 1.08,
         }
     }
 }
@@ -101,6 +111,8 @@ impl WalkerParams {
             ("max_yaw_rate_radps", self.max_yaw_rate_radps),
             ("max_yaw_accel_radps2", self.max_yaw_accel_radps2),
             ("stand_mean_s", self.stand_mean_s),
+            ("sway_tau_s", self.sway_tau_s),
+            ("sway_lag_s", self.sway_lag_s),
         ];
         for (key, v) in positive {
             if !(v.is_finite() && v > 0.0 && v <= 1e3) {
@@ -112,6 +124,7 @@ impl WalkerParams {
             ("speed_noise_mps", self.speed_noise_mps),
             ("heading_noise_rad", self.heading_noise_rad),
             ("stop_rate_per_s", self.stop_rate_per_s),
+            ("sway_m", self.sway_m),
         ];
         for (key, v) in non_negative {
             if !(v.is_finite() && (0.0..=1e3).contains(&v)) {
@@ -187,6 +200,7 @@ impl HeadedWalker {
                 speed_noise_mps: 0.0,
                 heading_noise_rad: 0.0,
                 gait: Gait::Walking,
+                sway: Sway::default(),
             },
             rng,
         }
@@ -226,13 +240,56 @@ pub struct WalkerState {
     pub heading_noise_rad: f64,
     /// Walking or standing.
     pub gait: Gait,
+    /// Its sway while it stands.
+    pub sway: Sway,
+}
+
+/// A standing walker's sway about its spot: an offset that follows an Ornstein–Uhlenbeck
+/// target with a lag, so it drifts smoothly and stays near the spot.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct Sway {
+    /// Offset from the spot (m).
+    pub offset_m: DVec2,
+    /// The offset's target (m).
+    pub target_m: DVec2,
+    /// The offset's rate of change this step (m/s).
+    pub velocity_mps: DVec2,
+}
+
+impl Sway {
+    /// A sway that starts at `velocity` (a standing pedestrian's logged drift) under `p`.
+    pub fn moving_at(velocity: DVec2, p: &WalkerParams) -> Self {
+        Self {
+            offset_m: DVec2::ZERO,
+            target_m: velocity * p.sway_lag_s,
+            velocity_mps: velocity,
+        }
+    }
 }
 
 impl WalkerState {
     /// The velocity (m/s).
     pub fn velocity(&self) -> DVec2 {
-        DVec2::from_angle(self.heading_rad) * self.speed_mps
+        DVec2::from_angle(self.heading_rad) * self.speed_mps + self.sway.velocity_mps
     }
+}
+
+/// Advances the sway of a standing walker by `dt` (a walker that walks does not sway: its
+/// offset stays where it is) and moves it by the change.
+pub fn sway(s: &mut WalkerState, p: &WalkerParams, dt: f64, rng: &mut impl Rng) {
+    let w = &mut s.sway;
+    if s.speed_mps >= STANDING_MPS || p.sway_m <= 0.0 {
+        w.velocity_mps = DVec2::ZERO;
+        return;
+    }
+    w.target_m = DVec2::new(
+        ou(w.target_m.x, p.sway_m, p.sway_tau_s, dt, rng),
+        ou(w.target_m.y, p.sway_m, p.sway_tau_s, dt, rng),
+    );
+    let before = w.offset_m;
+    w.offset_m += (w.target_m - w.offset_m) * (dt / p.sway_lag_s).min(1.0);
+    w.velocity_mps = (w.offset_m - before) / dt;
+    s.position += w.offset_m - before;
 }
 
 /// One step of an Ornstein–Uhlenbeck process of stationary s.d. `sd` and time constant `tau`.
@@ -251,6 +308,8 @@ pub struct Intent {
     /// A desired speed that caps the walker's own (m/s; e.g. slowing toward the last waypoint,
     /// zero to stand).
     pub speed_cap_mps: f64,
+    /// Distance to the point it heads for (m; infinite for a direction without a goal).
+    pub goal_m: f64,
     /// Accelerations from the surroundings (social forces, vehicle footprints; m/s²), added to
     /// the desired velocity over the social force model's relaxation time (0.5 s); a push
     /// turns and slows a walker, never speeds it up, and a standing walker is not pushed.
@@ -314,6 +373,15 @@ pub fn step(
     } else {
         (0.0, s.heading_rad)
     };
+    // Slowing for a goal inside its turning circle at the largest yaw rate (a point at bearing
+    // e and distance d lies on the circle of radius r when d = 2r·sin e), so that a walker
+    // never circles it.
+    let bearing_sin = wrap_angle(want_heading - s.heading_rad).sin().abs();
+    let want_speed = if 2.0 * want_speed * bearing_sin > p.max_yaw_rate_radps * intent.goal_m {
+        p.max_yaw_rate_radps * intent.goal_m / (2.0 * bearing_sin)
+    } else {
+        want_speed
+    };
     // Speed: relax toward the target under bounded acceleration and jerk.
     let a_want =
         ((want_speed - s.speed_mps) / p.speed_tau_s).clamp(-p.max_decel_mps2, p.max_accel_mps2);
@@ -329,6 +397,7 @@ pub fn step(
     s.yaw_rate_radps += (w_want - s.yaw_rate_radps).clamp(-dw, dw);
     s.heading_rad = wrap_angle(s.heading_rad + s.yaw_rate_radps * dt);
     s.position += DVec2::from_angle(s.heading_rad) * s.speed_mps * dt;
+    sway(s, p, dt, rng);
 }
 
 #[cfg(test)]
@@ -347,6 +416,7 @@ mod tests {
             speed_noise_mps: 0.0,
             heading_noise_rad: 0.0,
             gait: Gait::Walking,
+            sway: Sway::default(),
         }
     }
 
@@ -363,8 +433,29 @@ mod tests {
         Intent {
             direction,
             speed_cap_mps: cap,
+            goal_m: f64::INFINITY,
             push_mps2: DVec2::ZERO,
         }
+    }
+
+    #[test]
+    fn a_walker_reaches_a_goal_inside_its_turning_circle() {
+        // Walking east at 1.4 m/s with a goal 0.6 m to its left: at 1 rad/s its turning circle
+        // has a radius of 1.4 m, so at full speed it would circle the goal.
+        let p = calm();
+        let mut s = walker(1.4);
+        let goal = DVec2::new(0.0, 0.6);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+        let reached = (0..100).any(|k| {
+            let to = goal - s.position;
+            let intent = Intent {
+                goal_m: to.length(),
+                ..go(to.normalize(), 10.0)
+            };
+            step(&mut s, &p, &intent, k as f64 * 0.1, 0.1, &mut rng);
+            s.position.distance(goal) < 0.3
+        });
+        assert!(reached, "circling at {:?}", s.position);
     }
 
     #[test]
@@ -484,6 +575,7 @@ mod tests {
                 let intent = Intent {
                     direction: DVec2::from_angle(angle),
                     speed_cap_mps: cap,
+                    goal_m: f64::INFINITY,
                     push_mps2: DVec2::new(push.0, push.1),
                 };
                 step(&mut s, &p, &intent, k as f64 * dt, dt, &mut rng);

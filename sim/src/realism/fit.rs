@@ -40,6 +40,9 @@ pub struct FitReport {
     pub walkers: usize,
     /// Walking stretches of at least 3 s (the fluctuations are their medians).
     pub stretches: usize,
+    /// Standing stretches of at least 3 s (the sway's lag is their median, its target fitted to
+    /// them pooled).
+    pub standing_stretches: usize,
     /// Walking samples (10 Hz).
     pub walking_samples: usize,
     /// Standing samples.
@@ -83,6 +86,65 @@ const MAX_LAG: usize = 60;
 /// (x(t+h) − x(t))² at lags of 0.1…6 s, fitted by least squares with 2σ²(1 − e^(−h/τ)) over a
 /// log grid of τ in 0.2…20 s. `diff` is the difference of two values (wrapped for angles).
 fn ou_fit(runs: &[Vec<f64>], diff: impl Fn(f64, f64) -> f64) -> Option<(f64, f64)> {
+    let lags = structure_function(runs, diff)?;
+    tau_grid(0.2, 20.0)
+        .map(|tau| {
+            let g: Vec<f64> = lags
+                .iter()
+                .map(|(h, _)| 2.0 * (1.0 - (-h / tau).exp()))
+                .collect();
+            let (err, var) = scale_fit(&lags, &g);
+            (err, var.sqrt(), tau)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, sd, tau)| (sd, tau))
+}
+
+/// A log grid of 61 time constants from `lo` to `hi` (s).
+fn tau_grid(lo: f64, hi: f64) -> impl Iterator<Item = f64> + Clone {
+    (0..=60).map(move |k| lo * (hi / lo).powf(k as f64 / 60.0))
+}
+
+/// The least-squares scale of the shape `g` to the structure function `lags`: (squared error,
+/// scale ≥ 0).
+fn scale_fit(lags: &[(f64, f64)], g: &[f64]) -> (f64, f64) {
+    let var = lags.iter().zip(g).map(|((_, d), g)| d * g).sum::<f64>()
+        / g.iter().map(|g| g * g).sum::<f64>().max(1e-300);
+    let err = lags
+        .iter()
+        .zip(g)
+        .map(|((_, d), g)| (d - var * g).powi(2))
+        .sum();
+    (err, var.max(0.0))
+}
+
+/// Standard deviation σ and time constant τ of an Ornstein–Uhlenbeck target followed by a
+/// first-order lag of time constant τ_l, fitted to the structure function of the
+/// lagged series `runs` (its autocovariance is σ² τ (τ e^(−h/τ) − τ_l e^(−h/τ_l)) / (τ² − τ_l²))
+/// over a log grid of τ in 0.2…20 s, τ_l given (the time constant of the series' rate of
+/// change: the shape alone is symmetric in τ and τ_l).
+fn lagged_ou_fit(runs: &[Vec<f64>], lag: f64) -> Option<(f64, f64, f64)> {
+    let lags = structure_function(runs, |a, b| a - b)?;
+    tau_grid(0.2, 20.0)
+        .filter(|tau| (tau - lag).abs() > 1e-3)
+        .map(|tau| {
+            let c = |h: f64| {
+                tau * (tau * (-h / tau).exp() - lag * (-h / lag).exp()) / (tau * tau - lag * lag)
+            };
+            let g: Vec<f64> = lags.iter().map(|(h, _)| 2.0 * (c(0.0) - c(*h))).collect();
+            let (err, var) = scale_fit(&lags, &g);
+            (err, var.sqrt(), tau, lag)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, sd, tau, lag)| (sd, tau, lag))
+}
+
+/// The structure function D(h) of `runs` at lags of 0.1…6 s, as (h, D(h)); `diff` is the
+/// difference of two values.
+fn structure_function(
+    runs: &[Vec<f64>],
+    diff: impl Fn(f64, f64) -> f64,
+) -> Option<Vec<(f64, f64)>> {
     let mut d = vec![(0.0, 0usize); MAX_LAG + 1];
     for r in runs {
         for h in 1..=MAX_LAG.min(r.len().saturating_sub(1)) {
@@ -99,27 +161,7 @@ fn ou_fit(runs: &[Vec<f64>], diff: impl Fn(f64, f64) -> f64) -> Option<(f64, f64
         .filter(|(_, (_, n))| *n > 0)
         .map(|(h, (sum, n))| (h as f64 * DT_S, sum / *n as f64))
         .collect();
-    if lags.is_empty() {
-        return None;
-    }
-    (0..=60)
-        .map(|k| 0.2 * 100f64.powf(k as f64 / 60.0))
-        .map(|tau| {
-            let g: Vec<f64> = lags
-                .iter()
-                .map(|(h, _)| 2.0 * (1.0 - (-h / tau).exp()))
-                .collect();
-            let var = lags.iter().zip(&g).map(|((_, d), g)| d * g).sum::<f64>()
-                / g.iter().map(|g| g * g).sum::<f64>();
-            let err: f64 = lags
-                .iter()
-                .zip(&g)
-                .map(|((_, d), g)| (d - var * g).powi(2))
-                .sum();
-            (err, var.max(0.0).sqrt(), tau)
-        })
-        .min_by(|a, b| a.0.total_cmp(&b.0))
-        .map(|(_, sd, tau)| (sd, tau))
+    (!lags.is_empty()).then_some(lags)
 }
 
 /// The relaxation time τ_r of a first-order lag that follows an Ornstein–Uhlenbeck target of
@@ -163,6 +205,18 @@ impl Stretch {
             yaw_rate_rms: rms(&pick(|s| s.3))?,
         })
     }
+}
+
+/// The two axes of a standing stretch of at least 3 s, as runs for the sway's structure
+/// function (none for a shorter one).
+fn standing_axes(positions: &[DVec2]) -> Vec<Vec<f64>> {
+    if positions.len() < MIN_STRETCH_STEPS {
+        return Vec::new();
+    }
+    vec![
+        positions.iter().map(|p| p.x).collect(),
+        positions.iter().map(|p| p.y).collect(),
+    ]
 }
 
 /// Median and the standard deviation estimated from the median absolute deviation
@@ -217,16 +271,18 @@ fn pieces(track: &crate::tracks::av2::Track) -> Vec<Piece> {
 /// speed over walkers, the fluctuations of the typical walking stretch (medians over stretches,
 /// so a few turning or badly tracked pedestrians do not set them), the relaxation and turning
 /// times that give its acceleration and yaw rate, bounds from high percentiles, and stop and
-/// standing rates. Parameters the tracks cannot tell keep `base`'s values.
+/// standing rates, and the sway of the typical standing stretch. Parameters the tracks cannot tell keep `base`'s values.
 pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitReport), FitError> {
     let mut preferred = Vec::new();
     let mut stretches: Vec<Stretch> = Vec::new();
+    let mut stands: Vec<Vec<f64>> = Vec::new();
     let (mut accel, mut jerk, mut yaw_rate, mut yaw_accel) = (vec![], vec![], vec![], vec![]);
     let mut report = FitReport {
         tracks: 0,
         runners: 0,
         walkers: 0,
         stretches: 0,
+        standing_stretches: 0,
         walking_samples: 0,
         standing_samples: 0,
         stops: 0,
@@ -253,6 +309,7 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
             let [speed, acc, yr, ya] = &piece.kinematics;
             let mut flags = Vec::new();
             let mut stretch = Vec::new();
+            let mut standing = Vec::new();
             for i in 0..speed.len() {
                 if !speed[i].is_finite() {
                     continue;
@@ -269,13 +326,16 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
                         jerk.push(((acc[i + 1] - acc[i]) / DT_S).abs());
                     }
                     stretch.push((speed[i], piece.states[i].1, acc[i], yr[i]));
+                    stands.extend(standing_axes(&std::mem::take(&mut standing)));
                     continue;
                 }
                 report.standing_samples += 1;
                 standing_s += DT_S;
+                standing.push(piece.states[i].0);
                 stretches.extend(Stretch::of(&std::mem::take(&mut stretch)));
             }
             stretches.extend(Stretch::of(&stretch));
+            stands.extend(standing_axes(&standing));
             for pair in runs(&flags).windows(2) {
                 if pair[0].1 >= MIN_RUN_STEPS && pair[1].1 >= MIN_RUN_STEPS {
                     if pair[0].0 {
@@ -292,6 +352,7 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
     }
     report.walkers = preferred.len();
     report.stretches = stretches.len();
+    report.standing_stretches = stands.len() / 2;
     if preferred.len() < 2 {
         return Err(FitError::TooFewWalkers(preferred.len()));
     }
@@ -307,6 +368,24 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
     let turn_tau = typical(|s| s.yaw_rate_rms)
         .and_then(|w| relaxation_s(heading_noise, heading_tau, w))
         .unwrap_or(base.turn_tau_s);
+    // The lag is the time constant of the typical standing stretch's velocity (the median over
+    // stretches, as for walking: a few jumpy tracks do not set it); the target's spread and time
+    // constant then follow from the pooled positions' structure function.
+    let lag = median(
+        &stands
+            .chunks(2)
+            .filter_map(|axes| {
+                let rates: Vec<Vec<f64>> = axes
+                    .iter()
+                    .map(|a| a.windows(3).map(|w| (w[2] - w[0]) / (2.0 * DT_S)).collect())
+                    .collect();
+                ou_fit(&rates, |a, b| a - b).map(|(_, tau)| tau)
+            })
+            .collect::<Vec<_>>(),
+    );
+    let (sway, sway_tau, sway_lag) = lag
+        .and_then(|lag| lagged_ou_fit(&stands, lag))
+        .unwrap_or((base.sway_m, base.sway_tau_s, base.sway_lag_s));
     let pos: Vec<f64> = accel.iter().copied().filter(|a| *a > 0.0).collect();
     let neg: Vec<f64> = accel.iter().filter(|a| **a < 0.0).map(|a| -a).collect();
     let bound = |v: &[f64], floor: f64| percentile(v, BOUND_PERCENTILE).unwrap_or(floor).max(floor);
@@ -334,6 +413,9 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
         } else {
             standing_s.max(base.stand_mean_s)
         },
+        sway_m: sway,
+        sway_tau_s: sway_tau,
+        sway_lag_s: sway_lag,
     };
     Ok((params, report))
 }
@@ -397,6 +479,54 @@ mod tests {
             fit(&[one], &WalkerParams::default()).map(|_| ()),
             Err(FitError::TooFewWalkers(1))
         );
+    }
+
+    #[test]
+    fn the_sway_of_standing_pedestrians_comes_back_from_their_tracks() {
+        use crate::agents::walker::{self, WalkerState};
+        use rand::SeedableRng;
+        let truth = WalkerParams {
+            sway_m: 0.08,
+            sway_tau_s: 3.0,
+            sway_lag_s: 0.7,
+            ..WalkerParams::default()
+        };
+        let stander = |k: u64| {
+            let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(k);
+            let mut s = WalkerState {
+                speed_mps: 0.0,
+                ..walker::HeadedWalker::new(DVec2::ZERO, DVec2::X, 1.0, 0, 0).state
+            };
+            Track {
+                id: format!("s{k}"),
+                object_type: ObjectType::Pedestrian,
+                category: 0,
+                states: (0..600)
+                    .map(|t| {
+                        walker::sway(&mut s, &truth, DT_S, &mut rng);
+                        TrackState {
+                            timestep: t,
+                            position: s.position,
+                            heading_rad: 0.0,
+                            velocity_mps: s.velocity(),
+                            observed: true,
+                        }
+                    })
+                    .collect(),
+            }
+        };
+        let mut tracks = vec![walker("a", 1.2, 80), walker("b", 1.6, 80)];
+        tracks.extend((0..9).map(stander));
+        let log = TrackLog {
+            scenario_id: "s".into(),
+            city: None,
+            tracks,
+        };
+        let (p, r) = fit(&[log], &WalkerParams::default()).expect("fit");
+        assert_eq!(r.standing_stretches, 9, "{r:?}");
+        assert!((p.sway_lag_s - 0.7).abs() < 0.25, "{p:?}");
+        assert!((p.sway_tau_s - 3.0).abs() < 1.5, "{p:?}");
+        assert!((p.sway_m - 0.08).abs() < 0.025, "{p:?}");
     }
 
     #[test]

@@ -9,7 +9,7 @@ use super::features::DT_S;
 use super::windows::{FUTURE_STEPS, Frames, Window};
 use crate::agents::AgentGrid;
 use crate::agents::pedestrian::{self, PedestrianBehaviour, Scratch};
-use crate::agents::walker::{self, Gait, Intent, STANDING_MPS, WalkerParams, WalkerState};
+use crate::agents::walker::{self, Gait, Intent, STANDING_MPS, Sway, WalkerParams, WalkerState};
 use crate::geometry::wrap_angle;
 
 /// A behaviour model the realism score rolls out.
@@ -133,7 +133,7 @@ fn headed(
     let mut s = WalkerState {
         position: p0,
         heading_rad: direction.to_angle(),
-        speed_mps: speed,
+        speed_mps: if walking { speed } else { 0.0 },
         accel_mps2: 0.0,
         yaw_rate_radps: wrap_angle(h0 - w.history[n - 3].1) / (2.0 * DT_S),
         preferred_mps: if walking {
@@ -144,6 +144,11 @@ fn headed(
         speed_noise_mps: 0.0,
         heading_noise_rad: 0.0,
         gait,
+        sway: if walking {
+            Sway::default()
+        } else {
+            Sway::moving_at(w.velocity_mps, params)
+        },
     };
     let mut grid = AgentGrid::default();
     let mut near_cars = Vec::new();
@@ -156,6 +161,7 @@ fn headed(
         let intent = Intent {
             direction,
             speed_cap_mps: f64::INFINITY,
+            goal_m: f64::INFINITY,
             push_mps2: push,
         };
         walker::step(&mut s, params, &intent, k as f64 * DT_S, DT_S, rng);
