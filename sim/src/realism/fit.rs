@@ -383,9 +383,11 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
             })
             .collect::<Vec<_>>(),
     );
-    let (sway, sway_tau, sway_lag) = lag
-        .and_then(|lag| lagged_ou_fit(&stands, lag))
-        .unwrap_or((base.sway_m, base.sway_tau_s, base.sway_lag_s));
+    let (sway, sway_tau, sway_lag) = lag.and_then(|lag| lagged_ou_fit(&stands, lag)).unwrap_or((
+        base.sway_m,
+        base.sway_tau_s,
+        base.sway_lag_s,
+    ));
     let pos: Vec<f64> = accel.iter().copied().filter(|a| *a > 0.0).collect();
     let neg: Vec<f64> = accel.iter().filter(|a| **a < 0.0).map(|a| -a).collect();
     let bound = |v: &[f64], floor: f64| percentile(v, BOUND_PERCENTILE).unwrap_or(floor).max(floor);
