@@ -28,10 +28,9 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::format::{
-    AfterHesitation, EgoEntry, Motion, PedestrianModelName, PlannerName, Position, Scenario,
-    ScenarioError, Side, SizeClass, SizeEntry, TriggerEntry, kmh_to_mps,
+    AfterHesitation, EgoEntry, Motion, PlannerName, Position, Scenario, ScenarioError, Side,
+    SizeClass, SizeEntry, TriggerEntry, kmh_to_mps,
 };
-use crossloop_sim::agents::walker::{PedestrianModel, WalkerParams};
 
 /// Command-line overrides of a scenario, and the planner.
 #[derive(Clone, Debug, Default)]
@@ -607,10 +606,7 @@ pub fn build(
         sim.app.insert_resource(Replayed(r));
     }
     sim.app.insert_resource(sensor_model(scenario));
-    if scenario.pedestrian_model == PedestrianModelName::Headed {
-        sim.app
-            .insert_resource(PedestrianModel::Headed(WalkerParams::default()));
-    }
+    sim.app.insert_resource(scenario.pedestrian_model.model());
     let planner = opts
         .planner
         .instantiate(&map_name(scenario))

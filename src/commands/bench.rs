@@ -389,12 +389,9 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
     }
     for &n in &args.agents {
         let mut sim = bench_world(n, args.occluders, 1)?;
-        if let super::dataset::PedestrianModelArg::Headed = args.pedestrian_model {
-            sim.app
-                .insert_resource(crossloop_sim::agents::walker::PedestrianModel::Headed(
-                    crossloop_sim::agents::walker::WalkerParams::default(),
-                ));
-        }
+        sim.app.insert_resource(
+            crossloop_scenarios::format::PedestrianModelName::from(args.pedestrian_model).model(),
+        );
         if let BenchPerception::Realistic = args.perception {
             sim.app.insert_resource(SensorModel::realistic());
         }

@@ -6,7 +6,7 @@ use std::fs;
 
 use serde_json::Value;
 
-use super::helpers::{crossloop, s};
+use super::helpers::{crossloop, ok, s};
 
 /// The largest yaw rate (rad/s) and acceleration (m/s²) of the report's pedestrians while they
 /// walk faster than 0.5 m/s.
@@ -36,21 +36,27 @@ fn pedestrian_rates(report: &Value, dt: f64) -> (f64, f64) {
     (yaw, accel)
 }
 
+/// The bytes `crossloop ARGS --out OUT` wrote (a panic with its standard error if it failed).
+fn written(out: &std::path::Path, args: &[&str]) -> Vec<u8> {
+    let mut all = args.to_vec();
+    all.extend(["--out", s(out)]);
+    ok(&crossloop(&all));
+    fs::read(out).expect("output")
+}
+
 #[test]
 fn the_headed_walker_turns_within_its_bounds_where_the_legs_snap() {
     let dir = tempfile::tempdir().expect("tmp");
     let run = |model: &str, name: &str| {
-        let out = dir.path().join(name);
-        let o = crossloop(&[
-            "run",
-            "builtin:prediction/turner",
-            "--pedestrian-model",
-            model,
-            "--out",
-            s(&out),
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        fs::read(&out).expect("report")
+        written(
+            &dir.path().join(name),
+            &[
+                "run",
+                "builtin:prediction/turner",
+                "--pedestrian-model",
+                model,
+            ],
+        )
     };
     let (one, two, legs) = (
         run("headed", "one.json"),
@@ -90,19 +96,17 @@ fn an_unknown_pedestrian_model_is_refused_naming_the_key() {
 fn dataset_sim_draws_its_windows_with_the_chosen_model_reproducibly() {
     let dir = tempfile::tempdir().expect("tmp");
     let make = |model: &str, name: &str| {
-        let out = dir.path().join(name);
-        let o = crossloop(&[
-            "dataset",
-            "sim",
-            "--scenarios",
-            "3",
-            "--pedestrian-model",
-            model,
-            "--out",
-            s(&out),
-        ]);
-        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
-        fs::read(&out).expect("dataset")
+        written(
+            &dir.path().join(name),
+            &[
+                "dataset",
+                "sim",
+                "--scenarios",
+                "3",
+                "--pedestrian-model",
+                model,
+            ],
+        )
     };
     let (one, two, legs) = (
         make("headed", "one.windows"),

@@ -692,6 +692,17 @@ pub enum PedestrianModelName {
     Headed,
 }
 
+impl PedestrianModelName {
+    /// The simulator's model of that name, with the built-in (fitted) parameters.
+    pub fn model(self) -> crossloop_sim::agents::walker::PedestrianModel {
+        use crossloop_sim::agents::walker::{PedestrianModel, WalkerParams};
+        match self {
+            Self::Legs => PedestrianModel::Legs,
+            Self::Headed => PedestrianModel::Headed(WalkerParams::default()),
+        }
+    }
+}
+
 /// A scenario as written in its file (one variant of it, after a sweep).
 #[derive(Clone, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
 #[serde(deny_unknown_fields)]

@@ -386,21 +386,36 @@ fn vehicle_force(dist: f64, n: DVec2) -> DVec2 {
 
 /// Adds to `accel` the push of the surroundings on a pedestrian at `p` (m/s²): the social force
 /// of the other pedestrians in `grid` (Helbing & Molnár 1995), then the repulsion of the vehicle
-/// footprints `near_cars` ([`vehicle_contacts`]).
-pub fn add_push(accel: &mut DVec2, id: AgentId, p: DVec2, grid: &AgentGrid, near_cars: &[NearCar]) {
+/// footprints `near_cars` ([`vehicle_contacts`]), of those for which `pushes(offset or normal,
+/// velocity)` holds.
+fn push_of(
+    accel: &mut DVec2,
+    id: AgentId,
+    p: DVec2,
+    grid: &AgentGrid,
+    near_cars: &[NearCar],
+    pushes: impl Fn(DVec2, DVec2) -> bool,
+) {
     for other in grid.near(p, SOCIAL_RANGE_M) {
         if other.id == id || other.kind != AgentKind::Pedestrian {
             continue;
         }
         let d = p - other.position;
         let dist = d.length();
-        if dist > 1e-6 {
+        if dist > 1e-6 && pushes(d, other.velocity_mps) {
             *accel += social_force(d, dist);
         }
     }
-    for &(dist, n, _, _) in near_cars {
-        *accel += vehicle_force(dist, n);
+    for &(dist, n, _, car_v) in near_cars {
+        if pushes(n, car_v) {
+            *accel += vehicle_force(dist, n);
+        }
     }
+}
+
+/// Adds to `accel` the push of everything around a pedestrian at `p` (m/s²; [`push_of`]).
+pub fn add_push(accel: &mut DVec2, id: AgentId, p: DVec2, grid: &AgentGrid, near_cars: &[NearCar]) {
+    push_of(accel, id, p, grid, near_cars, |_, _| true);
 }
 
 /// The push on a pedestrian at `p` moving at `v` of only what it closes in on (m/s²): the same
@@ -416,21 +431,9 @@ pub fn closing_push(
     near_cars: &[NearCar],
 ) -> DVec2 {
     let mut accel = DVec2::ZERO;
-    for other in grid.near(p, SOCIAL_RANGE_M) {
-        if other.id == id || other.kind != AgentKind::Pedestrian {
-            continue;
-        }
-        let d = p - other.position;
-        let dist = d.length();
-        if dist > 1e-6 && d.dot(v - other.velocity_mps) < 0.0 {
-            accel += social_force(d, dist);
-        }
-    }
-    for &(dist, n, _, car_v) in near_cars {
-        if n.dot(v - car_v) < 0.0 {
-            accel += vehicle_force(dist, n);
-        }
-    }
+    push_of(&mut accel, id, p, grid, near_cars, |away, other_v| {
+        away.dot(v - other_v) < 0.0
+    });
     accel
 }
 
