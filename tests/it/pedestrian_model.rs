@@ -121,3 +121,62 @@ fn dataset_sim_draws_its_windows_with_the_chosen_model_reproducibly() {
         "the header names the model"
     );
 }
+
+/// A headed pedestrian that stands until its start faces its way: it walks off along its path
+/// (here due north), not in whatever direction a heading of zero points, and while it waits it
+/// sways on its spot by centimetres.
+#[test]
+fn a_headed_pedestrian_waiting_for_its_start_sways_on_its_spot_then_walks_its_way() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let file = dir.path().join("wait.toml");
+    fs::write(
+        &file,
+        r#"name = "wait_then_cross"
+map = "builtin:straight_crosswalk"
+duration_s = 12.0
+seed = 3
+pedestrian_model = "headed"
+
+[ego]
+start = [20.0, -1.75]
+goal = [60.0, -1.75]
+speed_kmh = 20.0
+
+[[pedestrian]]
+waypoints = [[100.0, -8.0], [100.0, 8.0]]
+speed_kmh = 5.0
+start = { when = "time", at_s = 4.0 }
+"#,
+    )
+    .expect("scenario");
+    let report: Value =
+        serde_json::from_slice(&written(&dir.path().join("r.json"), &["run", s(&file)]))
+            .expect("json");
+    let ped = report["agents"]
+        .as_array()
+        .expect("agents")
+        .iter()
+        .find(|a| a["kind"] == "pedestrian")
+        .expect("pedestrian");
+    let p: Vec<[f64; 2]> = serde_json::from_value(ped["positions"].clone()).expect("positions");
+    let dt = report["dt_s"].as_f64().expect("dt");
+    let waiting = (3.5 / dt) as usize;
+    let spot = p[..waiting]
+        .iter()
+        .map(|q| (q[0] - 100.0).hypot(q[1] + 8.0))
+        .fold(0.0f64, f64::max);
+    assert!(spot > 0.0 && spot < 0.3, "sways {spot} m while it waits");
+    let off_path = p[waiting..]
+        .iter()
+        .map(|q| (q[0] - 100.0).abs())
+        .fold(0.0f64, f64::max);
+    assert!(
+        off_path < 0.35,
+        "strays {off_path} m from its northward path"
+    );
+    assert!(
+        p.last().expect("end")[1] > -2.0,
+        "it crossed: {:?}",
+        p.last()
+    );
+}

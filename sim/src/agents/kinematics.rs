@@ -6,17 +6,21 @@ use glam::DVec2;
 use super::pedestrian::PedestrianBehaviour;
 use super::replay::Replay;
 use super::vehicle::Controls;
+use super::walker::HeadedWalker;
 use crate::components::{Bicycle, EgoCommand, Pose, RoutePath, Velocity};
 use crate::world::Clock;
 
-/// Moves pedestrians by their velocity; heading follows the walking direction.
+/// Moves pedestrians by their velocity; heading follows the walking direction (a headed
+/// walker's own heading, which a standing walker's sway does not turn).
 pub fn move_pedestrians(
     clock: Res<Clock>,
-    mut peds: Query<(&mut Pose, &Velocity), With<PedestrianBehaviour>>,
+    mut peds: Query<(&mut Pose, &Velocity, Option<&HeadedWalker>), With<PedestrianBehaviour>>,
 ) {
-    for (mut pose, vel) in &mut peds {
+    for (mut pose, vel, walker) in &mut peds {
         pose.position += vel.linear_mps * clock.dt_s;
-        if vel.linear_mps.length_squared() > 1e-4 {
+        if let Some(w) = walker {
+            pose.heading_rad = w.state.heading_rad;
+        } else if vel.linear_mps.length_squared() > 1e-4 {
             pose.heading_rad = vel.linear_mps.y.atan2(vel.linear_mps.x);
         }
     }

@@ -178,11 +178,12 @@ pub struct HeadedWalker {
 }
 
 impl HeadedWalker {
-    /// A walker at `position` moving at `velocity` with preferred speed `preferred_mps`; its
-    /// generator stream `stream` of the run's `seed`.
+    /// A walker at `position` facing `heading_rad` at `speed_mps` with preferred speed
+    /// `preferred_mps`; its generator stream `stream` of the run's `seed`.
     pub fn new(
         position: DVec2,
-        velocity: DVec2,
+        heading_rad: f64,
+        speed_mps: f64,
         preferred_mps: f64,
         seed: u64,
         stream: u64,
@@ -192,8 +193,8 @@ impl HeadedWalker {
         Self {
             state: WalkerState {
                 position,
-                heading_rad: velocity.y.atan2(velocity.x),
-                speed_mps: velocity.length(),
+                heading_rad,
+                speed_mps,
                 accel_mps2: 0.0,
                 yaw_rate_radps: 0.0,
                 preferred_mps,

@@ -497,7 +497,7 @@ mod tests {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(k);
             let mut s = WalkerState {
                 speed_mps: 0.0,
-                ..walker::HeadedWalker::new(DVec2::ZERO, DVec2::X, 1.0, 0, 0).state
+                ..walker::HeadedWalker::new(DVec2::ZERO, 0.0, 0.0, 1.0, 0, 0).state
             };
             Track {
                 id: format!("s{k}"),

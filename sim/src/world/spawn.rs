@@ -497,7 +497,14 @@ pub fn spawn_due(
                     dir * s.speed_mps
                 };
                 let walker = (headed && script.is_none()).then(|| {
-                    HeadedWalker::new(p, velocity, s.speed_mps, config.seed, u64::from(id.0))
+                    HeadedWalker::new(
+                        p,
+                        h,
+                        velocity.length(),
+                        s.speed_mps,
+                        config.seed,
+                        u64::from(id.0),
+                    )
                 });
                 let mut ped = commands.spawn((
                     (id, AgentKind::Pedestrian, s.footprint),
