@@ -3,7 +3,8 @@
 //! against time per predictor, and the closed-loop error against the prediction horizon; from a
 //! batch's JSON lines, one Euro NCAP colour grid (speed × impact position) per family and
 //! predictor and a metric against each swept key; from a study, the metric against each swept
-//! key per family; from `eval av2 --robustness`, ADE and FDE against the observed steps.
+//! key per family; from `eval av2 --robustness`, ADE and FDE against the observed steps; from
+//! a population realism report, each feature's histogram of the models against the logs.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
@@ -23,7 +24,8 @@ use crate::output::{Outputs, print, write_output};
 #[derive(Args, Debug)]
 pub struct PlotArgs {
     /// A run report or comparison written with `--record predictions`, a batch's JSON lines
-    /// (`batch --out`), a study (`study --out`), an `eval av2 --robustness` report, or a scenario (`builtin:NAME`,
+    /// (`batch --out`), a study (`study --out`), an `eval av2 --robustness` report, a population
+    /// realism report (`realism --scenarios … --out`), or a scenario (`builtin:NAME`,
     /// `.toml`: compared first, recorded, with `--predictors`).
     pub input: PathBuf,
     /// With a scenario: the predictors compared.
@@ -408,6 +410,75 @@ fn robustness_plot(path: &Path, v: &serde_json::Value) -> anyhow::Result<Vec<(St
     Ok(vec![("robustness".into(), svg)])
 }
 
+/// The colour of a histogram's source in a realism report.
+fn source_colour(name: &str) -> RGBColor {
+    match name {
+        "logs" => RGBColor(0, 0, 0),
+        "headed" => RGBColor(148, 103, 189),
+        "legs" => RGBColor(255, 127, 14),
+        _ => RGBColor(127, 127, 127),
+    }
+}
+
+/// From a realism report with histograms (`realism --scenarios … --out`), one plot per feature:
+/// the bin probabilities of the logs and of each model, as steps over the bins.
+fn histogram_plots(path: &Path, v: &serde_json::Value) -> anyhow::Result<Vec<(String, String)>> {
+    let features = v["histograms"]
+        .as_object()
+        .with_context(|| format!("{}: `histograms` is not an object", path.display()))?;
+    let mut plots = Vec::new();
+    for (feature, h) in features {
+        let at = |key: &str| format!("{}: histograms.{feature}.{key}", path.display());
+        let bins = &h["bins"];
+        let (lo, hi, count) = (
+            bins["lo"].as_f64().with_context(|| at("bins.lo"))?,
+            bins["hi"].as_f64().with_context(|| at("bins.hi"))?,
+            bins["count"].as_u64().with_context(|| at("bins.count"))? as usize,
+        );
+        anyhow::ensure!(count > 0 && hi > lo, "{}: empty bins", at("bins"));
+        let width = (hi - lo) / count as f64;
+        let mut lines_of = Vec::new();
+        for (name, p) in h.as_object().into_iter().flatten() {
+            if name == "bins" {
+                continue;
+            }
+            let p: Vec<f64> = p
+                .as_array()
+                .with_context(|| at(name))?
+                .iter()
+                .map(|x| x.as_f64().with_context(|| at(name)))
+                .collect::<anyhow::Result<_>>()?;
+            anyhow::ensure!(
+                p.len() == count,
+                "{}: {} bins, not {count}",
+                at(name),
+                p.len()
+            );
+            let points = p
+                .iter()
+                .enumerate()
+                .flat_map(|(i, &p)| {
+                    let x = lo + i as f64 * width;
+                    [(x, Some(p)), (x + width, Some(p))]
+                })
+                .collect();
+            lines_of.push(Line {
+                label: name.clone(),
+                colour: source_colour(name),
+                points,
+            });
+        }
+        let svg = lines(
+            &format!("{feature}: pooled pedestrians, models against the logs"),
+            feature,
+            "probability",
+            &lines_of,
+        )?;
+        plots.push((format!("realism_{feature}"), svg));
+    }
+    Ok(plots)
+}
+
 /// The plots of the file at `path` (its text `text`): (file stem, SVG).
 fn plots_of(
     path: &Path,
@@ -440,6 +511,9 @@ fn plots_of(
     if let Ok(v) = serde_json::from_str::<serde_json::Value>(text) {
         if v.get("robustness").is_some() {
             return robustness_plot(path, &v);
+        }
+        if v.get("histograms").is_some() {
+            return histogram_plots(path, &v);
         }
         if v.get("families").is_some() && v.get("runs").is_some() {
             let study: crossloop_scenarios::study::Study = serde_json::from_value(v)

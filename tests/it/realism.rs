@@ -1,7 +1,8 @@
 //! `crossloop realism` on a real AV2 log: the oracle is the ceiling, constant velocity, the
 //! straight-leg and the headed walker score below it, every feature is reported, the report is
 //! the same for any `--jobs`, and a log without a pedestrian window, an unknown model or a bad
-//! parameter file is refused. Needs ../shared/av2.
+//! parameter file is refused; population realism of scenario pedestrians against the
+//! pooled log. Needs ../shared/av2.
 
 use std::fs;
 
@@ -182,4 +183,107 @@ fn fit_writes_a_parameter_file_that_the_realism_score_reads() {
     let fitted: toml::Table = toml::from_str(&text).expect("toml");
     let mean = fitted["speed_mean_mps"].as_float().expect("mean");
     assert_eq!(v["params"]["speed_mean_mps"].as_f64(), Some(mean));
+}
+
+#[test]
+fn population_realism_pools_scenario_pedestrians_against_the_logs_and_plots_the_histograms() {
+    require_shared!();
+    let dir = tempfile::tempdir().expect("tmp");
+    let log = shared("av2/7fab2350-7eaf-3b7e-a39d-6937a4c1bede");
+    let run = |jobs: &str, name: &str| {
+        let out = dir.path().join(name);
+        let o = crossloop(&[
+            "realism",
+            s(&log),
+            "--scenarios",
+            "builtin:prediction/turner,builtin:prediction/hesitator",
+            "--seeds",
+            "1..2",
+            "--jobs",
+            jobs,
+            "--out",
+            s(&out),
+        ]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        (fs::read(&out).expect("report"), text)
+    };
+    let (one, text) = run("1", "one.json");
+    let (two, _) = run("2", "two.json");
+    assert!(one == two, "the report depends on --jobs");
+    assert!(
+        text.contains("headed÷logs") && text.contains("meta"),
+        "{text}"
+    );
+    let v: Value = serde_json::from_slice(&one).expect("json");
+    let m = models(&v);
+    assert_eq!(
+        m.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>(),
+        ["headed", "legs", "uniform", "logs"]
+    );
+    let meta = |name: &str| {
+        m.iter()
+            .find(|(n, _)| n == name)
+            .and_then(|(_, v)| v["meta"].as_f64())
+            .expect("meta")
+    };
+    // The logs' own histogram is the ceiling, the uniform one the floor.
+    for model in ["headed", "legs"] {
+        assert!(
+            meta("logs") > meta(model) && meta(model) > meta("uniform"),
+            "{model}: {v}"
+        );
+    }
+    assert!(v["runs_per_model"].as_u64().is_some_and(|n| n >= 4), "{v}");
+    let speed = &v["histograms"]["speed_mps"];
+    for source in ["logs", "headed", "legs"] {
+        let p: Vec<f64> = speed[source]
+            .as_array()
+            .expect("bins")
+            .iter()
+            .map(|x| x.as_f64().expect("p"))
+            .collect();
+        assert_eq!(p.len(), 15);
+        assert!(
+            (p.iter().sum::<f64>() - 1.0).abs() < 1e-9,
+            "{source}: {p:?}"
+        );
+    }
+    let plots = dir.path().join("plots");
+    let report = dir.path().join("one.json");
+    let o = crossloop(&["plot", s(&report), "--out-dir", s(&plots)]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let svg = fs::read_to_string(plots.join("realism_speed_mps.svg")).expect("speed plot");
+    assert!(svg.contains("headed") && svg.contains("logs"));
+    assert_eq!(fs::read_dir(&plots).expect("plots").count(), 7);
+}
+
+#[test]
+fn population_realism_refuses_a_model_that_is_no_pedestrian_model_and_stray_seeds() {
+    require_shared!();
+    let log = shared("av2/7fab2350-7eaf-3b7e-a39d-6937a4c1bede");
+    let o = crossloop(&[
+        "realism",
+        s(&log),
+        "--scenarios",
+        "builtin:prediction/turner",
+        "--model",
+        "cvm",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--model cvm: with --scenarios"), "{err}");
+    let o = crossloop(&["realism", s(&log), "--seeds", "1..2"]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("--seeds: seeds of scenario runs"), "{err}");
+    let o = crossloop(&[
+        "realism",
+        s(&log),
+        "--scenarios",
+        "builtin:prediction/nobody",
+    ]);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(err.contains("nobody"), "{err}");
 }

@@ -8,6 +8,7 @@
 pub mod features;
 pub mod fit;
 pub mod histogram;
+pub mod population;
 pub mod rollout;
 pub mod windows;
 

@@ -15,10 +15,13 @@ use crossloop_sim::realism::rollout::Model;
 use crossloop_sim::realism::windows::{self, Frames, Window};
 use crossloop_sim::realism::{self, Summary, WindowScore};
 use crossloop_sim::tracks;
+use crossloop_sim::tracks::av2::TrackLog;
 use rayon::prelude::*;
 use serde_json::json;
 
 use crate::output::{Outputs, print, write_output};
+
+mod population;
 
 /// Arguments of `crossloop realism`.
 #[derive(Args, Debug)]
@@ -44,9 +47,17 @@ pub struct RealismArgs {
     /// Parallel windows.
     #[arg(long, default_value_t = 1)]
     pub jobs: usize,
-    /// The JSON report.
+    /// The JSON report (`crossloop plot` draws its histograms).
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Population realism instead of log-seeded rollouts: scenario files, folders or
+    /// `builtin:NAME` (comma-separated or repeated) run under the headed and the legs model, every
+    /// step of their pedestrians pooled and scored against the logs' pooled pedestrians.
+    #[arg(long, value_delimiter = ',')]
+    pub scenarios: Vec<PathBuf>,
+    /// Population realism: seeds of the runs (`A..B` or a comma list; default each file's).
+    #[arg(long)]
+    pub seeds: Option<String>,
 }
 
 /// Most rollouts per window.
@@ -88,19 +99,15 @@ fn load(paths: &[PathBuf], a: &RealismArgs) -> anyhow::Result<(Model, Vec<Log>)>
     if let Some(out) = &a.out {
         outputs.claim(out)?;
     }
-    let mut logs = Vec::with_capacity(files.len());
-    for f in files {
-        let log = tracks::av2::load(&f)?;
-        let map_path = crossloop_scenarios::replay::map_beside(&f)?;
-        let map = av2::load(&map_path)?;
-        tracks::av2::check_map(&f, &log, &map_path, &map)?;
-        logs.push(Log {
+    let logs: Vec<Log> = read_logs(&files)?
+        .into_iter()
+        .map(|(path, log, edges)| Log {
             windows: windows::windows(&log),
             frames: Frames::of(&log),
-            edges: RoadEdges::of(&map),
-            path: f,
-        });
-    }
+            edges,
+            path,
+        })
+        .collect();
     let total: usize = logs.iter().map(|l| l.windows.len()).sum();
     anyhow::ensure!(
         total > 0,
@@ -114,6 +121,21 @@ fn load(paths: &[PathBuf], a: &RealismArgs) -> anyhow::Result<(Model, Vec<Log>)>
         windows::START_EVERY_STEPS
     );
     Ok((model, logs))
+}
+
+/// Every AV2 scenario parquet of `files` with its map's road edges (the map beside it, checked
+/// to belong to the log).
+fn read_logs(files: &[PathBuf]) -> anyhow::Result<Vec<(PathBuf, TrackLog, RoadEdges)>> {
+    files
+        .iter()
+        .map(|f| {
+            let log = tracks::av2::load(f)?;
+            let map_path = crossloop_scenarios::replay::map_beside(f)?;
+            let map = av2::load(&map_path)?;
+            tracks::av2::check_map(f, &log, &map_path, &map)?;
+            Ok((f.clone(), log, RoadEdges::of(&map)))
+        })
+        .collect()
 }
 
 /// The seed of window `k` of log `i`: `seed` mixed with both (SplitMix64), so every window draws
@@ -235,6 +257,15 @@ fn report(a: &RealismArgs, logs: &[Log], models: &[(Model, Summary)]) -> anyhow:
 
 /// Runs `crossloop realism`. Exit status 2: bad input (nothing scored).
 pub fn run(a: RealismArgs) -> ExitCode {
+    if !a.scenarios.is_empty() {
+        return population::run(&a);
+    }
+    if a.seeds.is_some() {
+        return crate::fail(
+            &anyhow::anyhow!("--seeds: seeds of scenario runs, for --scenarios"),
+            2,
+        );
+    }
     let (model, logs) = match load(&a.logs, &a) {
         Ok(l) => l,
         Err(e) => return crate::fail(&e, 2),
