@@ -9,7 +9,7 @@ use crossloop_predictor::eval::{Predictor, evaluate};
 use crossloop_predictor::features::windows::{Mode, benchmark_samples};
 use crossloop_predictor::features::{MapVectors, Selection};
 use crossloop_predictor::train::dataset::{Dataset, MotionClass};
-use crossloop_predictor::train::validate;
+use crossloop_predictor::train::validate_each;
 use crossloop_sim::map::av2;
 use crossloop_sim::tracks;
 
@@ -36,16 +36,33 @@ pub struct WindowsArgs {
     /// Output JSON.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Every window's errors as JSON lines (index in the file, motion class, ADE and FDE of
+    /// Snapshot and of constant velocity).
+    #[arg(long)]
+    pub per_window: Option<PathBuf>,
 }
 
 fn windows(a: WindowsArgs) -> anyhow::Result<()> {
     let mut outputs = Outputs::reading([a.data.as_path()].into_iter().chain(a.weights.as_deref()));
-    if let Some(out) = &a.out {
+    for out in a.out.iter().chain(&a.per_window) {
         outputs.claim(out)?;
     }
     let mut data = Dataset::open(&a.data)?;
     let (model, id) = super::model::load_weights(a.weights.as_deref())?;
-    let v = validate(&model, &mut data)?;
+    let mut lines = Vec::new();
+    let v = validate_each(&model, &mut data, |e| {
+        if a.per_window.is_some() {
+            lines.push(e);
+        }
+    })?;
+    if let Some(path) = &a.per_window {
+        let mut text = String::new();
+        for e in &lines {
+            text += &serde_json::to_string(e).context("serialising")?;
+            text.push('\n');
+        }
+        write_output(path, text.as_bytes())?;
+    }
     let mut text = format!(
         "{} windows of {}\n  snapshot  ADE {:.4} m  FDE {:.4} m   weights: {id}\n  cvm       ADE {:.4} m  FDE {:.4} m\n",
         v.windows,

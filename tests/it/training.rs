@@ -118,13 +118,45 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
             .contains("<svg")
     );
     let best = ck.join("best.bpk");
+    let per_window = dir.path().join("per_window.jsonl");
     let eval = ok(&crossloop(
-        &["eval", "windows", "--data", s(&val), "--weights", s(&best)],
+        &[
+            "eval",
+            "windows",
+            "--data",
+            s(&val),
+            "--weights",
+            s(&best),
+            "--per-window",
+            s(&per_window),
+        ],
         None,
     ));
     assert!(
         eval.contains("snapshot  ADE") && eval.contains("cvm       ADE"),
         "{eval}"
+    );
+    // One line per window, in file order, whose mean is the reported ADE.
+    let lines: Vec<Value> = std::fs::read_to_string(&per_window)
+        .expect("per-window errors")
+        .lines()
+        .map(|l| serde_json::from_str(l).expect("json line"))
+        .collect();
+    assert!(!lines.is_empty());
+    assert!(lines.iter().enumerate().all(|(i, l)| l["index"] == i));
+    let mean = lines
+        .iter()
+        .map(|l| l["cvm_ade"].as_f64().expect("cvm ade"))
+        .sum::<f64>()
+        / lines.len() as f64;
+    assert!(
+        eval.contains(&format!("cvm       ADE {mean:.4} m")),
+        "{mean} {eval}"
+    );
+    assert!(
+        lines
+            .iter()
+            .all(|l| l["motion"].is_string() && l["ade"].is_f64())
     );
     // The trained weights drive the loop, and the report names them.
     let run = dir.path().join("run.json");

@@ -411,7 +411,8 @@ pub fn future_speed_mps(future: &[[f32; 2]; FUTURE_STEPS]) -> f64 {
 pub const SPEED_CHANGE_MPS: f64 = 0.3;
 
 /// What a window's pedestrian does over its future, for errors by kind of motion.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
 pub enum MotionClass {
     /// Stands (mean speed below [`STANDING_FUTURE_MPS`]).
     Standing,

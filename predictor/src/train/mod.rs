@@ -600,8 +600,34 @@ pub struct MotionSplit {
     pub cvm_ade: f64,
 }
 
+/// One window's errors in a validation.
+#[derive(Clone, Copy, Debug, PartialEq, Serialize)]
+pub struct WindowErrors {
+    /// Index of the window in the dataset.
+    pub index: usize,
+    /// What the pedestrian does over the future.
+    pub motion: MotionClass,
+    /// ADE of the model (m).
+    pub ade: f64,
+    /// FDE of the model (m).
+    pub fde: f64,
+    /// ADE of constant velocity (m).
+    pub cvm_ade: f64,
+    /// FDE of constant velocity (m).
+    pub cvm_fde: f64,
+}
+
 /// ADE/FDE of `model` (inference mode) and of constant velocity on every window of `data`.
 pub fn validate(model: &Snapshot, data: &mut Dataset) -> Result<Validation, TrainError> {
+    validate_each(model, data, |_| {})
+}
+
+/// [`validate`], handing every window's errors to `each` in dataset order.
+pub fn validate_each(
+    model: &Snapshot,
+    data: &mut Dataset,
+    mut each: impl FnMut(WindowErrors),
+) -> Result<Validation, TrainError> {
     let model = crate::fast::FastSnapshot::from_model(&model.valid().to_device(&Device::flex()));
     let (mut sums, mut n) = ([0.0f64; 4], 0usize);
     // Per motion class: windows, model ADE, CVM ADE.
@@ -621,7 +647,16 @@ pub fn validate(model: &Snapshot, data: &mut Dataset) -> Result<Validation, Trai
             for (s, v) in sums.iter_mut().zip([a, f, ca, cf]) {
                 *s += v;
             }
-            let class = &mut split[MotionClass::of(w) as usize];
+            let motion = MotionClass::of(w);
+            each(WindowErrors {
+                index: start + i,
+                motion,
+                ade: a,
+                fde: f,
+                cvm_ade: ca,
+                cvm_fde: cf,
+            });
+            let class = &mut split[motion as usize];
             class.0 += 1;
             class.1 += a;
             class.2 += ca;
