@@ -360,7 +360,8 @@ pub fn variant_windows_drawn(
     loop {
         match variant(seed, index, attempt, duration_s).and_then(|mut s| {
             s.pedestrian_model = model;
-            variant_windows(&s, mode, selection)
+            let seed = s.seed;
+            variant_windows(&s, seed, mode, selection)
         }) {
             Err(_) if attempt + 1 < ATTEMPTS => attempt += 1,
             result => return result,
@@ -368,13 +369,18 @@ pub fn variant_windows_drawn(
     }
 }
 
-/// The benchmark windows of every pedestrian of one run of `scenario` (10 Hz).
+/// The benchmark windows of every pedestrian of the run of `scenario` with `seed` (10 Hz).
 pub fn variant_windows(
     scenario: &Scenario,
+    seed: u64,
     mode: Mode,
     selection: Selection,
 ) -> Result<Vec<Window>, ScenarioError> {
-    let out = runner::run(scenario, &RunOptions::default())?;
+    let opts = RunOptions {
+        seed: Some(seed),
+        ..RunOptions::default()
+    };
+    let out = runner::run(scenario, &opts)?;
     let map = runner::load_map(scenario)?;
     let vectors = MapVectors::from_map(&map);
     let log = track_log(&out.log, &scenario.name);

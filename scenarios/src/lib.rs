@@ -4,6 +4,7 @@
 pub mod batch;
 pub mod builder;
 pub mod compare;
+pub mod crowd;
 pub mod dataset;
 pub mod format;
 pub mod library;

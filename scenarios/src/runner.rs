@@ -13,6 +13,7 @@ use crossloop_sim::agents::pedestrian::{Hesitation, KerbWait, SpeedChange, draw_
 use crossloop_sim::agents::trigger::{SpeedProfile, StartTrigger};
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
 use crossloop_sim::geometry::{Path, heading_of};
+use crossloop_sim::map::road_edge::RoadEdges;
 use crossloop_sim::map::{RoadMap, av2, builtin};
 use crossloop_sim::metrics::SafetyMetrics;
 use crossloop_sim::metrics::accuracy::{self, AccuracyMetrics};
@@ -362,6 +363,9 @@ fn trigger(
     })
 }
 
+/// Mixed into the run's seed for the crowds' draws.
+const CROWD_STREAM: u64 = 0xC0_0D5E_ED00_C0D5;
+
 /// Queues every agent of the scenario through the spawn builder API (a replayed log's first);
 /// per-seed jitter is drawn from a generator seeded with `seed`. Returns what was replayed.
 pub fn queue_agents(
@@ -479,6 +483,7 @@ pub fn queue_agents(
             footprint: pedestrian_footprint(p.size),
             trigger,
             script: (p.motion == Motion::Scripted).then_some(profile),
+            sidewalk: None,
         };
         queue
             .push(spawn_tick, SpawnSpec::Pedestrian(spec))
@@ -495,6 +500,22 @@ pub fn queue_agents(
         queue
             .push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec))
             .map_err(sim_err)?;
+    }
+    if !scenario.crowd.is_empty() {
+        let edges = RoadEdges::of(map);
+        // Their own stream: a crowd changes no other agent's draws.
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ CROWD_STREAM);
+        for (i, c) in scenario.crowd.iter().enumerate() {
+            let field = format!("crowd.{i}");
+            let center = r.point(&c.center, &format!("{field}.center"))?;
+            let members = crate::crowd::members(c, center, &edges, scenario.duration_s, &mut rng)
+                .map_err(|m| scenario.invalid(&field, m))?;
+            for (spawn_s, spec) in members {
+                queue
+                    .push(tick_of(spawn_s), SpawnSpec::Pedestrian(spec))
+                    .map_err(sim_err)?;
+            }
+        }
     }
     Ok(replayed.map(|(report, _)| report))
 }
@@ -600,8 +621,12 @@ pub fn build(
         dt_s: scenario.dt_s,
         record: true,
     };
+    let edges = (!scenario.crowd.is_empty()).then(|| RoadEdges::of(&map));
     let mut sim = Simulation::new(map, config);
     sim.app.insert_resource(queue);
+    if let Some(edges) = edges {
+        sim.app.insert_resource(edges);
+    }
     if let Some(r) = replayed {
         sim.app.insert_resource(Replayed(r));
     }

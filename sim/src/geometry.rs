@@ -2,8 +2,8 @@
 
 use glam::DVec2;
 
-/// Distance from `p` to the segment `a`–`b`.
-pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+/// The point of the segment `a`–`b` nearest to `p`.
+pub fn closest_on_segment(p: DVec2, a: DVec2, b: DVec2) -> DVec2 {
     let ab = b - a;
     let len2 = ab.length_squared();
     let t = if len2 > 0.0 {
@@ -11,7 +11,12 @@ pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
     } else {
         0.0
     };
-    (a + ab * t).distance(p)
+    a + ab * t
+}
+
+/// Distance from `p` to the segment `a`–`b`.
+pub fn point_segment_distance(p: DVec2, a: DVec2, b: DVec2) -> f64 {
+    closest_on_segment(p, a, b).distance(p)
 }
 
 /// Distance from `p` to an oriented box (centre, heading, half extents along and across the

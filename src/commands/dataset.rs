@@ -24,6 +24,28 @@ pub enum DatasetCommand {
     Sim(SimArgs),
     /// Windows from AV2 scenario parquet files and their maps.
     Av2(Av2Args),
+    /// Windows from runs of scenario files (each variant with each of its seeds).
+    Runs(RunsArgs),
+}
+
+/// Arguments of `dataset runs`.
+#[derive(Args, Debug)]
+pub struct RunsArgs {
+    /// Scenario files, folders or `builtin:NAME`.
+    #[arg(required = true)]
+    pub paths: Vec<PathBuf>,
+    /// Seeds (`A..B` or a comma list) instead of each file's.
+    #[arg(long)]
+    pub seeds: Option<String>,
+    /// The model of the pedestrians walking waypoints (default: each file's `pedestrian_model`).
+    #[arg(long, value_parser = ["legs", "headed"])]
+    pub pedestrian_model: Option<String>,
+    /// Parallel runs.
+    #[arg(long, default_value_t = 1)]
+    pub jobs: usize,
+    /// Features and output.
+    #[command(flatten)]
+    pub features: FeatureArgs,
 }
 
 /// Feature options shared by both sources.
@@ -85,6 +107,7 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
     match cmd {
         DatasetCommand::Sim(a) => sim(a),
         DatasetCommand::Av2(a) => from_av2(a),
+        DatasetCommand::Runs(a) => from_runs(a),
     }
 }
 
@@ -202,6 +225,61 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
     }
     let stats = WindowStats::of_futures(&all);
     finish(writer, &f.out, &stats)
+}
+
+fn from_runs(a: RunsArgs) -> anyhow::Result<()> {
+    let plan = super::batch::prepare(&super::batch::BatchArgs {
+        paths: a.paths.clone(),
+        predictors: Some(vec!["none".into()]),
+        planner: None,
+        peer_timeout: crossloop_sim::peer::DEFAULT_TIMEOUT_S,
+        seeds: a.seeds.clone(),
+        jobs: a.jobs,
+        shard: None,
+        out: a.features.out.clone(),
+        junit: None,
+        sweeps: Vec::new(),
+        perception: None,
+        replay: super::ReplayArgs {
+            pedestrian_model: a.pedestrian_model.clone(),
+            ..Default::default()
+        },
+        resume: false,
+        weights: None,
+    })?;
+    let f = &a.features;
+    let source = format!(
+        "crossloop dataset runs {} ({} runs)",
+        a.paths
+            .iter()
+            .map(|p| p.display().to_string())
+            .collect::<Vec<_>>()
+            .join(" "),
+        plan.jobs.len()
+    );
+    let mut writer = DatasetWriter::create(&f.out, &header(f, source))?;
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(a.jobs)
+        .build()
+        .context("thread pool")?;
+    let (mode, selection) = (f.mode.into(), f.selection.into());
+    let runs: Vec<anyhow::Result<Vec<Window>>> = pool.install(|| {
+        plan.jobs
+            .par_iter()
+            .map(|job| {
+                dataset::variant_windows(&job.scenario, job.seed, mode, selection)
+                    .with_context(|| format!("{} (seed {})", job.id(), job.seed))
+            })
+            .collect()
+    });
+    let mut all = Vec::new();
+    for r in runs {
+        for w in r? {
+            writer.push(&w)?;
+            all.push(w.future);
+        }
+    }
+    finish(writer, &f.out, &WindowStats::of_futures(&all))
 }
 
 /// AV2 scenario files: each path that is a file, and every `scenario_*.parquet` below each

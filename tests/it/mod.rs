@@ -8,6 +8,7 @@ mod build;
 mod cli;
 mod cli_safety;
 mod closed_loop;
+mod crowd;
 mod determinism;
 mod external;
 mod fuzz_regressions;

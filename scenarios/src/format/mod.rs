@@ -37,6 +37,7 @@
 //! no_collision = true
 //! ```
 
+pub mod crowd;
 pub mod locate;
 pub mod position;
 pub mod sweep;
@@ -732,6 +733,9 @@ pub struct Scenario {
     /// Parked vehicles and static obstacles.
     #[serde(default)]
     pub obstacle: Vec<ObstacleEntry>,
+    /// Pedestrians that choose their own way along the sidewalks of an area.
+    #[serde(default)]
+    pub crowd: Vec<crowd::CrowdEntry>,
     /// The model that moves the pedestrians walking waypoints (default `legs`; scripted ones
     /// keep their exact profiles under either).
     #[serde(default)]
@@ -927,12 +931,17 @@ impl Scenario {
         self.seeds.clone().unwrap_or_else(|| vec![self.seed])
     }
 
-    /// Number of agents (the ego, pedestrians, vehicles and obstacles).
+    /// Number of agents (the ego, pedestrians, crowd members, vehicles and obstacles).
     pub fn agent_count(&self) -> usize {
-        usize::from(self.ego.is_some())
+        let crowds = self
+            .crowd
+            .iter()
+            .fold(0usize, |n, c| n.saturating_add(c.count));
+        (usize::from(self.ego.is_some())
             + self.pedestrian.len()
             + self.vehicle.len()
-            + self.obstacle.len()
+            + self.obstacle.len())
+        .saturating_add(crowds)
     }
 
     /// Checks a simulated duration against the tick length and the limits (docs/limits.md).
@@ -1063,6 +1072,14 @@ impl Scenario {
                         &format!("must be in [{lo}, {hi}]"),
                     ));
                 }
+            }
+        }
+        for (i, c) in self.crowd.iter().enumerate() {
+            if !pos_ok(&c.center) {
+                return Err(bad(format!("crowd.{i}.center"), &far));
+            }
+            if let Some((key, message)) = c.problem(pmax) {
+                return Err(bad(format!("crowd.{i}.{key}"), &message));
             }
         }
         for (i, p) in self.pedestrian.iter().enumerate() {

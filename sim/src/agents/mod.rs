@@ -9,6 +9,7 @@ pub mod lane_change;
 pub mod pedestrian;
 pub mod replay;
 pub mod route;
+pub mod sidewalk;
 pub mod trigger;
 pub mod vehicle;
 pub mod walker;

@@ -6,10 +6,12 @@
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
+use super::sidewalk::SidewalkWalk;
 use super::trigger::{EgoView, ScriptedWalk, StartTrigger};
 use super::walker::{self, HeadedWalker, Intent, PedestrianModel, WalkerParams};
 use super::{AgentGrid, GridEntry};
 use crate::components::{AgentId, AgentKind, Ego, Footprint, Pose, RoutePath, Velocity};
+use crate::map::road_edge::RoadEdges;
 use crate::record::{ReplayStarts, RunLog, TriggerStart};
 use crate::world::Clock;
 
@@ -153,6 +155,8 @@ pub struct PedestrianBehaviour {
     pub trigger: Option<StartTrigger>,
     /// A scripted walk, which replaces every reaction.
     pub script: Option<ScriptedWalk>,
+    /// A walk along the sidewalk, which sets the way ahead every tick (then it stands).
+    pub sidewalk: Option<SidewalkWalk>,
 }
 
 impl PedestrianBehaviour {
@@ -172,6 +176,7 @@ impl PedestrianBehaviour {
             standing_until_s: None,
             trigger: None,
             script: None,
+            sidewalk: None,
         }
     }
 
@@ -453,9 +458,20 @@ fn desired_velocity(
     b: &mut PedestrianBehaviour,
     p: DVec2,
     grid: &AgentGrid,
+    edges: Option<&RoadEdges>,
     now_s: f64,
     near_cars: &mut Vec<NearCar>,
 ) -> DVec2 {
+    if let Some(walk) = &mut b.sidewalk {
+        let goal = edges.and_then(|e| walk.goal(p, e));
+        b.waypoints.clear();
+        b.waypoints.push(p);
+        b.next = 1;
+        match goal {
+            Some(goal) => b.waypoints.push(goal),
+            None => b.sidewalk = None,
+        }
+    }
     while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
         b.next += 1;
     }
@@ -501,12 +517,13 @@ pub fn step(
     p: DVec2,
     v: DVec2,
     grid: &AgentGrid,
+    edges: Option<&RoadEdges>,
     now_s: f64,
     dt: f64,
     scratch: &mut Scratch,
 ) -> DVec2 {
     let Scratch { near_cars, guards } = scratch;
-    let desired = desired_velocity(b, p, grid, now_s, near_cars);
+    let desired = desired_velocity(b, p, grid, edges, now_s, near_cars);
     let mut accel = (desired - v) / RELAXATION_S;
     add_push(&mut accel, id, p, grid, near_cars);
     guards.clear();
@@ -538,11 +555,12 @@ pub fn step_headed(
     id: AgentId,
     p: DVec2,
     grid: &AgentGrid,
+    edges: Option<&RoadEdges>,
     now_s: f64,
     dt: f64,
     scratch: &mut Scratch,
 ) -> DVec2 {
-    let desired = desired_velocity(b, p, grid, now_s, &mut scratch.near_cars);
+    let desired = desired_velocity(b, p, grid, edges, now_s, &mut scratch.near_cars);
     let speed = desired.length();
     w.state.position = p;
     w.state.preferred_mps = b.desired_speed_mps;
@@ -580,7 +598,7 @@ pub fn walk(
     ego: Query<(&Pose, &Velocity, &RoutePath, &Footprint), With<Ego>>,
     mut peds: Query<WalkingPedestrian, Without<Ego>>,
     replay: Option<Res<ReplayStarts>>,
-    model: Option<Res<PedestrianModel>>,
+    (model, edges): (Option<Res<PedestrianModel>>, Option<Res<RoadEdges>>),
     mut log: ResMut<RunLog>,
 ) {
     let dt = clock.dt_s;
@@ -642,6 +660,7 @@ pub fn walk(
                 *id,
                 p,
                 &grid,
+                edges.as_deref(),
                 clock.time_s(),
                 dt,
                 &mut scratch,
@@ -652,6 +671,7 @@ pub fn walk(
                 p,
                 vel.linear_mps,
                 &grid,
+                edges.as_deref(),
                 clock.time_s(),
                 dt,
                 &mut scratch,

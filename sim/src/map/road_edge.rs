@@ -11,7 +11,7 @@ use super::{RoadMap, polygon_contains};
 const PROBE_M: f64 = 0.05;
 
 /// The road edge of a map, indexed for distance queries.
-#[derive(Clone, Debug)]
+#[derive(Clone, Debug, bevy_ecs::resource::Resource)]
 pub struct RoadEdges {
     edges: SegmentIndex,
     /// Each drivable area's boundary with its bounding box.
@@ -68,6 +68,31 @@ impl RoadEdges {
         }
     }
 
+    /// The point of the road's edge nearest to `p` and the unit normal there that points off
+    /// the road; `None` on a map without drivable areas.
+    pub fn nearest(&self, p: DVec2) -> Option<(DVec2, DVec2)> {
+        let s = self.edges.nearest_iter(p).next()?;
+        let q = crate::geometry::closest_on_segment(p, s.a, s.b);
+        let away = p - q;
+        let normal = if away.length() > 1e-6 {
+            if inside(&self.areas, p) {
+                -away.normalize()
+            } else {
+                away.normalize()
+            }
+        } else {
+            // On the edge: the side of the segment its area does not lie on.
+            let d = (s.b - s.a).normalize_or_zero();
+            let n = DVec2::new(d.y, -d.x);
+            if inside(&self.areas, q + n * PROBE_M) {
+                -n
+            } else {
+                n
+            }
+        };
+        Some((q, normal))
+    }
+
     /// Signed distance (m) from `p` to the road's edge: positive on the carriageway (inside a
     /// drivable area), negative off it; `None` on a map without drivable areas.
     pub fn signed_distance(&self, p: DVec2) -> Option<f64> {
@@ -118,6 +143,13 @@ mod tests {
         // Off the road: 3 m beyond its left edge, 1 m below it.
         assert!((at(-3.0, 5.0) + 3.0).abs() < 1e-9);
         assert!((at(15.0, -1.0) + 1.0).abs() < 1e-9);
+        // The nearest edge point and the normal off the road, from either side.
+        let (q, n) = e.nearest(DVec2::new(-3.0, 5.0)).expect("areas");
+        assert!(q.distance(DVec2::new(0.0, 5.0)) < 1e-9 && n.distance(DVec2::NEG_X) < 1e-9);
+        let (q, n) = e.nearest(DVec2::new(12.0, 9.0)).expect("areas");
+        assert!(q.distance(DVec2::new(12.0, 10.0)) < 1e-9 && n.distance(DVec2::Y) < 1e-9);
+        let (_, n) = e.nearest(DVec2::new(20.0, 4.0)).expect("areas");
+        assert!(n.distance(DVec2::X) < 1e-9, "{n}");
         let none = RoadMap::new("empty".into(), Vec::new(), Vec::new(), Vec::new());
         assert!(RoadEdges::of(&none).signed_distance(DVec2::ZERO).is_none());
     }

@@ -90,7 +90,7 @@ fn legs(w: &Window, frames: &Frames, p0: DVec2, h0: f64) -> Vec<(DVec2, f64)> {
         grid.clear();
         grid.extend(frames.at(w.start + k as i64).iter().copied());
         let now = k as f64 * DT_S;
-        v = pedestrian::step(&mut b, w.id, p, v, &grid, now, DT_S, &mut scratch);
+        v = pedestrian::step(&mut b, w.id, p, v, &grid, None, now, DT_S, &mut scratch);
         p += v * DT_S;
         if v.length_squared() > 1e-4 {
             h = v.y.atan2(v.x);

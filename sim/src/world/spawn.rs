@@ -10,6 +10,7 @@ use crate::agents::pedestrian::{
     Hesitation, KerbWait, PedestrianBehaviour, SpeedChange, draw_startup_s,
 };
 use crate::agents::replay::Replay;
+use crate::agents::sidewalk::SidewalkWalk;
 use crate::agents::trigger::{ScriptedWalk, SpeedProfile, StartTrigger};
 use crate::agents::vehicle::{Controls, DriverMemory, IdmDriver};
 use crate::agents::walker::{HeadedWalker, PedestrianModel};
@@ -123,6 +124,9 @@ pub struct PedestrianSpec {
     pub trigger: Option<StartTrigger>,
     /// Optional scripted walk along the waypoints (no reactions to anything).
     pub script: Option<SpeedProfile>,
+    /// Optional walk along the sidewalk from the first waypoint (the way ahead chosen as it
+    /// goes; needs the map's [`RoadEdges`](crate::map::road_edge::RoadEdges) resource).
+    pub sidewalk: Option<SidewalkWalk>,
 }
 
 impl PedestrianSpec {
@@ -137,6 +141,7 @@ impl PedestrianSpec {
             footprint: Footprint::PEDESTRIAN,
             trigger: None,
             script: None,
+            sidewalk: None,
         }
     }
 }
@@ -522,6 +527,7 @@ pub fn spawn_due(
                         speed_change: s.speed_change,
                         trigger: s.trigger,
                         script,
+                        sidewalk: s.sidewalk,
                         ..PedestrianBehaviour::new(
                             s.waypoints,
                             s.speed_mps,

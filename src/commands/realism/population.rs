@@ -70,9 +70,8 @@ fn simulate(a: &RealismArgs, model: &'static str) -> anyhow::Result<Population> 
             s.source.display(),
             s.dt_s
         );
-        let key = runner::map_path(s);
-        if !edges.contains_key(&key) {
-            edges.insert(key, RoadEdges::of(&runner::load_map(s)?));
+        if let std::collections::btree_map::Entry::Vacant(e) = edges.entry(runner::map_path(s)) {
+            e.insert(RoadEdges::of(&runner::load_map(s)?));
         }
     }
     let choice = plan.choices.get("none").context("predictor prepared")?;

@@ -1,0 +1,134 @@
+//! `[[crowd]]`: pedestrians that choose their own way along the sidewalks walk the kerb at
+//! their distance from it (around the corners of an intersection), under either pedestrian
+//! model, the same for the same seed; a crowd that does not fit or a bad key is refused with
+//! its place in the file.
+
+use std::path::Path;
+
+use crossloop_scenarios::format::Scenario;
+use crossloop_scenarios::runner::{self, RunOptions};
+use crossloop_sim::components::AgentKind;
+use crossloop_sim::map::road_edge::RoadEdges;
+use glam::DVec2;
+
+use super::helpers::{crossloop, s};
+
+fn scenario(model: &str, extra: &str) -> Scenario {
+    let text = format!(
+        r#"
+name = "crowd-test"
+map = "builtin:four_way"
+duration_s = 40.0
+seed = 3
+pedestrian_model = "{model}"
+
+[[crowd]]
+count = 16
+center = [0.0, 0.0]
+radius_m = 40.0
+walk_m = [40.0, 80.0]
+{extra}
+"#
+    );
+    Scenario::parse(&text, Path::new("crowd.toml")).expect("valid")
+}
+
+#[test]
+fn a_crowd_walks_the_sidewalks_round_the_corners_the_same_for_a_seed() {
+    for model in ["headed", "legs"] {
+        let sc = scenario(model, "");
+        let out = runner::run(&sc, &RunOptions::default()).expect("runs");
+        let map = runner::load_map(&sc).expect("map");
+        let edges = RoadEdges::of(&map);
+        let walkers: Vec<_> = out
+            .report
+            .agents
+            .iter()
+            .filter(|a| a.kind == AgentKind::Pedestrian)
+            .collect();
+        assert_eq!(walkers.len(), 16, "{model}");
+        let mut turned = 0;
+        for a in &walkers {
+            let p: Vec<DVec2> = a.positions.iter().map(|&[x, y]| DVec2::new(x, y)).collect();
+            // Off the road all the way, at its own distance from the edge (0.5…6 m), give or
+            // take the corners it cuts and the neighbours it steps round.
+            let d: Vec<f64> = p
+                .iter()
+                .map(|q| -edges.signed_distance(*q).expect("road edge"))
+                .collect();
+            assert!(d.iter().all(|d| (0.0..=7.0).contains(d)), "{model}: {d:?}");
+            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            assert!(
+                d.iter().all(|x| (x - mean).abs() < 1.2),
+                "{model}: strays off its line: {d:?}"
+            );
+            let walked: f64 = p.windows(2).map(|w| w[0].distance(w[1])).sum();
+            assert!(walked > 15.0, "{model}: walked only {walked} m");
+            let (first, last) = (p[1] - p[0], p[p.len() - 1] - p[p.len() - 2]);
+            if first.length() > 1e-3 && last.length() > 1e-3 && first.angle_to(last).abs() > 1.2 {
+                turned += 1;
+            }
+        }
+        // On a four-way junction's sidewalks some walks go round a corner.
+        assert!(turned > 0, "{model}: nobody rounded a corner");
+        let again = runner::run(&sc, &RunOptions::default()).expect("runs");
+        let json = |o: &runner::RunOutput| serde_json::to_string(&o.report).expect("json");
+        assert_eq!(
+            json(&out),
+            json(&again),
+            "{model}: not the same for the same seed"
+        );
+    }
+}
+
+#[test]
+fn a_crowd_that_does_not_fit_or_has_a_bad_key_is_refused_with_its_place() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let write = |name: &str, body: &str| {
+        let p = dir.path().join(name);
+        std::fs::write(
+            &p,
+            format!(
+                "name = \"c\"\nmap = \"builtin:straight_crosswalk\"\nduration_s = 10.0\n\n[[crowd]]\n{body}"
+            ),
+        )
+        .expect("write");
+        p
+    };
+    let out = dir.path().join("out.jsonl");
+    let batch = |file: &Path| crossloop(&["batch", s(file), "--out", s(&out)]);
+    let full = write(
+        "full.toml",
+        "count = 300\ncenter = [100.0, 0.0]\nradius_m = 3.0\n",
+    );
+    let o = batch(&full);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("full.toml") && err.contains("of 300 members"),
+        "{err}"
+    );
+    let typo = write(
+        "typo.toml",
+        "count = 3\ncentre = [100.0, 0.0]\nradius_m = 3.0\n",
+    );
+    let o = batch(&typo);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("typo.toml:7:1") && err.contains("centre"),
+        "{err}"
+    );
+    let bad = write(
+        "bad.toml",
+        "count = 3\ncenter = [100.0, 0.0]\nradius_m = 3.0\nwalk_m = [50.0, 10.0]\n",
+    );
+    let o = batch(&bad);
+    let err = String::from_utf8_lossy(&o.stderr);
+    assert_eq!(o.status.code(), Some(2), "{err}");
+    assert!(
+        err.contains("bad.toml:9") && err.contains("walk_m"),
+        "{err}"
+    );
+    assert!(!out.exists(), "nothing is written");
+}
