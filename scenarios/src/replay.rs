@@ -351,8 +351,9 @@ pub fn queue(
     Ok((report, ego))
 }
 
-/// The hand-over of track `t` under `agents`, not before tick `from_tick`: a pedestrian walks
-/// to its last logged position at its mean logged walking speed; a vehicle, bus or motorcycle
+/// The hand-over of track `t` under `agents`, not before tick `from_tick`: a pedestrian walks at
+/// its mean logged walking speed, along the sidewalk for its logged length when it walks off the
+/// road, else to its last logged position ([`HandoverTo::Walker`]); a vehicle, bus or motorcycle
 /// drives its matched lanes from the first step it moves (one that never moves, or moves off
 /// the lanes, stays replayed).
 fn handover(
@@ -377,11 +378,19 @@ fn handover(
             } else {
                 walking.iter().sum::<f64>() / walking.len() as f64
             };
+            let from = step_of_tick(from_tick);
+            let ahead: Vec<DVec2> = t
+                .states
+                .iter()
+                .filter(|s| s.timestep >= from)
+                .map(|s| s.position)
+                .collect();
             Some(Handover {
                 tick: from_tick,
                 to: HandoverTo::Walker {
                     destination: t.states.last()?.position,
                     speed_mps: speed.clamp(0.5, 2.5),
+                    walk_m: ahead.windows(2).map(|w| w[0].distance(w[1])).sum(),
                 },
             })
         }

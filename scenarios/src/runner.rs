@@ -29,8 +29,8 @@ use rand::{Rng, SeedableRng};
 use serde::{Deserialize, Serialize};
 
 use crate::format::{
-    AfterHesitation, EgoEntry, Motion, PlannerName, Position, Scenario, ScenarioError, Side,
-    SizeClass, SizeEntry, TriggerEntry, kmh_to_mps,
+    AfterHesitation, EgoEntry, Motion, PlannerName, Position, ReplayAgents, Scenario,
+    ScenarioError, Side, SizeClass, SizeEntry, TriggerEntry, kmh_to_mps,
 };
 
 /// Command-line overrides of a scenario, and the planner.
@@ -621,7 +621,11 @@ pub fn build(
         dt_s: scenario.dt_s,
         record: true,
     };
-    let edges = (!scenario.crowd.is_empty()).then(|| RoadEdges::of(&map));
+    let reactive_pedestrians = scenario
+        .replay
+        .as_ref()
+        .is_some_and(|r| r.agents == ReplayAgents::Reactive);
+    let edges = (!scenario.crowd.is_empty() || reactive_pedestrians).then(|| RoadEdges::of(&map));
     let mut sim = Simulation::new(map, config);
     sim.app.insert_resource(queue);
     if let Some(edges) = edges {

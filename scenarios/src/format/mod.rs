@@ -655,8 +655,8 @@ pub enum ReplayAgents {
     /// Logged vehicles become IDM drivers on their matched lanes once they move; pedestrians
     /// stay as logged.
     ReactiveVehicles,
-    /// Vehicles as with `reactive-vehicles`, and pedestrians hand over to the pedestrian model,
-    /// walking to their last logged position.
+    /// Vehicles as with `reactive-vehicles`, and pedestrians hand over to the pedestrian model:
+    /// along the sidewalk when they walk off the road, else to their last logged position.
     Reactive,
 }
 

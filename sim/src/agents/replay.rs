@@ -12,9 +12,11 @@ use bevy_ecs::prelude::*;
 use glam::DVec2;
 
 use super::pedestrian::PedestrianBehaviour;
+use super::sidewalk::{FROM_EDGE_RANGE_M, SidewalkWalk};
 use crate::components::{Pose, RoutePath, Velocity};
 use crate::geometry::{Path, wrap_angle};
 use crate::map::RoadMap;
+use crate::map::road_edge::RoadEdges;
 use crate::world::Clock;
 
 /// Fraction of a step within which a time counts as the logged step itself.
@@ -113,12 +115,16 @@ impl LoggedPath {
 /// What a replayed agent becomes at its hand-over.
 #[derive(Clone, Debug)]
 pub enum HandoverTo {
-    /// The simulator's pedestrian model, walking to `destination` at `speed_mps`.
+    /// The simulator's pedestrian model at `speed_mps`: one walking off the road goes on along
+    /// the sidewalk (at its distance from the road's edge, the way it walks) for as far as the
+    /// log has it walk; any other walks to `destination`.
     Walker {
-        /// Where it walks (its last logged position).
+        /// Where it walks when it does not walk the sidewalk (its last logged position).
         destination: DVec2,
         /// Desired walking speed (m/s).
         speed_mps: f64,
+        /// The length of its logged path from the hand-over on (m).
+        walk_m: f64,
     },
     /// An IDM driver on `path` (the lanes matched from its logged path).
     Driver {
@@ -174,11 +180,31 @@ pub fn move_replayed(
     }
 }
 
+/// Slowest walk handed over to the sidewalk (m/s): slower ones stand or shuffle, and their way
+/// says nothing.
+const SIDEWALK_HANDOVER_MPS: f64 = 0.3;
+
+/// The sidewalk walk of a pedestrian at `p` moving at `v` off the road, for `walk_m`; `None`
+/// on the road, standing, or without a road edge.
+fn sidewalk_handover(p: DVec2, v: DVec2, walk_m: f64, edges: &RoadEdges) -> Option<SidewalkWalk> {
+    let off = -edges.signed_distance(p)?;
+    if v.length() < SIDEWALK_HANDOVER_MPS || off < FROM_EDGE_RANGE_M.0 || walk_m <= 0.0 {
+        return None;
+    }
+    let (_, n) = edges.nearest(p)?;
+    let side = if v.dot(n.perp()) >= 0.0 { 1.0 } else { -1.0 };
+    Some(SidewalkWalk::new(
+        off.min(FROM_EDGE_RANGE_M.1),
+        side,
+        walk_m,
+    ))
+}
+
 /// Hands replayed agents whose hand-over tick has come to the walker or driver model.
 pub fn hand_over(
     mut commands: Commands,
     clock: Res<Clock>,
-    map: Res<RoadMap>,
+    (map, edges): (Res<RoadMap>, Option<Res<RoadEdges>>),
     q: Query<(Entity, &Replay, &Pose, &Velocity)>,
 ) {
     for (entity, replay, pose, vel) in &q {
@@ -191,10 +217,21 @@ pub fn hand_over(
             HandoverTo::Walker {
                 destination,
                 speed_mps,
+                walk_m,
             } => {
-                e.insert(PedestrianBehaviour {
-                    leaves_at_end: !map.on_road(*destination),
-                    ..PedestrianBehaviour::new(vec![pose.position, *destination], *speed_mps, None)
+                let p = pose.position;
+                let sidewalk = edges
+                    .as_deref()
+                    .and_then(|edges| sidewalk_handover(p, vel.linear_mps, *walk_m, edges));
+                e.insert(match sidewalk {
+                    Some(walk) => PedestrianBehaviour {
+                        sidewalk: Some(walk),
+                        ..PedestrianBehaviour::new(vec![p, p + vel.linear_mps], *speed_mps, None)
+                    },
+                    None => PedestrianBehaviour {
+                        leaves_at_end: !map.on_road(*destination),
+                        ..PedestrianBehaviour::new(vec![p, *destination], *speed_mps, None)
+                    },
                 });
             }
             HandoverTo::Driver {
@@ -224,6 +261,31 @@ mod tests {
             heading_rad: h,
             velocity_mps: DVec2::new(x, 0.0),
         }
+    }
+
+    #[test]
+    fn a_pedestrian_walking_off_the_road_is_handed_to_the_sidewalk_the_way_it_walks() {
+        use crate::map::DrivableArea;
+        // A road along x, y in 0…10.
+        let boundary = [(-50.0, 0.0), (50.0, 0.0), (50.0, 10.0), (-50.0, 10.0)]
+            .map(|(x, y)| DVec2::new(x, y))
+            .to_vec();
+        let edges = RoadEdges::of(&RoadMap::new(
+            "road".into(),
+            Vec::new(),
+            Vec::new(),
+            vec![DrivableArea { id: 1, boundary }],
+        ));
+        let below = DVec2::new(0.0, -3.0);
+        let east = sidewalk_handover(below, DVec2::new(1.2, 0.1), 40.0, &edges).expect("walks");
+        assert_eq!((east.offset_m, east.remaining_m), (3.0, 40.0));
+        assert!(east.tangent(-DVec2::Y).distance(DVec2::X) < 1e-12);
+        let west = sidewalk_handover(below, DVec2::new(-1.2, 0.0), 40.0, &edges).expect("walks");
+        assert!(west.tangent(-DVec2::Y).distance(DVec2::NEG_X) < 1e-12);
+        // Standing, on the road, or with nothing left to walk: no sidewalk walk.
+        assert!(sidewalk_handover(below, DVec2::new(0.1, 0.0), 40.0, &edges).is_none());
+        assert!(sidewalk_handover(DVec2::new(0.0, 5.0), DVec2::X, 40.0, &edges).is_none());
+        assert!(sidewalk_handover(below, DVec2::X, 0.0, &edges).is_none());
     }
 
     #[test]
