@@ -23,6 +23,11 @@ const SPACING_M: f64 = 1.0;
 const LINE_TOLERANCE_M: f64 = 0.3;
 /// The slowest and fastest drawn pace (m/s).
 const PACE_MPS: (f64, f64) = (0.5, 2.2);
+/// Median of a member's critical gap at the kerb (s): the middle of the 5.5–6 s that
+/// observations of pedestrians' accepted gaps give (issue 34's brief); lognormal.
+const CRITICAL_GAP_MEDIAN_S: f64 = 5.75;
+/// Standard deviation of its logarithm (assumed, not fitted: the logs hold no crossing).
+const CRITICAL_GAP_LOG_SD: f64 = 0.25;
 
 /// The members of crowd `entry` around `center`, drawn from `rng`, as (spawn time, spec); an
 /// error message when the area's sidewalks have no room for them all.
@@ -37,6 +42,8 @@ pub fn members(
     let pace =
         Normal::new(params.speed_mean_mps, params.speed_sd_mps).map_err(|e| e.to_string())?;
     let from_edge = Normal::new(FROM_EDGE_M, FROM_EDGE_SD_M).map_err(|e| e.to_string())?;
+    let critical_gap = rand_distr::LogNormal::new(CRITICAL_GAP_MEDIAN_S.ln(), CRITICAL_GAP_LOG_SD)
+        .map_err(|e| e.to_string())?;
     let mut starts: Vec<DVec2> = Vec::with_capacity(entry.count);
     let mut out = Vec::with_capacity(entry.count);
     for k in 0..entry.count {
@@ -73,7 +80,11 @@ pub fn members(
             .then(|| StartTrigger::AtTime {
                 at_s: entry.spawn_s + rng.random_range(0.0..=duration_s),
             });
-        let walk = SidewalkWalk::new(offset, side, walk_m);
+        let walk = SidewalkWalk::new(offset, side, walk_m).crossing_at_crosswalks(
+            entry.cross_share,
+            critical_gap.sample(rng),
+            rng.random(),
+        );
         let ahead = p + walk.tangent(normal) * LOOKAHEAD_M;
         out.push((
             entry.spawn_s,
@@ -103,6 +114,7 @@ mod tests {
             walk_m: [30.0, 300.0],
             standing_share: 0.5,
             spawn_s: 1.0,
+            cross_share: 0.0,
         }
     }
 

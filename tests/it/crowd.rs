@@ -57,10 +57,16 @@ fn a_crowd_walks_the_sidewalks_round_the_corners_the_same_for_a_seed() {
                 .map(|q| -edges.signed_distance(*q).expect("road edge"))
                 .collect();
             assert!(d.iter().all(|d| (0.0..=7.0).contains(d)), "{model}: {d:?}");
-            let mean = d.iter().sum::<f64>() / d.len() as f64;
+            // Its line: most of the way within 0.6 m of its median distance (an inner corner
+            // is cut on the diagonal, as people do).
+            let mut sorted = d.clone();
+            sorted.sort_by(f64::total_cmp);
+            let median = sorted[sorted.len() / 2];
+            let off_line = d.iter().filter(|x| (*x - median).abs() > 0.6).count();
             assert!(
-                d.iter().all(|x| (x - mean).abs() < 1.2),
-                "{model}: strays off its line: {d:?}"
+                off_line * 5 < d.len(),
+                "{model}: strays off its line: {off_line} of {} steps",
+                d.len()
             );
             let walked: f64 = p.windows(2).map(|w| w[0].distance(w[1])).sum();
             assert!(walked > 15.0, "{model}: walked only {walked} m");
@@ -131,4 +137,57 @@ fn a_crowd_that_does_not_fit_or_has_a_bad_key_is_refused_with_its_place() {
         "{err}"
     );
     assert!(!out.exists(), "nothing is written");
+}
+
+#[test]
+fn crowd_members_cross_at_the_crosswalk_in_a_gap_and_walk_on_along_the_far_side() {
+    let text = r#"
+name = "crowd-crossing"
+map = "builtin:straight_crosswalk"
+duration_s = 60.0
+seed = 5
+pedestrian_model = "headed"
+
+[ego]
+start = [10.0, -1.75]
+goal = [190.0, -1.75]
+speed_kmh = 40.0
+
+[[crowd]]
+count = 12
+center = [100.0, 0.0]
+radius_m = 25.0
+walk_m = [60.0, 90.0]
+cross_share = 1.0
+"#;
+    let sc = Scenario::parse(text, Path::new("crossing.toml")).expect("valid");
+    let out = runner::run(&sc, &RunOptions::default()).expect("runs");
+    assert_eq!(out.report.safety.collisions, 0, "{:?}", out.report.safety);
+    let map = runner::load_map(&sc).expect("map");
+    let edges = RoadEdges::of(&map);
+    let mut crossed = 0;
+    for a in out
+        .report
+        .agents
+        .iter()
+        .filter(|a| a.kind == AgentKind::Pedestrian)
+    {
+        let (first, last) = (a.positions[0], a.positions[a.positions.len() - 1]);
+        if first[1].signum() != last[1].signum() {
+            crossed += 1;
+            // Across on the crosswalk (x 98…102), not anywhere.
+            for p in &a.positions {
+                let q = DVec2::new(p[0], p[1]);
+                if edges.signed_distance(q).expect("road") > 0.5 {
+                    assert!((96.5..=103.5).contains(&p[0]), "off the crosswalk at {q}");
+                }
+            }
+        }
+        let end = DVec2::new(last[0], last[1]);
+        assert!(
+            edges.signed_distance(end).expect("road") < 0.0,
+            "ends on the road at {end}"
+        );
+    }
+    assert!(crossed >= 3, "only {crossed} of 12 crossed");
 }

@@ -31,6 +31,10 @@ pub struct CrowdEntry {
     /// When the crowd appears (s).
     #[serde(default)]
     pub spawn_s: f64,
+    /// Chance that a member crosses the road at a crosswalk it comes to (waiting at the kerb for
+    /// a gap of at least its own critical gap), then walks on along the far sidewalk (default 0).
+    #[serde(default)]
+    pub cross_share: f64,
 }
 
 fn default_walk_m() -> [f64; 2] {
@@ -60,6 +64,9 @@ impl CrowdEntry {
         }
         if !(self.standing_share.is_finite() && (0.0..=1.0).contains(&self.standing_share)) {
             return Some(("standing_share", "must be in [0, 1]".into()));
+        }
+        if !(self.cross_share.is_finite() && (0.0..=1.0).contains(&self.cross_share)) {
+            return Some(("cross_share", "must be in [0, 1]".into()));
         }
         if let Some(v) = self.speed_kmh
             && !(v.is_finite() && v > 0.0 && v / 3.6 <= max_speed_mps)

@@ -6,11 +6,12 @@
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
-use super::sidewalk::SidewalkWalk;
+use super::sidewalk::{Ahead, SidewalkWalk, Sidewalks};
 use super::trigger::{EgoView, ScriptedWalk, StartTrigger};
 use super::walker::{self, HeadedWalker, Intent, PedestrianModel, WalkerParams};
 use super::{AgentGrid, GridEntry};
 use crate::components::{AgentId, AgentKind, Ego, Footprint, Pose, RoutePath, Velocity};
+use crate::map::RoadMap;
 use crate::map::road_edge::RoadEdges;
 use crate::record::{ReplayStarts, RunLog, TriggerStart};
 use crate::world::Clock;
@@ -458,18 +459,37 @@ fn desired_velocity(
     b: &mut PedestrianBehaviour,
     p: DVec2,
     grid: &AgentGrid,
-    edges: Option<&RoadEdges>,
+    sidewalks: Option<Sidewalks>,
     now_s: f64,
     near_cars: &mut Vec<NearCar>,
 ) -> DVec2 {
-    if let Some(walk) = &mut b.sidewalk {
-        let goal = edges.and_then(|e| walk.goal(p, e));
-        b.waypoints.clear();
-        b.waypoints.push(p);
-        b.next = 1;
-        match goal {
-            Some(goal) => b.waypoints.push(goal),
-            None => b.sidewalk = None,
+    if let (Some(walk), Some(map)) = (&mut b.sidewalk, sidewalks) {
+        if walk.crossing && b.next >= b.waypoints.len() {
+            walk.rejoin(p, map.edges);
+        }
+        if let Some([kerb, far, line]) = walk.crossing_from(p, map) {
+            b.waypoints.clear();
+            b.waypoints.extend([p, kerb, far, line]);
+            b.next = 1;
+            b.kerb_wait = Some(KerbWait {
+                at_waypoint: 1,
+                min_gap_s: walk.min_gap_s,
+                startup_s: None,
+            });
+            b.gap_accepted = false;
+        } else if !walk.crossing {
+            let ahead = walk.goal(p, map.edges);
+            b.waypoints.clear();
+            b.waypoints.push(p);
+            b.next = 1;
+            match ahead {
+                Ahead::To(goal) => b.waypoints.push(goal),
+                Ahead::Done => b.sidewalk = None,
+                Ahead::Leaves => {
+                    b.sidewalk = None;
+                    b.leaves_at_end = true;
+                }
+            }
         }
     }
     while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
@@ -517,13 +537,13 @@ pub fn step(
     p: DVec2,
     v: DVec2,
     grid: &AgentGrid,
-    edges: Option<&RoadEdges>,
+    sidewalks: Option<Sidewalks>,
     now_s: f64,
     dt: f64,
     scratch: &mut Scratch,
 ) -> DVec2 {
     let Scratch { near_cars, guards } = scratch;
-    let desired = desired_velocity(b, p, grid, edges, now_s, near_cars);
+    let desired = desired_velocity(b, p, grid, sidewalks, now_s, near_cars);
     let mut accel = (desired - v) / RELAXATION_S;
     add_push(&mut accel, id, p, grid, near_cars);
     guards.clear();
@@ -555,12 +575,12 @@ pub fn step_headed(
     id: AgentId,
     p: DVec2,
     grid: &AgentGrid,
-    edges: Option<&RoadEdges>,
+    sidewalks: Option<Sidewalks>,
     now_s: f64,
     dt: f64,
     scratch: &mut Scratch,
 ) -> DVec2 {
-    let desired = desired_velocity(b, p, grid, edges, now_s, &mut scratch.near_cars);
+    let desired = desired_velocity(b, p, grid, sidewalks, now_s, &mut scratch.near_cars);
     let speed = desired.length();
     w.state.position = p;
     w.state.preferred_mps = b.desired_speed_mps;
@@ -598,7 +618,11 @@ pub fn walk(
     ego: Query<(&Pose, &Velocity, &RoutePath, &Footprint), With<Ego>>,
     mut peds: Query<WalkingPedestrian, Without<Ego>>,
     replay: Option<Res<ReplayStarts>>,
-    (model, edges): (Option<Res<PedestrianModel>>, Option<Res<RoadEdges>>),
+    (model, edges, map): (
+        Option<Res<PedestrianModel>>,
+        Option<Res<RoadEdges>>,
+        Res<RoadMap>,
+    ),
     mut log: ResMut<RunLog>,
 ) {
     let dt = clock.dt_s;
@@ -609,6 +633,10 @@ pub fn walk(
         accel_mps2: vel.accel_mps2,
     });
     let mut scratch = Scratch::default();
+    let sidewalks = edges.as_deref().map(|edges| Sidewalks {
+        edges,
+        crosswalks: &map.crosswalks,
+    });
     // The fitted rate of random stops is not used in scenarios: their stops are their author's
     // (hesitations, kerb waits, gaps).
     let headed = match model.as_deref() {
@@ -660,7 +688,7 @@ pub fn walk(
                 *id,
                 p,
                 &grid,
-                edges.as_deref(),
+                sidewalks,
                 clock.time_s(),
                 dt,
                 &mut scratch,
@@ -671,7 +699,7 @@ pub fn walk(
                 p,
                 vel.linear_mps,
                 &grid,
-                edges.as_deref(),
+                sidewalks,
                 clock.time_s(),
                 dt,
                 &mut scratch,

@@ -10,10 +10,16 @@ use super::{RoadMap, polygon_contains};
 /// road's edge.
 const PROBE_M: f64 = 0.05;
 
+/// How near a lane's end an edge runs to count as the road's cut end at the map's border (m).
+const LANE_END_M: f64 = 0.3;
+
 /// The road edge of a map, indexed for distance queries.
 #[derive(Clone, Debug, bevy_ecs::resource::Resource)]
 pub struct RoadEdges {
     edges: SegmentIndex,
+    /// Per edge (a segment's `owner`), whether it is where the map cuts the road off (a lane
+    /// ends on it) rather than a kerb.
+    cut: Vec<bool>,
     /// Each drivable area's boundary with its bounding box.
     areas: Vec<(Vec<DVec2>, DVec2, DVec2)>,
 }
@@ -40,8 +46,16 @@ impl RoadEdges {
                 (a.boundary.clone(), lo, hi)
             })
             .collect();
+        let lane_ends: Vec<DVec2> = map
+            .lanes
+            .iter()
+            .flat_map(|l| [l.centerline.first(), l.centerline.last()])
+            .flatten()
+            .copied()
+            .collect();
         let mut edges = Vec::new();
-        for (owner, (ring, _, _)) in areas.iter().enumerate() {
+        let mut cut = Vec::new();
+        for (ring, _, _) in &areas {
             let outward = if twice_area(ring) >= 0.0 { 1.0 } else { -1.0 };
             for i in 0..ring.len() {
                 let (a, b) = (ring[i], ring[(i + 1) % ring.len()]);
@@ -53,19 +67,35 @@ impl RoadEdges {
                 let normal = DVec2::new(d.y, -d.x) / len * outward;
                 let probe = 0.5 * (a + b) + normal * PROBE_M;
                 if !inside(&areas, probe) {
+                    cut.push(
+                        lane_ends.iter().any(|e| {
+                            crate::geometry::point_segment_distance(*e, a, b) < LANE_END_M
+                        }),
+                    );
                     edges.push(MapSegment {
                         a,
                         b,
                         kind: SegmentKind::DrivableArea,
-                        owner,
+                        owner: edges.len(),
                     });
                 }
             }
         }
         Self {
             edges: SegmentIndex::from_segments(edges),
+            cut,
             areas,
         }
+    }
+
+    /// The nearest point within `r` of `p` where the map cuts the road off (an edge a lane ends
+    /// on, not a kerb), if any.
+    pub fn road_end_within(&self, p: DVec2, r: f64) -> Option<DVec2> {
+        self.edges
+            .nearest_iter(p)
+            .take_while(|s| s.distance(p) <= r)
+            .find(|s| self.cut.get(s.owner).copied().unwrap_or(false))
+            .map(|s| crate::geometry::closest_on_segment(p, s.a, s.b))
     }
 
     /// The point of the road's edge nearest to `p` and the unit normal there that points off
