@@ -121,6 +121,37 @@ pub struct Prepared {
     kept: Vec<BatchRecord>,
 }
 
+/// Every job of `paths` run plainly: no predictor, the files' own planners, `seeds` (default
+/// each file's) and `pedestrian_model` (default each file's); `out` claimed as the output (an
+/// empty path: none).
+pub fn prepare_plain_runs(
+    paths: &[PathBuf],
+    seeds: Option<String>,
+    jobs: usize,
+    out: PathBuf,
+    pedestrian_model: Option<String>,
+) -> anyhow::Result<Prepared> {
+    prepare(&BatchArgs {
+        paths: paths.to_vec(),
+        predictors: Some(vec!["none".into()]),
+        planner: None,
+        peer_timeout: crossloop_sim::peer::DEFAULT_TIMEOUT_S,
+        seeds,
+        jobs,
+        shard: None,
+        out,
+        junit: None,
+        sweeps: Vec::new(),
+        perception: None,
+        replay: super::ReplayArgs {
+            pedestrian_model,
+            ..Default::default()
+        },
+        resume: false,
+        weights: None,
+    })
+}
+
 /// Loads, expands and checks every job; claims the outputs (an empty `out` path: none).
 pub fn prepare(a: &BatchArgs) -> anyhow::Result<Prepared> {
     super::compare::check_jobs(a.jobs)?;

@@ -228,25 +228,13 @@ fn sim(a: SimArgs) -> anyhow::Result<()> {
 }
 
 fn from_runs(a: RunsArgs) -> anyhow::Result<()> {
-    let plan = super::batch::prepare(&super::batch::BatchArgs {
-        paths: a.paths.clone(),
-        predictors: Some(vec!["none".into()]),
-        planner: None,
-        peer_timeout: crossloop_sim::peer::DEFAULT_TIMEOUT_S,
-        seeds: a.seeds.clone(),
-        jobs: a.jobs,
-        shard: None,
-        out: a.features.out.clone(),
-        junit: None,
-        sweeps: Vec::new(),
-        perception: None,
-        replay: super::ReplayArgs {
-            pedestrian_model: a.pedestrian_model.clone(),
-            ..Default::default()
-        },
-        resume: false,
-        weights: None,
-    })?;
+    let plan = super::batch::prepare_plain_runs(
+        &a.paths,
+        a.seeds.clone(),
+        a.jobs,
+        a.features.out.clone(),
+        a.pedestrian_model.clone(),
+    )?;
     let f = &a.features;
     let source = format!(
         "crossloop dataset runs {} ({} runs)",

@@ -1,7 +1,7 @@
 //! `[[crowd]]`: pedestrians that choose their own way along the sidewalks walk the kerb at
 //! their distance from it (around the corners of an intersection), under either pedestrian
 //! model, the same for the same seed; a crowd that does not fit or a bad key is refused with
-//! its place in the file.
+//! its place in the file; `dataset runs` cuts their windows.
 
 use std::path::Path;
 
@@ -190,4 +190,49 @@ cross_share = 1.0
         );
     }
     assert!(crossed >= 3, "only {crossed} of 12 crossed");
+}
+
+#[test]
+fn dataset_runs_cuts_the_windows_of_crowd_runs_the_same_for_any_jobs() {
+    let dir = tempfile::tempdir().expect("tmp");
+    let file = concat!(
+        env!("CARGO_MANIFEST_DIR"),
+        "/scenarios/ambient/four_way_crowd.toml"
+    );
+    let windows = |jobs: &str| {
+        let out = dir.path().join(format!("w{jobs}.windows"));
+        let o = crossloop(&[
+            "dataset",
+            "runs",
+            file,
+            "--seeds",
+            "1..2",
+            "--jobs",
+            jobs,
+            "--out",
+            s(&out),
+        ]);
+        let text = String::from_utf8_lossy(&o.stdout).into_owned();
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        (std::fs::read(&out).expect("windows"), text)
+    };
+    let (one, text) = windows("1");
+    let (two, _) = windows("2");
+    assert!(one == two, "the windows depend on --jobs");
+    let n: usize = text
+        .split_whitespace()
+        .nth(1)
+        .and_then(|w| w.parse().ok())
+        .unwrap_or_else(|| panic!("{text}"));
+    assert!(n > 100, "{text}");
+    let o = crossloop(&[
+        "dataset",
+        "runs",
+        "nowhere.toml",
+        "--out",
+        s(&dir.path().join("x.windows")),
+    ]);
+    assert!(!o.status.success());
+    assert!(String::from_utf8_lossy(&o.stderr).contains("nowhere.toml"));
+    assert!(!dir.path().join("x.windows").exists(), "nothing is written");
 }

@@ -18,7 +18,7 @@ use rayon::prelude::*;
 use serde_json::json;
 
 use super::{RealismArgs, fmt, read_logs};
-use crate::commands::batch::{BatchArgs, prepare};
+use crate::commands::batch::prepare_plain_runs;
 use crate::output::{Outputs, print, write_output};
 
 /// The pedestrian models whose populations are compared, the one `--model` names first.
@@ -42,25 +42,13 @@ struct Population {
 /// Runs every job of the scenarios under pedestrian model `model` (no predictor, the files'
 /// planners) and pools their pedestrians.
 fn simulate(a: &RealismArgs, model: &'static str) -> anyhow::Result<Population> {
-    let plan = prepare(&BatchArgs {
-        paths: a.scenarios.clone(),
-        predictors: Some(vec!["none".into()]),
-        planner: None,
-        peer_timeout: crossloop_sim::peer::DEFAULT_TIMEOUT_S,
-        seeds: a.seeds.clone(),
-        jobs: a.jobs,
-        shard: None,
-        out: PathBuf::new(),
-        junit: None,
-        sweeps: Vec::new(),
-        perception: None,
-        replay: crate::commands::ReplayArgs {
-            pedestrian_model: Some(model.into()),
-            ..Default::default()
-        },
-        resume: false,
-        weights: None,
-    })?;
+    let plan = prepare_plain_runs(
+        &a.scenarios,
+        a.seeds.clone(),
+        a.jobs,
+        PathBuf::new(),
+        Some(model.into()),
+    )?;
     let mut edges: BTreeMap<PathBuf, RoadEdges> = BTreeMap::new();
     for job in &plan.jobs {
         let s = &job.scenario;
