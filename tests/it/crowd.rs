@@ -1,6 +1,6 @@
 //! `[[crowd]]`: pedestrians that choose their own way along the sidewalks walk the kerb at
-//! their distance from it (around the corners of an intersection), under either pedestrian
-//! model, the same for the same seed; a crowd that does not fit or a bad key is refused with
+//! their distance from it (around the corners of an intersection, stopping on the way under the
+//! headed walker), under either pedestrian model, the same for the same seed; a crowd that does not fit or a bad key is refused with
 //! its place in the file; `dataset runs` cuts their windows.
 
 use std::path::Path;
@@ -47,7 +47,7 @@ fn a_crowd_walks_the_sidewalks_round_the_corners_the_same_for_a_seed() {
             .filter(|a| a.kind == AgentKind::Pedestrian)
             .collect();
         assert_eq!(walkers.len(), 16, "{model}");
-        let mut turned = 0;
+        let (mut turned, mut far, mut paused) = (0, 0, 0);
         for a in &walkers {
             let p: Vec<DVec2> = a.positions.iter().map(|&[x, y]| DVec2::new(x, y)).collect();
             // Off the road all the way, at its own distance from the edge (0.5…6 m), give or
@@ -69,14 +69,38 @@ fn a_crowd_walks_the_sidewalks_round_the_corners_the_same_for_a_seed() {
                 d.len()
             );
             let walked: f64 = p.windows(2).map(|w| w[0].distance(w[1])).sum();
-            assert!(walked > 15.0, "{model}: walked only {walked} m");
+            far += usize::from(walked > 15.0);
+            // A stand of 3 s or more before it has walked its shortest walk (40 m): a stop of its
+            // own on the way, not the end of its walk.
+            let steps: Vec<f64> = p.windows(2).map(|w| w[0].distance(w[1])).collect();
+            let mut run = 0;
+            let mut so_far = 0.0;
+            for d in &steps {
+                so_far += d;
+                run = if *d < 0.02 { run + 1 } else { 0 };
+                if run == 30 && so_far > 1.0 && so_far < 38.0 {
+                    paused += 1;
+                    break;
+                }
+            }
             let (first, last) = (p[1] - p[0], p[p.len() - 1] - p[p.len() - 2]);
             if first.length() > 1e-3 && last.length() > 1e-3 && first.angle_to(last).abs() > 1.2 {
                 turned += 1;
             }
         }
-        // On a four-way junction's sidewalks some walks go round a corner.
+        // On a four-way junction's sidewalks some walks go round a corner; most walkers get
+        // far; under the headed walker some stop and stand on the way, as the logged pedestrians
+        // do (its fitted stop rate), under the straight legs none.
         assert!(turned > 0, "{model}: nobody rounded a corner");
+        assert!(
+            far * 4 >= walkers.len() * 3,
+            "{model}: only {far} walked 15 m"
+        );
+        if model == "headed" {
+            assert!(paused > 0, "{model}: nobody stopped on the way");
+        } else {
+            assert_eq!(paused, 0, "{model}");
+        }
         let again = runner::run(&sc, &RunOptions::default()).expect("runs");
         let json = |o: &runner::RunOutput| serde_json::to_string(&o.report).expect("json");
         assert_eq!(

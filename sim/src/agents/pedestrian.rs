@@ -637,15 +637,17 @@ pub fn walk(
         edges,
         crosswalks: &map.crosswalks,
     });
-    // The fitted rate of random stops is not used in scenarios: their stops are their author's
-    // (hesitations, kerb waits, gaps).
-    let headed = match model.as_deref() {
-        Some(PedestrianModel::Headed(p)) => Some(WalkerParams {
-            stop_rate_per_s: 0.0,
-            ..*p
-        }),
+    // The fitted rate of random stops is not used for the pedestrians of a scenario's author:
+    // their stops are the author's (hesitations, kerb waits, gaps). Those that choose their own
+    // way along a sidewalk stop and stand as the logged pedestrians do.
+    let fitted = match model.as_deref() {
+        Some(PedestrianModel::Headed(p)) => Some(*p),
         _ => None,
     };
+    let headed = fitted.map(|p| WalkerParams {
+        stop_rate_per_s: 0.0,
+        ..p
+    });
     for (id, pose, mut vel, mut b, walker) in &mut peds {
         let p = pose.position;
         if !started(
@@ -680,7 +682,9 @@ pub fn walk(
             }
             continue;
         }
-        let v = match (walker, &headed) {
+        let own_way = b.sidewalk.is_some_and(|w| !w.crossing);
+        let params = if own_way { &fitted } else { &headed };
+        let v = match (walker, params) {
             (Some(mut w), Some(params)) => step_headed(
                 &mut b,
                 &mut w,
