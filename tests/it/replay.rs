@@ -289,6 +289,30 @@ fn logged_vehicles_and_pedestrians_hand_over_to_the_models_after_their_logged_pa
         moved_off > 0,
         "the models move agents their own way after the hand-over"
     );
+    // Under the headed walker the handed-over pedestrians get walkers of their own: the same
+    // log before the hand-over, other ways after it.
+    let mut headed = s.clone();
+    headed.pedestrian_model = crossloop_scenarios::format::PedestrianModelName::Headed;
+    let h = run(&headed, &RunOptions::default()).expect("runs");
+    let mut differ = 0;
+    for (id, tick, kind) in &handed {
+        let [a, b] = [&out, &h].map(|o| {
+            o.report
+                .agents
+                .iter()
+                .find(|a| a.id == *id)
+                .expect("in both runs")
+        });
+        let before = (*tick - a.spawn_tick) as usize;
+        assert_eq!(a.positions[..before], b.positions[..before], "{id:?}");
+        if *kind == "pedestrian" && a.positions[before..] != b.positions[before..] {
+            differ += 1;
+        }
+    }
+    assert!(
+        differ > 0,
+        "no handed-over pedestrian walks with its own walker"
+    );
 }
 
 #[test]

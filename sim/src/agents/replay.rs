@@ -13,11 +13,12 @@ use glam::DVec2;
 
 use super::pedestrian::PedestrianBehaviour;
 use super::sidewalk::{FROM_EDGE_RANGE_M, SidewalkWalk};
-use crate::components::{Pose, RoutePath, Velocity};
+use super::walker::{HeadedWalker, PedestrianModel};
+use crate::components::{AgentId, Pose, RoutePath, Velocity};
 use crate::geometry::{Path, wrap_angle};
 use crate::map::RoadMap;
 use crate::map::road_edge::RoadEdges;
-use crate::world::Clock;
+use crate::world::{Clock, SimConfig};
 
 /// Fraction of a step within which a time counts as the logged step itself.
 const ON_STEP: f64 = 1e-9;
@@ -200,14 +201,20 @@ fn sidewalk_handover(p: DVec2, v: DVec2, walk_m: f64, edges: &RoadEdges) -> Opti
     ))
 }
 
-/// Hands replayed agents whose hand-over tick has come to the walker or driver model.
+/// Hands replayed agents whose hand-over tick has come to the walker or driver model (a
+/// pedestrian under the headed walker gets its own walker, from its logged state).
 pub fn hand_over(
     mut commands: Commands,
-    clock: Res<Clock>,
-    (map, edges): (Res<RoadMap>, Option<Res<RoadEdges>>),
-    q: Query<(Entity, &Replay, &Pose, &Velocity)>,
+    (clock, config): (Res<Clock>, Res<SimConfig>),
+    (map, edges, model): (
+        Res<RoadMap>,
+        Option<Res<RoadEdges>>,
+        Option<Res<PedestrianModel>>,
+    ),
+    q: Query<(Entity, &AgentId, &Replay, &Pose, &Velocity)>,
 ) {
-    for (entity, replay, pose, vel) in &q {
+    let headed = matches!(model.as_deref(), Some(PedestrianModel::Headed(_)));
+    for (entity, id, replay, pose, vel) in &q {
         let Some(h) = replay.handover.as_ref().filter(|h| h.tick <= clock.tick) else {
             continue;
         };
@@ -233,6 +240,22 @@ pub fn hand_over(
                         ..PedestrianBehaviour::new(vec![p, *destination], *speed_mps, None)
                     },
                 });
+                if headed {
+                    let v = vel.linear_mps;
+                    let heading = if v.length() > 1e-6 {
+                        crate::geometry::heading_of(v)
+                    } else {
+                        pose.heading_rad
+                    };
+                    e.insert(HeadedWalker::new(
+                        p,
+                        heading,
+                        v.length(),
+                        *speed_mps,
+                        config.seed,
+                        u64::from(id.0),
+                    ));
+                }
             }
             HandoverTo::Driver {
                 path,
