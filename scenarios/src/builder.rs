@@ -153,6 +153,11 @@ impl ScenarioBuilder {
         self.push("obstacle", o)
     }
 
+    /// Adds a crowd of pedestrians that choose their own way.
+    pub fn crowd(self, c: crate::format::crowd::CrowdEntry) -> Self {
+        self.push("crowd", c)
+    }
+
     /// Assertions.
     pub fn expect(self, e: ExpectEntry) -> Self {
         self.put("expect", e)

@@ -1,6 +1,7 @@
 //! Training windows from simulated traffic: seeded, procedurally drawn scenario variants on the
 //! built-in maps (crossings at crosswalks and mid-block, walking along sidewalks, waiting at
-//! kerbs, hesitating and turning back, stop-and-go, groups, pedestrians reacting to vehicles),
+//! kerbs, hesitating and turning back, stop-and-go, groups, pedestrians reacting to vehicles, a
+//! crowd choosing its own way along the sidewalks),
 //! run headless and cut into the AV2 benchmark windows of every pedestrian.
 //!
 //! Only the built-in maps are used: the windows (and weights trained on them) derive from
@@ -16,6 +17,7 @@ use rand_chacha::ChaCha8Rng;
 use rand_distr::{Distribution, Normal};
 
 use crate::builder::ScenarioBuilder;
+use crate::format::crowd::CrowdEntry;
 use crate::format::{
     AfterHesitation, EgoEntry, HesitateEntry, KerbWaitEntry, Motion, PedestrianEntry,
     PedestrianModelName, Position, Scenario, ScenarioError, Side, SpeedChangeEntry, TriggerEntry,
@@ -35,6 +37,8 @@ pub const STANDING_SHARE: f64 = 0.45;
 const SIDEWALK_FROM_EDGE_M: f64 = 2.5;
 /// How far a walker strays from that line (m; uniform ±).
 const SIDEWALK_SPREAD_M: f64 = 0.5;
+/// Chance that a crowd member crosses at a crosswalk it comes to (as `scenarios/ambient/`).
+const CROWD_CROSS_SHARE: f64 = 0.3;
 /// Attempts at drawing a runnable variant (a drawn spawn may overlap another agent).
 const ATTEMPTS: u64 = 8;
 
@@ -50,6 +54,8 @@ struct Sidewalk {
 /// Where things can go on a built-in map.
 struct Layout {
     map: &'static str,
+    /// Centre and radius of the area the crowd starts in.
+    crowd_area: (DVec2, f64),
     sidewalks: Vec<Sidewalk>,
     /// Lane-following trips (start, goal) for the ego and other vehicles.
     trips: Vec<(DVec2, DVec2)>,
@@ -142,18 +148,21 @@ fn layouts() -> Vec<Layout> {
     vec![
         Layout {
             map: "straight_crosswalk",
+            crowd_area: (v(100.0, 0.0), 80.0),
             sidewalks: s1,
             trips: t1,
             crosswalks: crosswalks("straight_crosswalk"),
         },
         Layout {
             map: "two_lane",
+            crowd_area: (v(200.0, 0.0), 150.0),
             sidewalks: s2,
             trips: t2,
             crosswalks: crosswalks("two_lane"),
         },
         Layout {
             map: "four_way",
+            crowd_area: (v(0.0, 0.0), 50.0),
             sidewalks: s3,
             trips: t3,
             crosswalks: crosswalks("four_way"),
@@ -343,6 +352,19 @@ pub fn variant(
         }
         b = b.pedestrian(p);
     }
+    // Pedestrians that choose their own way along the sidewalks, stopping, crossing at the
+    // crosswalks (docs/scenarios.md).
+    let (center, radius_m) = layout.crowd_area;
+    b = b.crowd(CrowdEntry {
+        count: rng.random_range(2..=6),
+        center: point(center),
+        radius_m,
+        speed_kmh: None,
+        walk_m: [20.0, 150.0],
+        standing_share: STANDING_SHARE,
+        spawn_s: 0.0,
+        cross_share: CROWD_CROSS_SHARE,
+    });
     b.build()
 }
 
