@@ -1,6 +1,7 @@
 //! Pedestrians that choose their own way along the sidewalks: a walker that follows the road's
 //! edge at its own distance from it — along straight kerbs, around corners and bends — for the
-//! distance it means to walk, on any map with drivable areas (built-in or AV2).
+//! distance it means to walk, crosses at the crosswalks it chooses, and leaves where the map cuts
+//! the road off, on any map with drivable areas (built-in or AV2).
 
 use glam::DVec2;
 
