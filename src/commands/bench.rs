@@ -4,9 +4,11 @@ use std::time::Instant;
 
 use clap::{Args, Subcommand};
 use crossloop_planner::PlannerPlugin;
+use crossloop_sim::agents::sidewalk::SidewalkWalk;
 use crossloop_sim::geometry::Path;
 use crossloop_sim::limits::{MAX_AGENTS, MAX_DURATION_S, MAX_JOBS, MAX_TICKS};
 use crossloop_sim::map::builtin;
+use crossloop_sim::map::road_edge::RoadEdges;
 use crossloop_sim::perception::SensorModel;
 use crossloop_sim::world::spawn::{
     EgoSpec, ParkedSpec, PedestrianSpec, SpawnQueue, SpawnSpec, VehicleSpec,
@@ -161,6 +163,10 @@ pub struct TickArgs {
     /// The model of the pedestrians (docs/realism.md).
     #[arg(long, value_enum, default_value = "legs")]
     pub pedestrian_model: super::dataset::PedestrianModelArg,
+    /// Pedestrians choose their own way along the road's edge, each at its own distance from it
+    /// (what a `[[crowd]]` member does every tick), instead of walking to a point.
+    #[arg(long)]
+    pub own_way: bool,
 }
 
 /// Sensor model of `bench tick`.
@@ -296,11 +302,17 @@ fn replay(args: ReplayBenchArgs) -> anyhow::Result<()> {
 }
 
 /// A world of `n` agents at constant density: one ego, 10 % vehicles on parallel straight paths
-/// (40 m apart in lanes 4 m apart), the rest pedestrians on a 3 m grid walking to random points;
-/// `parked` cars stand in a row 6 m apart at y = 12 m, between the ego's road and the
-/// pedestrians.
-pub fn bench_world(n: usize, parked: usize, seed: u64) -> anyhow::Result<Simulation> {
+/// (40 m apart in lanes 4 m apart), the rest pedestrians on a 3 m grid walking to random points
+/// (with `own_way`: along the road's edge, each at its distance from it, either way); `parked`
+/// cars stand in a row 6 m apart at y = 12 m, between the ego's road and the pedestrians.
+pub fn bench_world(
+    n: usize,
+    parked: usize,
+    seed: u64,
+    own_way: bool,
+) -> anyhow::Result<Simulation> {
     let map = builtin::load("straight_crosswalk")?;
+    let edges = own_way.then(|| RoadEdges::of(&map));
     let mut queue = SpawnQueue::default();
     let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
     queue.push(
@@ -345,6 +357,11 @@ pub fn bench_world(n: usize, parked: usize, seed: u64) -> anyhow::Result<Simulat
     for i in 0..peds {
         let start = DVec2::new(3.0 * (i % side) as f64, 20.0 + 3.0 * (i / side) as f64);
         let goal = start + DVec2::new(rng.random_range(-50.0..50.0), rng.random_range(-50.0..50.0));
+        let sidewalk = edges.as_ref().and_then(|e| {
+            let off = -e.signed_distance(start)?;
+            let side = if goal.x > start.x { -1.0 } else { 1.0 };
+            Some(SidewalkWalk::new(off, side, f64::INFINITY))
+        });
         queue.push(
             0,
             SpawnSpec::Pedestrian(PedestrianSpec {
@@ -352,6 +369,7 @@ pub fn bench_world(n: usize, parked: usize, seed: u64) -> anyhow::Result<Simulat
                 speed_mps: 1.4,
                 kerb_wait: None,
                 hesitation: None,
+                sidewalk,
                 ..PedestrianSpec::walking(Vec::new(), 0.0)
             }),
         )?;
@@ -364,6 +382,9 @@ pub fn bench_world(n: usize, parked: usize, seed: u64) -> anyhow::Result<Simulat
         },
     );
     sim.app.insert_resource(queue);
+    if let Some(edges) = edges {
+        sim.app.insert_resource(edges);
+    }
     sim.app.add_plugins(PlannerPlugin::default());
     Ok(sim)
 }
@@ -388,7 +409,7 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
         ))?;
     }
     for &n in &args.agents {
-        let mut sim = bench_world(n, args.occluders, 1)?;
+        let mut sim = bench_world(n, args.occluders, 1, args.own_way)?;
         sim.app.insert_resource(
             crossloop_scenarios::format::PedestrianModelName::from(args.pedestrian_model).model(),
         );
@@ -430,6 +451,7 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
                 serde_json::json!({
                     "agents": n, "occluders": args.occluders, "ticks": args.ticks,
                     "pedestrian_model": format!("{:?}", args.pedestrian_model).to_lowercase(),
+                    "own_way": args.own_way,
                     "ms_per_tick": ms, "perception_ms_per_tick": perception_ms,
                 })
             ))?;

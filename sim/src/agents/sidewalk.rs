@@ -171,7 +171,8 @@ impl SidewalkWalk {
         let Some((q0, n0)) = edges.nearest(p) else {
             return Ahead::Done;
         };
-        if let Some(end) = edges.road_end_within(p, self.offset_m + LOOKAHEAD_M)
+        let reach = self.offset_m.min(FROM_EDGE_RANGE_M.1) + LOOKAHEAD_M;
+        if let Some(end) = edges.road_end_within(p, reach)
             && (end - p).dot(self.tangent(n0)) > 0.0
         {
             return Ahead::Leaves;

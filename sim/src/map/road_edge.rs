@@ -20,6 +20,8 @@ pub struct RoadEdges {
     /// Per edge (a segment's `owner`), whether it is where the map cuts the road off (a lane
     /// ends on it) rather than a kerb.
     cut: Vec<bool>,
+    /// Per edge, its unit normal off the road.
+    normals: Vec<DVec2>,
     /// Each drivable area's boundary with its bounding box.
     areas: Vec<(Vec<DVec2>, DVec2, DVec2)>,
 }
@@ -55,6 +57,7 @@ impl RoadEdges {
             .collect();
         let mut edges = Vec::new();
         let mut cut = Vec::new();
+        let mut normals = Vec::new();
         for (ring, _, _) in &areas {
             let outward = if twice_area(ring) >= 0.0 { 1.0 } else { -1.0 };
             for i in 0..ring.len() {
@@ -67,6 +70,7 @@ impl RoadEdges {
                 let normal = DVec2::new(d.y, -d.x) / len * outward;
                 let probe = 0.5 * (a + b) + normal * PROBE_M;
                 if !inside(&areas, probe) {
+                    normals.push(normal);
                     cut.push(
                         lane_ends.iter().any(|e| {
                             crate::geometry::point_segment_distance(*e, a, b) < LANE_END_M
@@ -84,6 +88,7 @@ impl RoadEdges {
         Self {
             edges: SegmentIndex::from_segments(edges),
             cut,
+            normals,
             areas,
         }
     }
@@ -103,22 +108,16 @@ impl RoadEdges {
     pub fn nearest(&self, p: DVec2) -> Option<(DVec2, DVec2)> {
         let s = self.edges.nearest_iter(p).next()?;
         let q = crate::geometry::closest_on_segment(p, s.a, s.b);
+        let outward = self.normals.get(s.owner).copied().unwrap_or(DVec2::ZERO);
         let away = p - q;
+        // Off the road is the side of the nearest edge its normal points to (round a corner's
+        // vertex too: a convex corner's nearest point is seen from outside the road, a reflex
+        // one's from inside).
         let normal = if away.length() > 1e-6 {
-            if inside(&self.areas, p) {
-                -away.normalize()
-            } else {
-                away.normalize()
-            }
+            let d = away.normalize();
+            if d.dot(outward) >= 0.0 { d } else { -d }
         } else {
-            // On the edge: the side of the segment its area does not lie on.
-            let d = (s.b - s.a).normalize_or_zero();
-            let n = DVec2::new(d.y, -d.x);
-            if inside(&self.areas, q + n * PROBE_M) {
-                -n
-            } else {
-                n
-            }
+            outward
         };
         Some((q, normal))
     }
