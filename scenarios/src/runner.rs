@@ -374,6 +374,33 @@ pub fn queue_agents(
     seed: u64,
     queue: &mut SpawnQueue,
 ) -> Result<Option<ReplayReport>, ScenarioError> {
+    queue_agents_on(
+        scenario,
+        map,
+        road_edges(scenario, map).as_ref(),
+        seed,
+        queue,
+    )
+}
+
+/// The road's edge a run of `scenario` needs (for its crowds and the pedestrians a replayed log
+/// hands over), once per run.
+fn road_edges(scenario: &Scenario, map: &RoadMap) -> Option<RoadEdges> {
+    let reactive_pedestrians = scenario
+        .replay
+        .as_ref()
+        .is_some_and(|r| r.agents == ReplayAgents::Reactive);
+    (!scenario.crowd.is_empty() || reactive_pedestrians).then(|| RoadEdges::of(map))
+}
+
+/// [`queue_agents`] with the map's road edges already built (`None`: the scenario needs none).
+fn queue_agents_on(
+    scenario: &Scenario,
+    map: &RoadMap,
+    edges: Option<&RoadEdges>,
+    seed: u64,
+    queue: &mut SpawnQueue,
+) -> Result<Option<ReplayReport>, ScenarioError> {
     let replayed = scenario
         .replay
         .as_ref()
@@ -501,14 +528,13 @@ pub fn queue_agents(
             .push(tick_of(v.spawn_s), SpawnSpec::Vehicle(spec))
             .map_err(sim_err)?;
     }
-    if !scenario.crowd.is_empty() {
-        let edges = RoadEdges::of(map);
+    if let (false, Some(edges)) = (scenario.crowd.is_empty(), edges) {
         // Their own stream: a crowd changes no other agent's draws.
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ CROWD_STREAM);
         for (i, c) in scenario.crowd.iter().enumerate() {
             let field = format!("crowd.{i}");
             let center = r.point(&c.center, &format!("{field}.center"))?;
-            let members = crate::crowd::members(c, center, &edges, scenario.duration_s, &mut rng)
+            let members = crate::crowd::members(c, center, edges, scenario.duration_s, &mut rng)
                 .map_err(|m| scenario.invalid(&field, m))?;
             for (spawn_s, spec) in members {
                 queue
@@ -615,17 +641,13 @@ pub fn build(
     let map = load_map(scenario)?;
     let mut queue = SpawnQueue::default();
     let seed = opts.seed.unwrap_or(scenario.seed);
-    let replayed = queue_agents(scenario, &map, seed, &mut queue)?;
+    let edges = road_edges(scenario, &map);
+    let replayed = queue_agents_on(scenario, &map, edges.as_ref(), seed, &mut queue)?;
     let config = SimConfig {
         seed,
         dt_s: scenario.dt_s,
         record: true,
     };
-    let reactive_pedestrians = scenario
-        .replay
-        .as_ref()
-        .is_some_and(|r| r.agents == ReplayAgents::Reactive);
-    let edges = (!scenario.crowd.is_empty() || reactive_pedestrians).then(|| RoadEdges::of(&map));
     let mut sim = Simulation::new(map, config);
     sim.app.insert_resource(queue);
     if let Some(edges) = edges {
