@@ -14,7 +14,7 @@ use crossloop_sim::agents::trigger::{SpeedProfile, StartTrigger};
 use crossloop_sim::components::{AgentId, AgentKind, Footprint};
 use crossloop_sim::geometry::{Path, heading_of};
 use crossloop_sim::map::road_edge::RoadEdges;
-use crossloop_sim::map::{RoadMap, av2, builtin};
+use crossloop_sim::map::{RoadMap, builtin};
 use crossloop_sim::metrics::SafetyMetrics;
 use crossloop_sim::metrics::accuracy::{self, AccuracyMetrics};
 use crossloop_sim::metrics::detection::{self, AgentSightings, DetectionEvents};
@@ -162,7 +162,7 @@ pub fn load_map_at(
     if map.starts_with("builtin:") {
         builtin::load(map).map_err(sim_err)
     } else {
-        av2::load(&resolve_map_path(map, base_dir)).map_err(sim_err)
+        crossloop_sim::map::load(&resolve_map_path(map, base_dir)).map_err(sim_err)
     }
 }
 

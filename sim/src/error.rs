@@ -31,6 +31,20 @@ pub enum SimError {
         /// What is wrong with it.
         message: String,
     },
+    /// An XML file (OpenDRIVE, OpenSCENARIO) is malformed or uses something not supported.
+    #[error("{path}:{line}:{col}: <{element}>: {message}")]
+    Xml {
+        /// The file.
+        path: PathBuf,
+        /// 1-based line of the element.
+        line: u32,
+        /// 1-based column of the element.
+        col: u32,
+        /// The element's tag.
+        element: String,
+        /// What is wrong with it.
+        message: String,
+    },
     /// A parquet track log is malformed.
     #[error("{path}: {message}")]
     Parquet {

@@ -19,6 +19,7 @@ pub mod realism;
 pub mod record;
 pub mod tracks;
 pub mod world;
+pub mod xml;
 
 pub use error::SimError;
 pub use world::{SimConfig, SimPlugin, SimTick, Simulation, TickSystems};

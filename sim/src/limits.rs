@@ -11,6 +11,8 @@ use crate::error::SimError;
 pub const MAX_COORD_M: f64 = 1.0e7;
 /// Most points in one polyline (lane boundary, centre line, area boundary, waypoint list).
 pub const MAX_POLYLINE_POINTS: usize = 100_000;
+/// Longest OpenDRIVE road (m); the roads of one file add up to at most ten times this.
+pub const MAX_ROAD_LENGTH_M: f64 = 100_000.0;
 /// Largest map file read (bytes); AV2 map archives are a few MB.
 pub const MAX_MAP_FILE_BYTES: u64 = 256 << 20;
 /// Largest scenario file read (bytes).

@@ -4,16 +4,16 @@ use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
 use clap::Subcommand;
-use crossloop_sim::map::{RoadMap, av2, builtin};
+use crossloop_sim::map::{self, RoadMap, av2, builtin};
 
 use crate::output::{print, write_output};
 
 /// Map subcommands.
 #[derive(Subcommand, Debug)]
 pub enum MapCommand {
-    /// Write a built-in map as AV2 static-map JSON.
+    /// Write a map (`builtin:NAME`, OpenDRIVE `.xodr`, AV2 JSON) as AV2 static-map JSON.
     Export {
-        /// Built-in map name (see `map inspect builtin:NAME`).
+        /// `builtin:NAME`, an OpenDRIVE `.xodr` file or an AV2 map JSON.
         name: String,
         /// Output file (default: stdout).
         #[arg(long)]
@@ -21,17 +21,17 @@ pub enum MapCommand {
     },
     /// Print counts, extent, crossings and lane types of a map file or `builtin:NAME`.
     Inspect {
-        /// AV2 map JSON or `builtin:NAME`.
+        /// AV2 map JSON, OpenDRIVE `.xodr` or `builtin:NAME`.
         map: String,
     },
 }
 
-/// Loads `arg` as a built-in map (`builtin:NAME`) or an AV2 JSON file.
+/// Loads `arg` as a built-in map (`builtin:NAME`), an OpenDRIVE `.xodr` or an AV2 JSON file.
 pub fn load(arg: &str) -> anyhow::Result<RoadMap> {
     Ok(if arg.starts_with("builtin:") {
         builtin::load(arg)?
     } else {
-        av2::load(Path::new(arg))?
+        map::load(Path::new(arg))?
     })
 }
 
@@ -39,7 +39,7 @@ pub fn load(arg: &str) -> anyhow::Result<RoadMap> {
 pub fn run(cmd: MapCommand) -> anyhow::Result<()> {
     match cmd {
         MapCommand::Export { name, out } => {
-            let map = builtin::load(&name)?;
+            let map = load(&name)?;
             let text = serde_json::to_string_pretty(&av2::to_json(&map))?;
             match out {
                 Some(p) => write_output(&p, text.as_bytes()),

@@ -13,6 +13,7 @@ mod determinism;
 mod external;
 mod fuzz_regressions;
 mod helpers;
+mod opendrive;
 mod pedestrian_model;
 mod perception;
 mod plots;

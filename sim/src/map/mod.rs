@@ -5,6 +5,7 @@ pub mod builtin;
 pub mod conflicts;
 pub mod lane_graph;
 pub mod matching;
+pub mod opendrive;
 pub mod road_edge;
 pub mod spatial;
 
@@ -16,6 +17,21 @@ use serde::{Deserialize, Serialize};
 use crate::geometry::{Path, resample};
 pub use conflicts::{JunctionPass, LaneSpan, Movement};
 pub use spatial::{MapSegment, SegmentIndex, SegmentKind};
+
+/// Loads a map file: OpenDRIVE for `.xodr`, AV2 static-map JSON otherwise.
+pub fn load(path: &std::path::Path) -> Result<RoadMap, crate::SimError> {
+    if is_opendrive(path) {
+        opendrive::load(path)
+    } else {
+        av2::load(path)
+    }
+}
+
+/// Whether `path` names an OpenDRIVE file (`.xodr`).
+pub fn is_opendrive(path: &std::path::Path) -> bool {
+    path.extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("xodr"))
+}
 
 /// AV2 lane type.
 #[derive(Clone, Copy, Debug, PartialEq, Eq, PartialOrd, Ord, Serialize, Deserialize)]
