@@ -69,6 +69,9 @@ enum Command {
     Merge(commands::batch::MergeArgs),
     /// Print the JSON Schema of the scenario file format.
     Schema(commands::schema::SchemaArgs),
+    /// Write an OpenSCENARIO XML scenario (or each scenario of a parameter distribution) as
+    /// crossloop scenario TOML (docs/openscenario.md). Exit 2: outside the supported subset.
+    Convert(commands::convert::ConvertArgs),
 }
 
 /// Runs the command line (from the process's arguments) with `registry`'s planners and
@@ -92,6 +95,7 @@ pub fn main_with(registry: Registry) -> ExitCode {
         Some(Command::Bench(c)) => commands::bench::run(c),
         Some(Command::Soak(a)) => commands::soak::run(a),
         Some(Command::Schema(a)) => commands::schema::run(a),
+        Some(Command::Convert(a)) => commands::convert::run(a),
         Some(Command::Fit(a)) => commands::fit::run(a),
         Some(Command::Realism(a)) => return commands::realism::run(a),
         Some(Command::Batch(a)) => return commands::batch::run(a),

@@ -11,7 +11,7 @@
 //!     .pedestrian(
 //!         PedestrianEntry::new(vec![Position::Point([80.0, -5.75]), Position::Point([80.0, 6.0])], 5.0)
 //!             .scripted(1.0)
-//!             .start(TriggerEntry::Sync { impact_pct: 25.0 }),
+//!             .start(TriggerEntry::sync(25.0)),
 //!     )
 //!     .sweep("ego.speed_kmh", vec![20, 40, 60])
 //!     .build()
@@ -34,6 +34,8 @@ impl EgoEntry {
             goal: Some(goal),
             route: None,
             speed_kmh,
+            length_m: None,
+            width_m: None,
             planner: None,
             predictor: None,
             planner_params: PlannerParams::default(),
@@ -229,7 +231,7 @@ mod tests {
             5.0,
         )
         .scripted(1.0)
-        .start(TriggerEntry::Sync { impact_pct: 50.0 });
+        .start(TriggerEntry::sync(50.0));
         ped.size = Some(SizeEntry::Class(crate::format::SizeClass::Adult));
         let built = ScenarioBuilder::new("CPNA", "builtin:straight_crosswalk", 30.0)
             .seed(1)

@@ -9,6 +9,7 @@ pub mod dataset;
 pub mod format;
 pub mod library;
 pub mod ncap;
+pub mod osc;
 pub mod planning_aware;
 pub mod recording;
 pub mod registry;

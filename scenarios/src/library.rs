@@ -114,12 +114,15 @@ pub fn load(name: &str) -> Result<Scenario, ScenarioError> {
 }
 
 /// Loads `arg` as a built-in scenario if it starts with `builtin:`, an AV2 scenario parquet
-/// (`*.parquet`, with the map beside it) as a replayed log, else as a scenario file.
+/// (`*.parquet`, with the map beside it) as a replayed log, an OpenSCENARIO `.xosc` converted,
+/// else as a scenario file.
 pub fn resolve(arg: &str) -> Result<Scenario, ScenarioError> {
     if arg.starts_with("builtin:") {
         load(arg)
     } else if arg.ends_with(".parquet") {
         crate::replay::scenario_for(Path::new(arg), None)
+    } else if crate::osc::is_openscenario(Path::new(arg)) {
+        crate::osc::scenario_for(Path::new(arg))
     } else {
         Scenario::load(Path::new(arg))
     }

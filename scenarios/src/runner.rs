@@ -250,8 +250,18 @@ impl Resolver<'_> {
     }
 }
 
-/// The ego spec of the scenario's ego entry.
+/// The ego spec of the scenario's ego entry, of its size (a car by default).
 fn ego_spec(r: &Resolver, e: &EgoEntry) -> Result<EgoSpec, ScenarioError> {
+    let mut spec = ego_route(r, e)?;
+    spec.footprint = Footprint {
+        length_m: e.length_m.unwrap_or(Footprint::CAR.length_m),
+        width_m: e.width_m.unwrap_or(Footprint::CAR.width_m),
+    };
+    Ok(spec)
+}
+
+/// The ego on its route (goal or lane list) at its speed.
+fn ego_route(r: &Resolver, e: &EgoEntry) -> Result<EgoSpec, ScenarioError> {
     let scenario = r.scenario;
     let start = r.point(&e.start, "ego.start")?;
     let speed = kmh_to_mps(e.speed_kmh);
@@ -337,9 +347,13 @@ fn trigger(
                 tta_s,
             }
         }
-        TriggerEntry::Sync { impact_pct } => {
+        TriggerEntry::Sync {
+            impact_pct,
+            front_gap_m,
+        } => {
             let w = ego.map_or(0.0, |e| e.footprint.width_m);
             let (e, ego_s, ped_s) = meet((impact_pct / 100.0 - 0.5) * w)?;
+            let ego_s = ego_s - front_gap_m;
             let walk_s = profile.time_to_cover(ped_s);
             let front0 = 0.5 * e.footprint.length_m + e.speed_mps * spawn_s;
             let ego_s_left = if e.speed_mps > 0.0 {

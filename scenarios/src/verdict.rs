@@ -67,7 +67,7 @@ pub fn ncap_cell(scenario: &Scenario, log: &RunLog) -> Option<NcapCell> {
     let n = scenario.ncap.as_ref()?;
     let test_speed_kmh = scenario.ego.as_ref()?.speed_kmh;
     let impact_pct = scenario.pedestrian.iter().find_map(|p| match p.start {
-        Some(TriggerEntry::Sync { impact_pct }) => Some(impact_pct),
+        Some(TriggerEntry::Sync { impact_pct, .. }) => Some(impact_pct),
         _ => None,
     });
     let impact_speed_kmh = pedestrian_impact_speed_mps(log) * 3.6;

@@ -32,7 +32,7 @@ pub enum SimError {
         message: String,
     },
     /// An XML file (OpenDRIVE, OpenSCENARIO) is malformed or uses something not supported.
-    #[error("{path}:{line}:{col}: <{element}>: {message}")]
+    #[error("{path}:{line}:{col}: {message}")]
     Xml {
         /// The file.
         path: PathBuf,
@@ -40,9 +40,7 @@ pub enum SimError {
         line: u32,
         /// 1-based column of the element.
         col: u32,
-        /// The element's tag.
-        element: String,
-        /// What is wrong with it.
+        /// What is wrong, after the element's tag (`<road>: …`) where there is one.
         message: String,
     },
     /// A parquet track log is malformed.

@@ -20,7 +20,6 @@ pub fn parse<'t>(text: &'t str, path: &Path) -> Result<Document<'t>, SimError> {
             path: path.to_path_buf(),
             line: pos.row,
             col: pos.col,
-            element: "?".into(),
             message: e.to_string(),
         }
     })
@@ -43,8 +42,7 @@ impl<'a, 'i> XmlFile<'a, 'i> {
             path: self.path.to_path_buf(),
             line: pos.row,
             col: pos.col,
-            element: node.tag_name().name().to_string(),
-            message: message.into(),
+            message: format!("<{}>: {}", node.tag_name().name(), message.into()),
         }
     }
 
@@ -117,8 +115,18 @@ mod tests {
         let b = child(doc.root_element(), "b").expect("b");
         let e = f.f64(b, "x").expect_err("overflow").to_string();
         assert!(e.starts_with("f.xml:2:3: <b>:"), "{e}");
-        assert!(f.f64(b, "y").expect_err("text").to_string().contains("not a number"));
-        assert!(f.f64(b, "z").expect_err("absent").to_string().contains("missing attribute `z`"));
+        assert!(
+            f.f64(b, "y")
+                .expect_err("text")
+                .to_string()
+                .contains("not a number")
+        );
+        assert!(
+            f.f64(b, "z")
+                .expect_err("absent")
+                .to_string()
+                .contains("missing attribute `z`")
+        );
         assert_eq!(f.f64_or(b, "z", 2.5).expect("default"), 2.5);
         let bad = parse("<a><b></a>", path).expect_err("syntax").to_string();
         assert!(bad.starts_with("f.xml:1:"), "{bad}");

@@ -4,6 +4,7 @@ pub mod batch;
 pub mod bench;
 pub mod chart;
 pub mod compare;
+pub mod convert;
 pub mod dataset;
 pub mod eval;
 pub mod fit;

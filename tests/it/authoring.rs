@@ -52,8 +52,13 @@ fn crossing_time(log: &RunLog, f: impl Fn(u64) -> Option<f64>) -> Option<f64> {
 
 /// For a synchronised pedestrian and a cruising ego: |t_ped − t_ego| at the conflict point and
 /// the pedestrian's lateral error (m) from the requested impact position when the ego's front
-/// gets there.
-fn sync_errors(log: &RunLog, ego_path: &Polyline, impact_pct: f64) -> (f64, f64) {
+/// gets `front_gap` short of the pedestrian's path.
+pub(super) fn sync_errors(
+    log: &RunLog,
+    ego_path: &Polyline,
+    impact_pct: f64,
+    front_gap: f64,
+) -> (f64, f64) {
     let ego = log
         .agents
         .iter()
@@ -96,7 +101,7 @@ fn sync_errors(log: &RunLog, ego_path: &Polyline, impact_pct: f64) -> (f64, f64)
     .expect("pedestrian reaches the ego's path");
     let t_ego = crossing_time(log, |tick| {
         let s = state(tick, ego.id)?;
-        Some(s.progress_m? + half_len - ego_s)
+        Some(s.progress_m? + half_len + front_gap - ego_s)
     })
     .expect("ego reaches the conflict point");
     // Where the pedestrian is, across the ego's front, when the front gets there.
@@ -137,7 +142,7 @@ fn a_synchronised_pedestrian_meets_the_ego_front_at_the_impact_position_on_a_bui
                 .replace("SPEED", &speed.to_string())
                 .replace("IMPACT", &impact.to_string());
             let (_, log) = run_log(&text, Path::new("sync.toml"));
-            let (dt, dy) = sync_errors(&log, &path, impact);
+            let (dt, dy) = sync_errors(&log, &path, impact, 0.0);
             assert!(
                 dt <= 0.1 && dy <= 0.1,
                 "{speed} km/h, {impact} %: Δt {dt:.3} s, Δy {dy:.3} m"
@@ -188,7 +193,7 @@ start = {{ when = "sync", impact_pct = IMPACT }}
                 .replace("SPEED", &speed.to_string())
                 .replace("IMPACT", &impact.to_string());
             let (_, log) = run_log(&t, Path::new("p.toml"));
-            let (dt, dy) = sync_errors(&log, &route, impact);
+            let (dt, dy) = sync_errors(&log, &route, impact, 0.0);
             assert!(
                 dt <= 0.1 && dy <= 0.1,
                 "{speed} km/h, {impact} %: Δt {dt:.3} s, Δy {dy:.3} m"

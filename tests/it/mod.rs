@@ -14,6 +14,7 @@ mod external;
 mod fuzz_regressions;
 mod helpers;
 mod opendrive;
+mod openscenario;
 mod pedestrian_model;
 mod perception;
 mod plots;

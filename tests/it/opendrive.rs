@@ -35,7 +35,10 @@ fn the_six_ncap_roads_load_with_a_connected_lane_graph() {
     require_shared!();
     for name in ROADS {
         let m = map::load(&road(name)).expect(name);
-        assert!(!m.lanes.is_empty() && !m.drivable_areas.is_empty(), "{name}");
+        assert!(
+            !m.lanes.is_empty() && !m.drivable_areas.is_empty(),
+            "{name}"
+        );
         assert_connected(&m);
     }
     // The straight test track: two 28 m driving lanes (a 56 m wide pad), 1.5 km, border lanes
@@ -64,8 +67,14 @@ fn routes_cross_the_x_intersection_every_way() {
     let right = route(DVec2::new(259.75, -150.0));
     assert!((straight - 250.0).abs() < 1.0, "straight {straight}");
     // Turns: 100 m in, a quarter circle (radius 9.75 m to the right, 13.25 m to the left), 138.5 m out.
-    assert!((right - (100.0 + 9.75 * std::f64::consts::FRAC_PI_2 + 138.5)).abs() < 1.5, "right {right}");
-    assert!((left - (100.0 + 13.25 * std::f64::consts::FRAC_PI_2 + 138.5)).abs() < 1.5, "left {left}");
+    assert!(
+        (right - (100.0 + 9.75 * std::f64::consts::FRAC_PI_2 + 138.5)).abs() < 1.5,
+        "right {right}"
+    );
+    assert!(
+        (left - (100.0 + 13.25 * std::f64::consts::FRAC_PI_2 + 138.5)).abs() < 1.5,
+        "left {left}"
+    );
 }
 
 #[test]

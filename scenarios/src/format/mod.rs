@@ -246,6 +246,10 @@ pub struct EgoEntry {
     pub route: Option<Vec<i64>>,
     /// Initial and cruise speed (km/h).
     pub speed_kmh: f64,
+    /// Length of the ego's box (m; default 4.6).
+    pub length_m: Option<f64>,
+    /// Width of the ego's box (m; default 1.9).
+    pub width_m: Option<f64>,
     /// The planner (default: baseline without a predictor, predictive with one).
     pub planner: Option<PlannerName>,
     /// The predictor in the loop (default: none; `--predictor(s)` overrides).
@@ -331,7 +335,21 @@ pub enum TriggerEntry {
         /// Impact position along the ego's front: 0 = right edge, 100 = left edge (%).
         #[serde(default = "half")]
         impact_pct: f64,
+        /// How far the ego's front is short of the pedestrian's path at the synchronised moment
+        /// (m; an OpenSCENARIO SynchronizeAction's master position, e.g. half the target's width).
+        #[serde(default)]
+        front_gap_m: f64,
     },
+}
+
+impl TriggerEntry {
+    /// Synchronised to meet the ego's front at `impact_pct` % of its width (0 = right edge).
+    pub fn sync(impact_pct: f64) -> Self {
+        Self::Sync {
+            impact_pct,
+            front_gap_m: 0.0,
+        }
+    }
 }
 
 fn walker_schema(_: &mut schemars::SchemaGenerator) -> schemars::Schema {
@@ -769,6 +787,10 @@ pub struct Scenario {
     /// Command-line overrides (dotted path → value), applied before the sweep.
     #[serde(skip)]
     pub overrides: Vec<(String, toml::Value)>,
+    /// Variants given whole instead of by a sweep (an OpenSCENARIO parameter distribution's
+    /// concrete scenarios); empty for a scenario file.
+    #[serde(skip)]
+    pub expanded: Vec<Scenario>,
 }
 
 impl Scenario {
@@ -827,6 +849,17 @@ impl Scenario {
     /// Every variant of the sweep (Cartesian product, first key slowest) with the overrides
     /// applied, each validated; the scenario itself when it has neither.
     pub fn variants(&self) -> Result<Vec<Scenario>, ScenarioError> {
+        if !self.expanded.is_empty() {
+            return self
+                .expanded
+                .iter()
+                .map(|v| {
+                    let mut v = v.clone();
+                    v.overrides = self.overrides.clone();
+                    v.overridden()
+                })
+                .collect();
+        }
         let Some(table) = &self.sweep else {
             return self.overridden().map(|v| vec![v]);
         };
@@ -1055,6 +1088,17 @@ impl Scenario {
                     &format!("must be a speed in [0, {:.0}] km/h", vmax * 3.6),
                 ));
             }
+            for (name, v, lo, hi) in [
+                ("length_m", e.length_m, 1.0, 30.0),
+                ("width_m", e.width_m, 0.5, 5.0),
+            ] {
+                if v.is_some_and(|v| !in_range(v, lo, hi)) {
+                    return Err(bad(
+                        format!("ego.{name}"),
+                        &format!("must be in [{lo}, {hi}] m"),
+                    ));
+                }
+            }
             let p = &e.planner_params;
             let checks = [
                 ("margin_m", p.margin_m, 0.0, 10.0),
@@ -1146,12 +1190,15 @@ impl Scenario {
                     TriggerEntry::Time { at_s } => time_ok(at_s),
                     TriggerEntry::EgoDistance { distance_m } => in_range(distance_m, 0.0, 1.0e4),
                     TriggerEntry::EgoTimeToArrival { tta_s } => in_range(tta_s, 0.0, 600.0),
-                    TriggerEntry::Sync { impact_pct } => in_range(impact_pct, 0.0, 100.0),
+                    TriggerEntry::Sync {
+                        impact_pct,
+                        front_gap_m,
+                    } => in_range(impact_pct, 0.0, 100.0) && in_range(front_gap_m, -10.0, 10.0),
                 };
                 if !ok {
                     return Err(bad(
                         field,
-                        "at_s within the duration limit, distance_m in [0, 10000] m, tta_s in [0, 600] s, impact_pct in [0, 100] %",
+                        "at_s within the duration limit, distance_m in [0, 10000] m, tta_s in [0, 600] s, impact_pct in [0, 100] %, front_gap_m in [-10, 10] m",
                     ));
                 }
                 if matches!(t, TriggerEntry::Sync { .. }) && !scripted {

@@ -94,7 +94,11 @@ fn samples(road: &Road, si: usize, a: f64, b: f64) -> Vec<f64> {
     breaks.sort_by(f64::total_cmp);
     breaks.dedup_by(|x, y| (*x - *y).abs() < 1e-9);
     let linear = road.lane_offset.is_linear()
-        && sec.left.iter().chain(&sec.right).all(|l| l.width.is_linear());
+        && sec
+            .left
+            .iter()
+            .chain(&sec.right)
+            .all(|l| l.width.is_linear());
     let mut out = Vec::new();
     for w in breaks.windows(2) {
         let (lo, hi) = (w[0], w[1]);
@@ -216,7 +220,11 @@ fn link(
         for target in next_lanes(d, road_index, ri, si, def, fwd) {
             let into = pieces.get(&target).and_then(|t| {
                 let r = &d.roads[target.0];
-                if forward(r, target.2) { t.first() } else { t.last() }
+                if forward(r, target.2) {
+                    t.first()
+                } else {
+                    t.last()
+                }
             });
             if let Some(&to) = into {
                 edges.push((last, to));
@@ -281,7 +289,11 @@ fn next_lanes(
             (rj, sec, lane)
         })
     };
-    let road_link = if fwd { &road.successor } else { &road.predecessor };
+    let road_link = if fwd {
+        &road.successor
+    } else {
+        &road.predecessor
+    };
     match road_link {
         Some(RoadLink::Road(id, contact)) => lane_link
             .and_then(|l| enter(*road_index.get(id.as_str())?, *contact, l))

@@ -213,7 +213,10 @@ mod tests {
         for ds in [0.0, 7.3, 25.0, 40.0] {
             let (a, ha) = arc.pose(ds);
             let (s, hs) = spiral.pose(ds);
-            assert!(a.distance(s) < 1e-9 && (ha - hs).abs() < 1e-12, "{ds}: {a} {s}");
+            assert!(
+                a.distance(s) < 1e-9 && (ha - hs).abs() < 1e-12,
+                "{ds}: {a} {s}"
+            );
         }
         // Clothoid from zero curvature, k = s / A² with A² = L / k₁: its end point is
         // A·√π·(C(t), S(t)) with t = L / (A·√π); for t = 1, C(1) = 0.779893, S(1) = 0.438259.

@@ -180,10 +180,7 @@ impl OpenDrive {
             .road(road)
             .ok_or_else(|| format!("no road `{road}` in {}", self.source))?;
         if !(-1e-6..=r.length + 1e-6).contains(&s) {
-            return Err(format!(
-                "s = {s} m is off road `{road}` (0…{} m)",
-                r.length
-            ));
+            return Err(format!("s = {s} m is off road `{road}` (0…{} m)", r.length));
         }
         Ok(r.point(s, t))
     }
@@ -201,20 +198,14 @@ impl OpenDrive {
             .road(road)
             .ok_or_else(|| format!("no road `{road}` in {}", self.source))?;
         if !(-1e-6..=r.length + 1e-6).contains(&s) {
-            return Err(format!(
-                "s = {s} m is off road `{road}` (0…{} m)",
-                r.length
-            ));
+            return Err(format!("s = {s} m is off road `{road}` (0…{} m)", r.length));
         }
         let (inner, outer) = r
             .lane_t(lane, s)
             .ok_or_else(|| format!("road `{road}` has no lane {lane} at s = {s} m"))?;
         let (p, h) = r.point(s, 0.5 * (inner + outer) + offset);
         let along = (lane < 0) == (r.rule == Rule::Right);
-        Ok((
-            p,
-            if along { h } else { h + std::f64::consts::PI },
-        ))
+        Ok((p, if along { h } else { h + std::f64::consts::PI }))
     }
 }
 

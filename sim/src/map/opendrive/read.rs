@@ -18,7 +18,10 @@ pub(super) fn parse(text: &str, path: &Path) -> Result<OpenDrive, SimError> {
     let f = XmlFile { path, doc: &doc };
     let root = doc.root_element();
     if root.tag_name().name() != "OpenDRIVE" {
-        return Err(f.err(root, "not an OpenDRIVE file (the root element is not <OpenDRIVE>)"));
+        return Err(f.err(
+            root,
+            "not an OpenDRIVE file (the root element is not <OpenDRIVE>)",
+        ));
     }
     let mut roads = Vec::new();
     let mut junctions = Vec::new();
@@ -136,7 +139,10 @@ fn road_link(f: &XmlFile, node: Node) -> Result<RoadLink, SimError> {
     match f.attr(node, "elementType")? {
         "road" => Ok(RoadLink::Road(id, contact(f, node)?)),
         "junction" => Ok(RoadLink::Junction(id)),
-        other => Err(f.err(node, format!("elementType `{other}`: expected road or junction"))),
+        other => Err(f.err(
+            node,
+            format!("elementType `{other}`: expected road or junction"),
+        )),
     }
 }
 
@@ -144,7 +150,10 @@ fn contact(f: &XmlFile, node: Node) -> Result<Contact, SimError> {
     match f.attr(node, "contactPoint")? {
         "start" => Ok(Contact::Start),
         "end" => Ok(Contact::End),
-        other => Err(f.err(node, format!("contactPoint `{other}`: expected start or end"))),
+        other => Err(f.err(
+            node,
+            format!("contactPoint `{other}`: expected start or end"),
+        )),
     }
 }
 
@@ -177,7 +186,10 @@ fn plan_view(f: &XmlFile, node: Node) -> Result<PlanView, SimError> {
                     None | Some("normalized") => true,
                     Some("arcLength") => false,
                     Some(o) => {
-                        return Err(f.err(shape, format!("pRange `{o}`: expected arcLength or normalized")));
+                        return Err(f.err(
+                            shape,
+                            format!("pRange `{o}`: expected arcLength or normalized"),
+                        ));
                     }
                 };
                 Curve::ParamPoly3 {
@@ -187,7 +199,12 @@ fn plan_view(f: &XmlFile, node: Node) -> Result<PlanView, SimError> {
                 }
             }
             other => {
-                return Err(f.err(shape, format!("<{other}> geometry: not supported (line, arc, spiral, paramPoly3 are)")));
+                return Err(f.err(
+                    shape,
+                    format!(
+                        "<{other}> geometry: not supported (line, arc, spiral, paramPoly3 are)"
+                    ),
+                ));
             }
         };
         out.push(Geometry {
@@ -329,11 +346,17 @@ fn crosswalk(f: &XmlFile, node: Node, road: &Road) -> Result<CrosswalkObject, Si
             for c in elements(o) {
                 match c.tag_name().name() {
                     "cornerRoad" => {
-                        let (p, _) = road.point(f.f64(c, "s")?.clamp(0.0, road.length), f.f64(c, "dt")?);
+                        let (p, _) =
+                            road.point(f.f64(c, "s")?.clamp(0.0, road.length), f.f64(c, "dt")?);
                         pts.push(p);
                     }
                     "cornerLocal" => pts.push(local(f.f64(c, "u")?, f.f64(c, "v")?)),
-                    other => return Err(f.err(c, format!("<{other}> in a crosswalk outline: not supported"))),
+                    other => {
+                        return Err(f.err(
+                            c,
+                            format!("<{other}> in a crosswalk outline: not supported"),
+                        ));
+                    }
                 }
             }
             pts
@@ -344,10 +367,19 @@ fn crosswalk(f: &XmlFile, node: Node, road: &Road) -> Result<CrosswalkObject, Si
         }
     };
     let corners: [DVec2; 4] = corners.try_into().map_err(|c: Vec<DVec2>| {
-        f.err(node, format!("crosswalk `{id}`: {} outline corners, expected 4", c.len()))
+        f.err(
+            node,
+            format!("crosswalk `{id}`: {} outline corners, expected 4", c.len()),
+        )
     })?;
-    if corners.iter().any(|p| p.x.abs() > MAX_COORD_M || p.y.abs() > MAX_COORD_M) {
-        return Err(f.err(node, format!("crosswalk `{id}` lies beyond the coordinate limit")));
+    if corners
+        .iter()
+        .any(|p| p.x.abs() > MAX_COORD_M || p.y.abs() > MAX_COORD_M)
+    {
+        return Err(f.err(
+            node,
+            format!("crosswalk `{id}` lies beyond the coordinate limit"),
+        ));
     }
     Ok(CrosswalkObject { id, corners })
 }
@@ -384,7 +416,10 @@ fn check_links(f: &XmlFile, root: Node, d: &OpenDrive) -> Result<(), SimError> {
                         .unwrap_or(root);
                     return Err(f.err(
                         node,
-                        format!("junction `{}` connects road `{id}`, which is not in the file", j.id),
+                        format!(
+                            "junction `{}` connects road `{id}`, which is not in the file",
+                            j.id
+                        ),
                     ));
                 }
             }

@@ -76,7 +76,11 @@ fn lanes_run_their_way_and_connect_through_the_junction() {
     for l in &map.lanes {
         for s in &l.successors {
             let next = map.lane(*s).expect("successor");
-            let gap = l.centerline.last().expect("end").distance(next.centerline[0]);
+            let gap = l
+                .centerline
+                .last()
+                .expect("end")
+                .distance(next.centerline[0]);
             assert!(gap < 1e-9, "{} → {}: {gap}", l.id, s);
         }
     }
@@ -87,7 +91,10 @@ fn lanes_run_their_way_and_connect_through_the_junction() {
     let west = lane_near(&map, DVec2::new(200.0, 1.75));
     let west_end = lane_near(&map, DVec2::new(10.0, 1.75));
     assert!(map.lane_route(west, west_end).is_some());
-    assert!(map.lane_route(east, west_end).is_none(), "no U-turn in the file");
+    assert!(
+        map.lane_route(east, west_end).is_none(),
+        "no U-turn in the file"
+    );
     // Right-hand traffic: the right lane runs along s, its left boundary is the centre line.
     let l = map.lane(east).expect("lane");
     assert!(l.centerline[1].x > l.centerline[0].x);
@@ -104,7 +111,10 @@ fn drivable_areas_hold_the_carriageway_not_the_sidewalk() {
     assert!(map.on_road(DVec2::new(50.0, 3.0)));
     assert!(map.on_road(DVec2::new(50.0, -3.0)));
     assert!(map.on_road(DVec2::new(105.0, 0.5)));
-    assert!(!map.on_road(DVec2::new(50.0, -4.5)), "the sidewalk is off the road");
+    assert!(
+        !map.on_road(DVec2::new(50.0, -4.5)),
+        "the sidewalk is off the road"
+    );
     assert!(!map.on_road(DVec2::new(50.0, 3.6)));
 }
 
@@ -129,24 +139,44 @@ fn road_and_lane_positions() {
     assert!(p.distance(DVec2::new(30.0, -1.75)) < 1e-12 && h.abs() < 1e-12);
     let (p, h) = d.lane_pose("a", 1, 30.0, 0.5).expect("lane pose");
     assert!(p.distance(DVec2::new(30.0, 2.25)) < 1e-12);
-    assert!((h - std::f64::consts::PI).abs() < 1e-12, "a left lane runs against s");
+    assert!(
+        (h - std::f64::consts::PI).abs() < 1e-12,
+        "a left lane runs against s"
+    );
     let (p, _) = d.road_pose("b", 10.0, -4.0).expect("road pose");
     assert!(p.distance(DVec2::new(120.0, -4.0)) < 1e-12);
-    assert!(d.lane_pose("a", -3, 1.0, 0.0).expect_err("no lane").contains("no lane -3"));
-    assert!(d.lane_pose("z", -1, 1.0, 0.0).expect_err("no road").contains("no road `z`"));
-    assert!(d.road_pose("a", 100.5, 0.0).expect_err("off").contains("off road `a`"));
+    assert!(
+        d.lane_pose("a", -3, 1.0, 0.0)
+            .expect_err("no lane")
+            .contains("no lane -3")
+    );
+    assert!(
+        d.lane_pose("z", -1, 1.0, 0.0)
+            .expect_err("no road")
+            .contains("no road `z`")
+    );
+    assert!(
+        d.road_pose("a", 100.5, 0.0)
+            .expect_err("off")
+            .contains("off road `a`")
+    );
 }
 
 #[test]
 fn left_hand_traffic_runs_the_left_lanes_along_s() {
     let map = parsed("LHT").to_road_map();
-    let l = map.lane(lane_near(&map, DVec2::new(10.0, 1.75))).expect("lane");
+    let l = map
+        .lane(lane_near(&map, DVec2::new(10.0, 1.75)))
+        .expect("lane");
     assert!(l.centerline[1].x > l.centerline[0].x);
     // Its left boundary is the road's outer edge (t = 3.5).
     assert!(l.left_boundary.iter().all(|p| (p.y - 3.5).abs() < 1e-9));
     let east = lane_near(&map, DVec2::new(10.0, 1.75));
     let east_end = lane_near(&map, DVec2::new(200.0, 1.75));
-    assert!(map.lane_route(east, east_end).is_none(), "the junction links only the RHT lanes");
+    assert!(
+        map.lane_route(east, east_end).is_none(),
+        "the junction links only the RHT lanes"
+    );
 }
 
 #[test]
@@ -158,11 +188,23 @@ fn what_the_reader_refuses_names_file_line_and_element() {
             .expect_err("must fail")
             .to_string()
     };
-    let e = bad("<line/></geometry></planView>", "<poly3 a=\"0\" b=\"0\" c=\"0\" d=\"0\"/></geometry></planView>");
-    assert!(e.starts_with("t.xodr:6:") && e.contains("<poly3>") && e.contains("not supported"), "{e}");
-    let e = bad("<width sOffset=\"0\" a=\"2\"", "<border sOffset=\"0\" a=\"2\" b=\"0\" c=\"0\" d=\"0\"/><width sOffset=\"0\" a=\"2\"");
+    let e = bad(
+        "<line/></geometry></planView>",
+        "<poly3 a=\"0\" b=\"0\" c=\"0\" d=\"0\"/></geometry></planView>",
+    );
+    assert!(
+        e.starts_with("t.xodr:6:") && e.contains("<poly3>") && e.contains("not supported"),
+        "{e}"
+    );
+    let e = bad(
+        "<width sOffset=\"0\" a=\"2\"",
+        "<border sOffset=\"0\" a=\"2\" b=\"0\" c=\"0\" d=\"0\"/><width sOffset=\"0\" a=\"2\"",
+    );
     assert!(e.contains("<border> lane records: not supported"), "{e}");
-    let e = bad("elementId=\"b\" contactPoint", "elementId=\"q\" contactPoint");
+    let e = bad(
+        "elementId=\"b\" contactPoint",
+        "elementId=\"q\" contactPoint",
+    );
     assert!(e.contains("road `c` links to road `q`"), "{e}");
     let e = bad("lane id=\"-2\"", "lane id=\"-3\"");
     assert!(e.contains("without gaps; found -3"), "{e}");
