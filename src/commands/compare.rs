@@ -35,6 +35,9 @@ pub struct CompareArgs {
     /// Output JSON.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Write every run as MCAP for Foxglove / Lichtblick here, each under `/PREDICTOR/seedN`.
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
     /// Also keep every run's report with its predictions and planned profiles in the output
     /// (for `crossloop replay` and `crossloop plot`).
     #[arg(long, value_enum)]
@@ -177,18 +180,38 @@ pub fn run(a: CompareArgs) -> anyhow::Result<()> {
             .iter()
             .map(PathBuf::as_path),
     );
-    if let Some(out) = &a.out {
+    for out in a.out.iter().chain(&a.mcap) {
         outputs.claim(out)?;
     }
+    let record = a.record == Some(super::Record::Predictions);
     let planner = super::planner_choice(a.planner.as_deref(), a.peer_timeout)?;
-    let cmp = compare_recorded(
+    let mut cmp = compare_recorded(
         &scenario,
         &choices_with(&a.predictors, a.weights, a.peer_timeout)?,
         &seeds,
         a.jobs,
         planner.as_ref(),
-        a.record == Some(super::Record::Predictions),
+        record || a.mcap.is_some(),
     )?;
+    if let Some(path) = &a.mcap {
+        let map = crossloop_scenarios::runner::load_map(&scenario)?;
+        let runs: Vec<super::foxglove::McapRun> = cmp
+            .runs
+            .iter()
+            .filter_map(|r| {
+                Some(super::foxglove::McapRun {
+                    prefix: super::foxglove::run_prefix(&r.predictor, r.seed),
+                    report: r.report.as_deref()?,
+                })
+            })
+            .collect();
+        super::foxglove::write(path, &map, &runs)?;
+        if !record {
+            for r in &mut cmp.runs {
+                r.report = None;
+            }
+        }
+    }
     if let Some(out) = a.out {
         write_output(&out, &serde_json::to_vec_pretty(&cmp)?)?;
     }

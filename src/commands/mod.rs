@@ -8,6 +8,7 @@ pub mod convert;
 pub mod dataset;
 pub mod eval;
 pub mod fit;
+pub mod foxglove;
 pub mod map;
 pub mod model;
 pub mod plot;

@@ -49,6 +49,10 @@ pub struct RunArgs {
     /// Write the per-tick log here (`.csv`, else JSON lines).
     #[arg(long)]
     pub log: Option<PathBuf>,
+    /// Write the run as MCAP for Foxglove / Lichtblick here (map, footprints, predictions,
+    /// route, ego metrics).
+    #[arg(long)]
+    pub mcap: Option<PathBuf>,
     /// Predictor in the loop (none, cvm, snapshot, oracle, or `exec:PROGRAM ARGS…`, a predictor
     /// in another process: docs/protocol.md) with the prediction-aware planner; without it the
     /// baseline planner drives.
@@ -91,7 +95,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             .iter()
             .map(PathBuf::as_path),
     );
-    for p in args.out.iter().chain(&args.log) {
+    for p in args.out.iter().chain(&args.log).chain(&args.mcap) {
         outputs.claim(p)?;
     }
     let planner = super::planner_choice(args.planner.as_deref(), args.peer_timeout)?;
@@ -139,6 +143,18 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             path,
             tick_log(&out.log, path.extension().is_some_and(|e| e == "csv"))?.as_bytes(),
         )?;
+    }
+    if let Some(path) = &args.mcap {
+        let mut report = out.report.clone();
+        report.recording = Some(Box::new(crossloop_scenarios::recording::Recording::of(
+            &out.log,
+        )));
+        let map = crossloop_scenarios::runner::load_map(&scenario)?;
+        let run = super::foxglove::McapRun {
+            prefix: String::new(),
+            report: &report,
+        };
+        super::foxglove::write(path, &map, &[run])?;
     }
     print(&summary(&out.report))
 }

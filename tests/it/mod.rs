@@ -11,6 +11,7 @@ mod closed_loop;
 mod crowd;
 mod determinism;
 mod external;
+mod foxglove;
 mod fuzz_regressions;
 mod helpers;
 mod opendrive;
