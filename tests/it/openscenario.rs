@@ -26,6 +26,47 @@ fn point(p: &Position) -> DVec2 {
 }
 
 #[test]
+fn every_cpla_cell_is_hit_once_the_target_has_walked_its_acceleration_and_steady_distances() {
+    require_shared!();
+    let path = ncap("Variations/StandardRange/CPLA.xosc");
+    let variants = library::resolve(s(&path))
+        .expect("CPLA")
+        .variants()
+        .expect("variants");
+    assert_eq!(variants.len(), 12);
+    for v in &variants {
+        let opts = RunOptions {
+            planner: builtin_planner(v, PlannerName::Cruise),
+            ..RunOptions::default()
+        };
+        let out = run_with(v, &opts, |_| {}).expect("runs");
+        let hit = out
+            .log
+            .collisions
+            .iter()
+            .find(|c| c.ego_involved && c.pedestrian_involved)
+            .unwrap_or_else(|| panic!("{}: no impact", v.variant_name()));
+        let ped = out
+            .report
+            .agents
+            .iter()
+            .find(|a| a.kind == crossloop_sim::components::AgentKind::Pedestrian)
+            .expect("target");
+        let at = |tick: u64| {
+            let p = ped.positions[(tick - ped.spawn_tick) as usize];
+            DVec2::new(p[0], p[1])
+        };
+        // CPLA: acceleration distance 1 m, then 10 m at 5 km/h to the impact.
+        let walked = at(hit.tick).distance(at(ped.spawn_tick));
+        assert!(
+            (walked - 11.0).abs() <= 0.3,
+            "{}: walked {walked:.2} m",
+            v.variant_name()
+        );
+    }
+}
+
+#[test]
 fn every_standard_range_cell_is_hit_at_the_synchronised_position_under_cruise() {
     require_shared!();
     for (file, cells) in [("CPNA", 36), ("CPFA", 12), ("CPNCO", 12)] {
@@ -65,7 +106,7 @@ fn every_standard_range_cell_is_hit_at_the_synchronised_position_under_cruise() 
     }
 }
 
-/// (test speed, impact %, predictor) → the bands of a batch's JSON lines.
+/// (test speed, impact % (−1: none), predictor) → the bands of a batch's JSON lines.
 fn bands(lines: &str) -> BTreeMap<(i64, i64, String), Vec<String>> {
     let mut out: BTreeMap<_, Vec<String>> = BTreeMap::new();
     for l in lines.lines() {
@@ -73,7 +114,7 @@ fn bands(lines: &str) -> BTreeMap<(i64, i64, String), Vec<String>> {
         let c = &r["ncap"];
         let key = (
             c["test_speed_kmh"].as_f64().expect("speed") as i64,
-            c["impact_pct"].as_f64().expect("impact") as i64,
+            c["impact_pct"].as_f64().map_or(-1, |v| v as i64),
             r["predictor"].as_str().expect("predictor").to_string(),
         );
         out.entry(key)
@@ -102,7 +143,7 @@ fn batch(file: &Path, out: &Path) -> BTreeMap<(i64, i64, String), Vec<String>> {
 fn the_ncap_grids_equal_the_librarys_cell_for_cell() {
     require_shared!();
     let dir = tempfile::tempdir().expect("tmp");
-    for (xosc, toml) in [("CPNA", "cpna"), ("CPNCO", "cpnco")] {
+    for (xosc, toml) in [("CPNA", "cpna"), ("CPNCO", "cpnco"), ("CPLA", "cpla")] {
         let osc = batch(
             &ncap(&format!("Variations/StandardRange/{xosc}.xosc")),
             &dir.path().join(format!("{xosc}.jsonl")),
@@ -127,10 +168,6 @@ fn the_ncap_grids_equal_the_librarys_cell_for_cell() {
 #[test]
 fn every_ncap_file_runs_or_names_what_it_does_not_support() {
     require_shared!();
-    let unsupported = Some((
-        "CBLA.xosc:160:19",
-        "RelativeDistanceCondition in the StartTrigger of event `Accelerate_Ego_Approaching`: not supported",
-    ));
     let table = [
         ("CPNA.xosc", None),
         ("CPNCO.xosc", None),
@@ -144,12 +181,12 @@ fn every_ncap_file_runs_or_names_what_it_does_not_support() {
         ("Variations/StandardRange/CPNA.xosc", None),
         ("Variations/StandardRange/CPFA.xosc", None),
         ("Variations/StandardRange/CPNCO.xosc", None),
-        ("Variations/StandardRange/CPLA.xosc", unsupported),
-        ("Variations/StandardRange/CPLA_FCW.xosc", unsupported),
+        ("Variations/StandardRange/CPLA.xosc", None),
+        ("Variations/StandardRange/CPLA_FCW.xosc", None),
         ("Variations/SingleExecution/CPNA_25_50kph.xosc", None),
         ("Variations/SingleExecution/CPFA_50_50kph.xosc", None),
         ("Variations/SingleExecution/CPNCO_50_50kph.xosc", None),
-        ("Variations/SingleExecution/CPLA_50_50kph.xosc", unsupported),
+        ("Variations/SingleExecution/CPLA_50_50kph.xosc", None),
     ];
     let on_disk = [
         "",

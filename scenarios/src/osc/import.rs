@@ -75,6 +75,21 @@ struct Plan {
     speed: Option<f64>,
     trajectory: Option<Vec<DVec2>>,
     sync: Option<Sync>,
+    /// A speed change that starts when the ego comes within a distance.
+    go: Option<Go>,
+}
+
+/// A `SpeedAction` started by the ego's approach (`RelativeDistanceCondition`).
+#[derive(Clone, Debug)]
+struct Go {
+    /// Distance at which it starts (m).
+    distance: f64,
+    /// Between the boxes (`freespace`) rather than the reference points.
+    freespace: bool,
+    /// Target speed (m/s).
+    speed: f64,
+    /// Distance over which the speed is reached from standing (m).
+    accel_m: f64,
 }
 
 struct Ctx<'a, 'i> {
@@ -140,7 +155,7 @@ pub(super) fn convert_file(
         .find(|e| e.name.eq_ignore_ascii_case("ego"))
         .ok_or_else(|| file_err(f.err(root, "no entity named `Ego` (the vehicle under test)")))?;
     let ego_plan = plans.get(&ego.name).cloned().unwrap_or_default();
-    let duration = cx.duration(story, ego, &ego_plan)?;
+    let duration = cx.duration(story, ego, &ego_plan, cx.catch_up(ego, &entities, &plans))?;
     let name = cx
         .scope
         .get("Scenario_ID")
@@ -618,24 +633,28 @@ impl<'a, 'i> Ctx<'a, 'i> {
                 self.notes.push(format!("accepted without effect: event `{name}` sets variables for stop conditions (crossloop records collisions and speeds itself)"));
                 continue;
             }
-            if let Some(t) = child(ev, "StartTrigger")
-                && let Some(c) = children(t, "ConditionGroup")
-                    .flat_map(|g| children(g, "Condition"))
-                    .next()
-            {
-                let kind = child(c, "ByEntityCondition")
-                    .and_then(|b| child(b, "EntityCondition"))
-                    .or_else(|| child(c, "ByValueCondition"))
-                    .and_then(|x| elements(x).next())
-                    .map_or("?".to_string(), |n| n.tag_name().name().to_string());
-                return Err(self.err(f, c, format!("{kind} in the StartTrigger of event `{name}`: not supported (events with actions start with their act)")));
-            }
+            let approach = match child(ev, "StartTrigger") {
+                Some(t) => Some(self.approach(f, t, &scope, &name)?),
+                None => None,
+            };
             for a in actions {
                 let inner = elements(a)
                     .next()
                     .ok_or_else(|| self.err(f, a, "an empty action"))?;
                 match (a.tag_name().name(), inner.tag_name().name()) {
-                    ("PrivateAction", "SynchronizeAction") => {
+                    ("PrivateAction", "LongitudinalAction") if approach.is_some() => {
+                        let (distance, freespace) = approach.unwrap_or_default();
+                        let (speed, accel_m) = self.speed_change(f, inner, &scope)?;
+                        for who in actors {
+                            plans.entry(who.clone()).or_default().go = Some(Go {
+                                distance,
+                                freespace,
+                                speed,
+                                accel_m,
+                            });
+                        }
+                    }
+                    ("PrivateAction", "SynchronizeAction") if approach.is_none() => {
                         for who in actors {
                             let sync = self.sync(f, inner, &scope, plans)?;
                             plans.entry(who.clone()).or_default().sync = Some(sync);
@@ -657,6 +676,111 @@ impl<'a, 'i> Ctx<'a, 'i> {
             }
         }
         Ok(())
+    }
+
+    /// An event's start: the ego within a distance of the actor (one `RelativeDistanceCondition`,
+    /// rule `lessThan`/`lessOrEqual`, longitudinal or Euclidean): (distance, freespace).
+    fn approach(
+        &self,
+        f: XmlFile,
+        t: Node,
+        scope: &Scope,
+        event: &str,
+    ) -> Result<(f64, bool), ScenarioError> {
+        let conds: Vec<Node> = children(t, "ConditionGroup")
+            .flat_map(|g| children(g, "Condition"))
+            .collect();
+        let Some(&c) = conds.first() else {
+            return Err(self.err(f, t, "an empty StartTrigger"));
+        };
+        let by = child(c, "ByEntityCondition");
+        let cond = by
+            .and_then(|b| child(b, "EntityCondition"))
+            .or_else(|| child(c, "ByValueCondition"))
+            .and_then(|x| elements(x).next());
+        let kind = cond.map_or("?".to_string(), |n| n.tag_name().name().to_string());
+        let unsupported = |node: Node, why: &str| {
+            self.err(
+                f,
+                node,
+                format!("{kind} in the StartTrigger of event `{event}`: not supported{why}"),
+            )
+        };
+        let Some(rel) = cond.filter(|n| n.tag_name().name() == "RelativeDistanceCondition") else {
+            return Err(unsupported(
+                c,
+                " (a RelativeDistanceCondition on the Ego is)",
+            ));
+        };
+        if conds.len() > 1 {
+            return Err(unsupported(t, ": one condition only"));
+        }
+        if self.num_or(f, c, "delay", scope, 0.0)? != 0.0 {
+            return Err(unsupported(c, ": a delay"));
+        }
+        let triggering: Vec<String> = by
+            .and_then(|b| child(b, "TriggeringEntities"))
+            .into_iter()
+            .flat_map(|t| children(t, "EntityRef"))
+            .map(|e| resolve(f, e, "entityRef", scope))
+            .collect::<Result<_, _>>()?;
+        if triggering.len() != 1 || !triggering[0].eq_ignore_ascii_case("ego") {
+            return Err(unsupported(c, ": only the Ego's approach"));
+        }
+        match f.attr(rel, "rule").map_err(file_err)? {
+            "lessThan" | "lessOrEqual" => {}
+            r => return Err(unsupported(rel, &format!(": rule `{r}`"))),
+        }
+        match rel
+            .attribute("relativeDistanceType")
+            .unwrap_or("euclidianDistance")
+        {
+            "longitudinal" | "euclidianDistance" => {}
+            other => {
+                return Err(unsupported(
+                    rel,
+                    &format!(": relativeDistanceType `{other}`"),
+                ));
+            }
+        }
+        let freespace = resolve(f, rel, "freespace", scope)? == "true";
+        Ok((self.num(f, rel, "value", scope)?, freespace))
+    }
+
+    /// A `SpeedAction` to an absolute speed: (speed, distance to reach it from standing) for
+    /// `step` (0) and `linear` dynamics over a time, a distance or a rate.
+    fn speed_change(
+        &self,
+        f: XmlFile,
+        act: Node,
+        scope: &Scope,
+    ) -> Result<(f64, f64), ScenarioError> {
+        let sa = child(act, "SpeedAction")
+            .ok_or_else(|| self.err(f, act, "only a SpeedAction is supported"))?;
+        let target = child(sa, "SpeedActionTarget")
+            .and_then(|t| child(t, "AbsoluteTargetSpeed"))
+            .ok_or_else(|| self.err(f, sa, "only an AbsoluteTargetSpeed is supported"))?;
+        let v = self.num(f, target, "value", scope)?;
+        let dyn_ = child(sa, "SpeedActionDynamics")
+            .ok_or_else(|| self.err(f, sa, "missing <SpeedActionDynamics>"))?;
+        let x = self.num(f, dyn_, "value", scope)?;
+        let accel_m = match (
+            f.attr(dyn_, "dynamicsShape").map_err(file_err)?,
+            f.attr(dyn_, "dynamicsDimension").map_err(file_err)?,
+        ) {
+            ("step", _) => 0.0,
+            ("linear", "time") => 0.5 * v * x,
+            ("linear", "distance") => x,
+            ("linear", "rate") if x > 0.0 => v * v / (2.0 * x),
+            (shape, dim) => {
+                return Err(self.err(
+                    f,
+                    dyn_,
+                    format!("{shape} speed dynamics over {dim}: not supported (step, linear are)"),
+                ));
+            }
+        };
+        Ok((v, accel_m))
     }
 
     fn sync(
@@ -696,7 +820,67 @@ impl<'a, 'i> Ctx<'a, 'i> {
     }
 
     /// The run's length from the StopTrigger: the first group that fires at a known time.
-    fn duration(&mut self, story: Node, ego: &Entity, plan: &Plan) -> Result<f64, ScenarioError> {
+    /// When the ego, holding its speed, reaches the last pedestrian that walks off ahead of it
+    /// when it approaches (`Go`; CPLA): a collision there ends the file's run a second later.
+    fn catch_up(
+        &self,
+        ego: &Entity,
+        entities: &[Entity],
+        plans: &BTreeMap<String, Plan>,
+    ) -> Option<f64> {
+        let ep = plans.get(&ego.name)?;
+        let (epose, v) = (ep.pose.as_ref()?, ep.speed?);
+        let dir = DVec2::from_angle(epose.h);
+        let centre = epose.p + dir * ego.center_x;
+        let mut last: Option<f64> = None;
+        for ent in entities.iter().filter(|e| e.pedestrian) {
+            let Some(plan) = plans.get(&ent.name) else {
+                continue;
+            };
+            let (Some(go), Some(pose)) = (&plan.go, &plan.pose) else {
+                continue;
+            };
+            let gap0 = (pose.p - centre).dot(dir) - 0.5 * (ego.length + ent.length);
+            let along = if go.freespace {
+                go.distance
+            } else {
+                go.distance - ego.center_x - 0.5 * (ego.length + ent.length)
+            };
+            if v <= 0.0 || gap0 < 0.0 || DVec2::from_angle(pose.h).dot(dir) <= 0.0 {
+                continue;
+            }
+            let t_go = ((gap0 - along) / v).max(0.0);
+            let walked = |t: f64| {
+                let t = (t - t_go).max(0.0);
+                let t_acc = if go.speed > 0.0 {
+                    2.0 * go.accel_m / go.speed
+                } else {
+                    0.0
+                };
+                if t < t_acc {
+                    0.5 * go.speed / t_acc * t * t
+                } else {
+                    go.accel_m + go.speed * (t - t_acc)
+                }
+            };
+            let mut t = 0.0;
+            while t < crossloop_sim::limits::MAX_DURATION_S && v * t < gap0 + walked(t) {
+                t += 0.1;
+            }
+            if t < crossloop_sim::limits::MAX_DURATION_S {
+                last = Some(last.map_or(t, |l: f64| l.max(t)));
+            }
+        }
+        last
+    }
+
+    fn duration(
+        &mut self,
+        story: Node,
+        ego: &Entity,
+        plan: &Plan,
+        catch_up: Option<f64>,
+    ) -> Result<f64, ScenarioError> {
         let f = self.f;
         let t = child(story, "StopTrigger").ok_or_else(|| {
             self.err(
@@ -707,7 +891,9 @@ impl<'a, 'i> Ctx<'a, 'i> {
         })?;
         let mut best: Option<f64> = None;
         for g in children(t, "ConditionGroup") {
-            let mut group: Option<f64> = Some(0.0);
+            // An AND group fires no earlier than its conditions at known times; one without any
+            // (collision, standstill, speeds: what the run records anyway) sets no time.
+            let mut group: Option<f64> = None;
             for c in children(g, "Condition") {
                 let delay = self.num_or(f, c, "delay", &self.scope, 0.0)?;
                 let cond = child(c, "ByEntityCondition")
@@ -730,7 +916,8 @@ impl<'a, 'i> Ctx<'a, 'i> {
                     "CollisionCondition"
                     | "VariableCondition"
                     | "StandStillCondition"
-                    | "SpeedCondition" => None,
+                    | "SpeedCondition"
+                    | "RelativeSpeedCondition" => None,
                     other => {
                         return Err(self.err(
                             f,
@@ -739,10 +926,9 @@ impl<'a, 'i> Ctx<'a, 'i> {
                         ));
                     }
                 };
-                group = match (group, at) {
-                    (Some(g), Some(a)) => Some(g.max(a + delay)),
-                    _ => None,
-                };
+                if let Some(a) = at {
+                    group = Some(group.map_or(a + delay, |g: f64| g.max(a + delay)));
+                }
             }
             if let Some(g) = group {
                 best = Some(best.map_or(g, |b: f64| b.min(g)));
@@ -753,6 +939,13 @@ impl<'a, 'i> Ctx<'a, 'i> {
         // have stopped from its speed at 3 m/s², and a second more.
         let stop = plan.speed.unwrap_or(0.0) / 3.0 + 1.0;
         self.notes.push(format!("the StopTrigger's first group at a known time ends it at {d:.2} s; the run lasts {stop:.2} s longer (time for the ego to stop at 3 m/s², and 1 s); collision and standstill conditions are not needed (the run records them)"));
+        let d = match catch_up {
+            Some(t) if t + 1.0 > d => {
+                self.notes.push(format!("the ego holding its speed reaches the target walking ahead at {t:.2} s: the run lasts until a second after that (the file's run ends a second after a collision), and the time to stop"));
+                t + 1.0
+            }
+            _ => d,
+        };
         Ok((((d + stop) * 10.0).ceil() / 10.0).max(1.0))
     }
 
@@ -812,7 +1005,9 @@ impl<'a, 'i> Ctx<'a, 'i> {
         for ent in entities.iter().filter(|x| x.name != ego.name) {
             let plan = plan_of(ent);
             if ent.pedestrian {
-                peds.push(Value::Table(self.pedestrian(ent, &plan, ego)?));
+                peds.push(Value::Table(
+                    self.pedestrian(ent, &plan, ego, &ep, duration)?,
+                ));
             } else {
                 if plan.speed.is_some_and(|v| v != 0.0)
                     || plan.trajectory.is_some()
@@ -866,19 +1061,34 @@ impl<'a, 'i> Ctx<'a, 'i> {
         Ok(t)
     }
 
-    fn pedestrian(&self, ent: &Entity, plan: &Plan, ego: &Entity) -> Result<Table, ScenarioError> {
+    fn pedestrian(
+        &self,
+        ent: &Entity,
+        plan: &Plan,
+        ego: &Entity,
+        ego_plan: &Plan,
+        duration: f64,
+    ) -> Result<Table, ScenarioError> {
         let f = self.f;
         let root = f.doc.root_element();
-        let pts = plan.trajectory.clone().ok_or_else(|| {
-            self.err(
-                f,
-                root,
-                format!(
-                    "pedestrian `{}` has no trajectory (FollowTrajectoryAction in Init)",
-                    ent.name
-                ),
-            )
-        })?;
+        let pts = match (&plan.trajectory, &plan.go, &plan.pose) {
+            (Some(t), _, _) => t.clone(),
+            // Walking on along its heading, as far as it could in the run.
+            (None, Some(go), Some(pose)) => {
+                let reach = go.speed * duration + 10.0;
+                vec![pose.p, pose.p + DVec2::from_angle(pose.h) * reach]
+            }
+            _ => {
+                return Err(self.err(
+                    f,
+                    root,
+                    format!(
+                        "pedestrian `{}` has neither a trajectory (FollowTrajectoryAction in Init) nor a speed change",
+                        ent.name
+                    ),
+                ));
+            }
+        };
         let mut p = Table::new();
         p.insert(
             "waypoints".into(),
@@ -893,6 +1103,37 @@ impl<'a, 'i> Ctx<'a, 'i> {
         size.insert("width_m".into(), Value::Float(ent.width));
         p.insert("size".into(), Value::Table(size));
         p.insert("motion".into(), "scripted".into());
+        if let (None, Some(go)) = (&plan.sync, &plan.go) {
+            let (Some(pose), Some(epose)) = (&plan.pose, ego_plan.pose.as_ref()) else {
+                return Err(self.err(
+                    f,
+                    root,
+                    format!(
+                        "pedestrian `{}` and the Ego need a TeleportAction in Init",
+                        ent.name
+                    ),
+                ));
+            };
+            let dir = DVec2::from_angle(epose.h);
+            let ego_centre = epose.p + dir * ego.center_x;
+            let lateral = (pose.p - ego_centre).dot(dir.perp());
+            // Ego centre to pedestrian centre along the lane when the condition fires.
+            let along = if go.freespace {
+                go.distance + 0.5 * ego.length + 0.5 * ent.length
+            } else {
+                go.distance - ego.center_x
+            };
+            let mut start = Table::new();
+            start.insert("when".into(), "ego_distance".into());
+            start.insert(
+                "distance_m".into(),
+                Value::Float(round(along.hypot(lateral))),
+            );
+            p.insert("speed_kmh".into(), Value::Float(round(go.speed * 3.6)));
+            p.insert("accel_distance_m".into(), Value::Float(round(go.accel_m)));
+            p.insert("start".into(), Value::Table(start));
+            return Ok(p);
+        }
         let Some(sync) = &plan.sync else {
             let v = plan.speed.ok_or_else(|| {
                 self.err(
