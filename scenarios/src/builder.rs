@@ -34,6 +34,7 @@ impl EgoEntry {
             goal: Some(goal),
             route: None,
             speed_kmh,
+            start_ttc_s: None,
             length_m: None,
             width_m: None,
             planner: None,

@@ -257,6 +257,37 @@ fn ego_spec(r: &Resolver, e: &EgoEntry) -> Result<EgoSpec, ScenarioError> {
         length_m: e.length_m.unwrap_or(Footprint::CAR.length_m),
         width_m: e.width_m.unwrap_or(Footprint::CAR.width_m),
     };
+    if let Some(ttc) = e.start_ttc_s {
+        let scenario = r.scenario;
+        let field = "ego.start_ttc_s";
+        let mut conflict = None;
+        for (i, p) in scenario.pedestrian.iter().enumerate() {
+            let pts = p
+                .waypoints
+                .iter()
+                .enumerate()
+                .map(|(k, w)| r.point(w, &format!("pedestrian.{i}.waypoints.{k}")))
+                .collect::<Result<Vec<_>, _>>()?;
+            if let Some((s, _)) = spec.path.crossing(&pts, 0.0) {
+                conflict = Some(s);
+                break;
+            }
+        }
+        let conflict = conflict.ok_or_else(|| {
+            scenario.invalid(field, "no pedestrian's path crosses the ego's route")
+        })?;
+        let need = ttc * spec.speed_mps + 0.5 * spec.footprint.length_m;
+        if need > conflict {
+            return Err(scenario.invalid(
+                field,
+                format!(
+                    "{ttc} s at {} km/h puts the ego {need:.1} m before the conflict point, and its route from ego.start begins {conflict:.1} m before it (move ego.start back)",
+                    e.speed_kmh
+                ),
+            ));
+        }
+        spec.path = spec.path.after(conflict - need);
+    }
     Ok(spec)
 }
 

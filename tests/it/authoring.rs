@@ -152,6 +152,60 @@ fn a_synchronised_pedestrian_meets_the_ego_front_at_the_impact_position_on_a_bui
 }
 
 #[test]
+fn an_ego_placed_by_time_to_the_conflict_point_keeps_a_slow_target_possible() {
+    // A robustness layer: the target at 3 km/h from 4 m needs about 6 s; an ego at 60 km/h
+    // starting at x = 80 reaches the conflict point (x = 120) in 2.4 s.
+    let text = NCAP_BUILTIN
+        .replace("SPEED", "60.0")
+        .replace("IMPACT", "50.0")
+        .replace(
+            "[[90.0, -5.75], [90.0, 6.0]]",
+            "[[120.0, -5.75], [120.0, 6.0]]",
+        )
+        .replace("speed_kmh = 5.0", "speed_kmh = 3.0");
+    let fixed = text.replace("start = [10.0, -1.75]", "start = [80.0, -1.75]");
+    let s = Scenario::parse(&fixed, Path::new("robust.toml")).expect("valid");
+    let Err(err) = run_with(&s, &RunOptions::default(), |_| {}) else {
+        panic!("impossible from a fixed start");
+    };
+    assert!(err.to_string().contains("impossible"), "{err}");
+    // Placed 6.2 s before the conflict point along its route (which begins at x = 10).
+    let placed = text.replace(
+        "planner = \"cruise\"",
+        "planner = \"cruise\"\nstart_ttc_s = 6.2",
+    );
+    let (_, log) = run_log(&placed, Path::new("robust.toml"));
+    let ego = log.ego().expect("ego");
+    let first = log.ticks[0].state(ego).expect("ego state");
+    // The first record is after the first tick's move.
+    let front = first.position.x + 0.5 * 4.6 - 60.0 / 3.6 * log.dt_s;
+    assert!(
+        (120.0 - front - 6.2 * 60.0 / 3.6).abs() < 1e-6,
+        "front at {front}"
+    );
+    // Progress counts from where the ego starts.
+    let path = Polyline::new(vec![
+        DVec2::new(front - 2.3, -1.75),
+        DVec2::new(190.0, -1.75),
+    ]);
+    let (dt, dy) = sync_errors(&log, &path, 50.0, 0.0);
+    assert!(dt <= 0.1 && dy <= 0.1, "Δt {dt:.3} s, Δy {dy:.3} m");
+    let too_far = text.replace(
+        "planner = \"cruise\"",
+        "planner = \"cruise\"\nstart_ttc_s = 30.0",
+    );
+    let s = Scenario::parse(&too_far, Path::new("robust.toml")).expect("valid");
+    let Err(err) = run_with(&s, &RunOptions::default(), |_| {}) else {
+        panic!("the route is too short for 30 s");
+    };
+    let err = err.to_string();
+    assert!(
+        err.contains("ego.start_ttc_s") && err.contains("move ego.start back"),
+        "{err}"
+    );
+}
+
+#[test]
 fn a_synchronised_pedestrian_meets_the_ego_front_on_the_pittsburgh_map() {
     require_shared!();
     let map = pit_map();

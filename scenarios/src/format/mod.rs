@@ -246,6 +246,10 @@ pub struct EgoEntry {
     pub route: Option<Vec<i64>>,
     /// Initial and cruise speed (km/h).
     pub speed_kmh: f64,
+    /// Start where the ego's front is this many seconds at `speed_kmh` from the first
+    /// pedestrian path its route crosses (moved forward along the route from `start`), as the
+    /// Euro NCAP files place it.
+    pub start_ttc_s: Option<f64>,
     /// Length of the ego's box (m; default 4.6).
     pub length_m: Option<f64>,
     /// Width of the ego's box (m; default 1.9).
