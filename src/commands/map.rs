@@ -26,9 +26,11 @@ pub enum MapCommand {
     },
 }
 
-/// Loads `arg` as a built-in map (`builtin:NAME`), an OpenDRIVE `.xodr` or an AV2 JSON file.
+/// Loads `arg` as a built-in map (`builtin:NAME`, or a bare built-in name that is not a file),
+/// an OpenDRIVE `.xodr` or an AV2 JSON file.
 pub fn load(arg: &str) -> anyhow::Result<RoadMap> {
-    Ok(if arg.starts_with("builtin:") {
+    let bare_builtin = builtin::NAMES.contains(&arg) && !Path::new(arg).exists();
+    Ok(if arg.starts_with("builtin:") || bare_builtin {
         builtin::load(arg)?
     } else {
         map::load(Path::new(arg))?
