@@ -9,18 +9,19 @@ fn a_comparison_reads_back_as_mcap_with_every_topic_and_tick() {
     let dir = tempfile::tempdir().expect("tmp");
     let file = dir.path().join("c.mcap");
     let json = dir.path().join("c.json");
-    ok(&crossloop(&[
-        "compare",
-        "scenarios/library/cpna.toml",
-        "--predictors",
-        "none,cvm",
-        "--seeds",
-        "1",
-        "--mcap",
-        s(&file),
-        "--out",
-        s(&json),
-    ]));
+    let compare = |extra: &[&str]| {
+        let mut args = vec![
+            "compare",
+            "scenarios/library/cpna.toml",
+            "--predictors",
+            "none,cvm",
+            "--seeds",
+            "1",
+        ];
+        args.extend_from_slice(extra);
+        ok(&crossloop(&args));
+    };
+    compare(&["--mcap", s(&file), "--out", s(&json)]);
     let bytes = std::fs::read(&file).expect("mcap");
     let mut topics: BTreeMap<String, (usize, String, String)> = BTreeMap::new();
     let mut scene_agents = 0;
@@ -73,15 +74,6 @@ fn a_comparison_reads_back_as_mcap_with_every_topic_and_tick() {
     assert!(cmp["runs"][0].get("report").is_none());
     // The same runs give the same bytes.
     let again = dir.path().join("again.mcap");
-    ok(&crossloop(&[
-        "compare",
-        "scenarios/library/cpna.toml",
-        "--predictors",
-        "none,cvm",
-        "--seeds",
-        "1",
-        "--mcap",
-        s(&again),
-    ]));
+    compare(&["--mcap", s(&again)]);
     assert_eq!(std::fs::read(&again).expect("again"), bytes);
 }

@@ -177,12 +177,14 @@ impl SidewalkWalk {
         {
             return Ahead::Leaves;
         }
-        let mut x = p;
-        for _ in 0..MARCH_STEPS {
+        // The march's first step starts from p, whose nearest edge point is known.
+        let step = LOOKAHEAD_M / MARCH_STEPS as f64;
+        let mut x = q0 + n0 * self.offset_m + self.tangent(n0) * step;
+        for _ in 1..MARCH_STEPS {
             let Some((q, n)) = edges.nearest(x) else {
                 return Ahead::Done;
             };
-            x = q + n * self.offset_m + self.tangent(n) * (LOOKAHEAD_M / MARCH_STEPS as f64);
+            x = q + n * self.offset_m + self.tangent(n) * step;
         }
         let Some((q, n)) = edges.nearest(x) else {
             return Ahead::Done;

@@ -20,6 +20,8 @@ pub struct RoadEdges {
     /// Per edge (a segment's `owner`), whether it is where the map cuts the road off (a lane
     /// ends on it) rather than a kerb.
     cut: Vec<bool>,
+    /// Whether any edge is a cut end.
+    any_cut: bool,
     /// Per edge, its unit normal off the road.
     normals: Vec<DVec2>,
     /// Each drivable area's boundary with its bounding box.
@@ -87,6 +89,7 @@ impl RoadEdges {
         }
         Self {
             edges: SegmentIndex::from_segments(edges),
+            any_cut: cut.iter().any(|c| *c),
             cut,
             normals,
             areas,
@@ -96,17 +99,21 @@ impl RoadEdges {
     /// The nearest point within `r` of `p` where the map cuts the road off (an edge a lane ends
     /// on, not a kerb), if any.
     pub fn road_end_within(&self, p: DVec2, r: f64) -> Option<DVec2> {
+        if !self.any_cut {
+            return None;
+        }
         self.edges
-            .nearest_iter(p)
-            .take_while(|s| s.distance(p) <= r)
-            .find(|s| self.cut.get(s.owner).copied().unwrap_or(false))
-            .map(|s| crate::geometry::closest_on_segment(p, s.a, s.b))
+            .within(p, r)
+            .filter(|s| self.cut.get(s.owner).copied().unwrap_or(false))
+            .map(|s| (s.distance(p), s))
+            .min_by(|a, b| a.0.total_cmp(&b.0).then(a.1.owner.cmp(&b.1.owner)))
+            .map(|(_, s)| crate::geometry::closest_on_segment(p, s.a, s.b))
     }
 
     /// The point of the road's edge nearest to `p` and the unit normal there that points off
     /// the road; `None` on a map without drivable areas.
     pub fn nearest(&self, p: DVec2) -> Option<(DVec2, DVec2)> {
-        let s = self.edges.nearest_iter(p).next()?;
+        let s = self.edges.nearest(p)?;
         let q = crate::geometry::closest_on_segment(p, s.a, s.b);
         let outward = self.normals.get(s.owner).copied().unwrap_or(DVec2::ZERO);
         let away = p - q;
@@ -125,7 +132,7 @@ impl RoadEdges {
     /// Signed distance (m) from `p` to the road's edge: positive on the carriageway (inside a
     /// drivable area), negative off it; `None` on a map without drivable areas.
     pub fn signed_distance(&self, p: DVec2) -> Option<f64> {
-        let d = self.edges.nearest_iter(p).next()?.distance(p);
+        let d = self.edges.nearest(p)?.distance(p);
         Some(if inside(&self.areas, p) { d } else { -d })
     }
 }

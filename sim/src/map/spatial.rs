@@ -111,6 +111,11 @@ impl SegmentIndex {
             .locate_within_distance([p.x, p.y], radius * radius)
     }
 
+    /// The segment nearest to `p` (a pruned search: cheaper than the first of [`Self::nearest_iter`]).
+    pub fn nearest(&self, p: DVec2) -> Option<&MapSegment> {
+        self.tree.nearest_neighbor(&[p.x, p.y])
+    }
+
     /// Segments in increasing distance from `p`.
     pub fn nearest_iter(&self, p: DVec2) -> impl Iterator<Item = &MapSegment> {
         self.tree.nearest_neighbor_iter(&[p.x, p.y])
