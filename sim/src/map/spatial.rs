@@ -49,8 +49,26 @@ impl RTreeObject for MapSegment {
 
 impl PointDistance for MapSegment {
     fn distance_2(&self, point: &[f64; 2]) -> f64 {
-        let d = self.distance(DVec2::new(point[0], point[1]));
-        d * d
+        let p = DVec2::new(point[0], point[1]);
+        let ab = self.b - self.a;
+        let len2 = ab.length_squared();
+        let t = if len2 > 0.0 {
+            ((p - self.a).dot(ab) / len2).clamp(0.0, 1.0)
+        } else {
+            0.0
+        };
+        (self.a + ab * t).distance_squared(p)
+    }
+
+    /// The segment's bounding box first: most leaves a nearest search visits are farther.
+    fn distance_2_if_less_or_equal(&self, point: &[f64; 2], max_distance_2: f64) -> Option<f64> {
+        let (lo, hi) = (self.a.min(self.b), self.a.max(self.b));
+        let p = DVec2::new(point[0], point[1]);
+        if p.clamp(lo, hi).distance_squared(p) > max_distance_2 {
+            return None;
+        }
+        let d = self.distance_2(point);
+        (d <= max_distance_2).then_some(d)
     }
 }
 
@@ -129,5 +147,40 @@ impl SegmentIndex {
     /// Whether the index is empty.
     pub fn is_empty(&self) -> bool {
         self.tree.size() == 0
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn squared_distances_match_the_distance_and_the_box_test_never_drops_a_nearer_segment() {
+        let s = MapSegment {
+            a: DVec2::new(0.0, 0.0),
+            b: DVec2::new(4.0, 3.0),
+            kind: SegmentKind::DrivableArea,
+            owner: 0,
+        };
+        for p in [[-1.0, 2.0], [2.0, 1.5], [5.0, 5.0], [0.0, -3.0], [4.0, 0.0]] {
+            let d = s.distance(DVec2::new(p[0], p[1]));
+            assert!((s.distance_2(&p) - d * d).abs() < 1e-12, "{p:?}");
+            for max in [0.0, d * d * 0.99, d * d, d * d * 1.01, 100.0] {
+                let got = s.distance_2_if_less_or_equal(&p, max);
+                assert_eq!(got.is_some(), s.distance_2(&p) <= max, "{p:?} {max}");
+            }
+        }
+        // A point's segment in an index is the nearest one.
+        let index = SegmentIndex::from_segments(vec![
+            s,
+            MapSegment {
+                a: DVec2::new(10.0, 0.0),
+                b: DVec2::new(10.0, 5.0),
+                kind: SegmentKind::DrivableArea,
+                owner: 1,
+            },
+        ]);
+        assert_eq!(index.nearest(DVec2::new(8.0, 1.0)).map(|s| s.owner), Some(1));
+        assert_eq!(index.nearest(DVec2::new(1.0, 2.0)).map(|s| s.owner), Some(0));
     }
 }
