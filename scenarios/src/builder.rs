@@ -35,6 +35,7 @@ impl EgoEntry {
             route: None,
             speed_kmh,
             start_ttc_s: None,
+            start_distance_m: None,
             length_m: None,
             width_m: None,
             planner: None,

@@ -257,9 +257,17 @@ fn ego_spec(r: &Resolver, e: &EgoEntry) -> Result<EgoSpec, ScenarioError> {
         length_m: e.length_m.unwrap_or(Footprint::CAR.length_m),
         width_m: e.width_m.unwrap_or(Footprint::CAR.width_m),
     };
-    if let Some(ttc) = e.start_ttc_s {
+    let placed = match (e.start_ttc_s, e.start_distance_m) {
+        (Some(ttc), _) => Some((
+            "ego.start_ttc_s",
+            ttc * spec.speed_mps,
+            format!("{ttc} s at {} km/h", e.speed_kmh),
+        )),
+        (None, Some(d)) => Some(("ego.start_distance_m", d, format!("{d} m"))),
+        (None, None) => None,
+    };
+    if let Some((field, gap, what)) = placed {
         let scenario = r.scenario;
-        let field = "ego.start_ttc_s";
         let mut conflict = None;
         for (i, p) in scenario.pedestrian.iter().enumerate() {
             let pts = p
@@ -276,13 +284,12 @@ fn ego_spec(r: &Resolver, e: &EgoEntry) -> Result<EgoSpec, ScenarioError> {
         let conflict = conflict.ok_or_else(|| {
             scenario.invalid(field, "no pedestrian's path crosses the ego's route")
         })?;
-        let need = ttc * spec.speed_mps + 0.5 * spec.footprint.length_m;
+        let need = gap + 0.5 * spec.footprint.length_m;
         if need > conflict {
             return Err(scenario.invalid(
                 field,
                 format!(
-                    "{ttc} s at {} km/h puts the ego {need:.1} m before the conflict point, and its route from ego.start begins {conflict:.1} m before it (move ego.start back)",
-                    e.speed_kmh
+                    "{what} puts the ego {need:.1} m before the conflict point, and its route from ego.start begins {conflict:.1} m before it (move ego.start back)"
                 ),
             ));
         }

@@ -250,6 +250,9 @@ pub struct EgoEntry {
     /// pedestrian path its route crosses (moved forward along the route from `start`), as the
     /// Euro NCAP files place it.
     pub start_ttc_s: Option<f64>,
+    /// Start where the ego's front is this far (m) from the first pedestrian path its route
+    /// crosses (the distance form of `start_ttc_s`; give one of the two).
+    pub start_distance_m: Option<f64>,
     /// Length of the ego's box (m; default 4.6).
     pub length_m: Option<f64>,
     /// Width of the ego's box (m; default 1.9).

@@ -180,7 +180,13 @@ mod tests {
                 owner: 1,
             },
         ]);
-        assert_eq!(index.nearest(DVec2::new(8.0, 1.0)).map(|s| s.owner), Some(1));
-        assert_eq!(index.nearest(DVec2::new(1.0, 2.0)).map(|s| s.owner), Some(0));
+        assert_eq!(
+            index.nearest(DVec2::new(8.0, 1.0)).map(|s| s.owner),
+            Some(1)
+        );
+        assert_eq!(
+            index.nearest(DVec2::new(1.0, 2.0)).map(|s| s.owner),
+            Some(0)
+        );
     }
 }
