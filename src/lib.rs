@@ -70,7 +70,8 @@ enum Command {
     /// Print the JSON Schema of the scenario file format.
     Schema(commands::schema::SchemaArgs),
     /// Write an OpenSCENARIO XML scenario (or each scenario of a parameter distribution) as
-    /// crossloop scenario TOML (docs/openscenario.md). Exit 2: outside the supported subset.
+    /// crossloop scenario TOML (docs/openscenario.md); what lies outside the supported subset is
+    /// an error naming file, line and element.
     Convert(commands::convert::ConvertArgs),
 }
 
