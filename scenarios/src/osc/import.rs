@@ -10,7 +10,7 @@ use toml::{Table, Value};
 
 use super::catalog::{self, CatalogTexts, declare, resolve};
 use super::expr::Scope;
-use super::{beside, file_err, read};
+use super::{beside, file_err};
 use crate::format::{Scenario, ScenarioError};
 
 /// A converted scenario: its TOML and where it came from.
@@ -96,19 +96,24 @@ struct Ctx<'a, 'i> {
     f: XmlFile<'a, 'i>,
     docs: &'a [(PathBuf, Document<'a>)],
     scope: Scope,
-    road: OpenDrive,
+    road: &'a OpenDrive,
     notes: Vec<String>,
 }
 
-/// Converts the scenario file `path` with parameters `set` in place of their declared values;
-/// the variant is labelled by the parameters named in `shown`.
+/// The roads a file's variants name, each read once.
+pub(super) type Roads = BTreeMap<PathBuf, OpenDrive>;
+
+/// Converts the scenario file `path` (its text `text`) with parameters `set` in place of their
+/// declared values; the variant is labelled by the parameters named in `shown`; its road comes
+/// from `roads` (read into it the first time).
 pub(super) fn convert_file(
     path: &Path,
+    text: &str,
     set: &[(String, String)],
     shown: &[&str],
+    roads: &mut Roads,
 ) -> Result<Converted, ScenarioError> {
-    let text = read(path)?;
-    let doc = xml::parse(&text, path).map_err(file_err)?;
+    let doc = xml::parse(text, path).map_err(file_err)?;
     let f = XmlFile { path, doc: &doc };
     let root = doc.root_element();
     if root.tag_name().name() != "OpenSCENARIO" {
@@ -135,7 +140,11 @@ pub(super) fn convert_file(
         .and_then(|r| child(r, "LogicFile"))
         .ok_or_else(|| file_err(f.err(root, "missing <RoadNetwork><LogicFile>")))?;
     let map_path = beside(path, &resolve(f, logic, "filepath", &scope)?);
-    let road = OpenDrive::load(&map_path).map_err(|e| file_err(f.err(logic, e.to_string())))?;
+    if !roads.contains_key(&map_path) {
+        let road = OpenDrive::load(&map_path).map_err(|e| file_err(f.err(logic, e.to_string())))?;
+        roads.insert(map_path.clone(), road);
+    }
+    let road = &roads[&map_path];
     let map_abs = std::fs::canonicalize(&map_path).unwrap_or(map_path);
     let mut cx = Ctx {
         f,

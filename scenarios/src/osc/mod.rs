@@ -39,8 +39,10 @@ pub fn convert(path: &Path) -> Result<Vec<Converted>, ScenarioError> {
             "not an OpenSCENARIO file (the root is not <OpenSCENARIO>)",
         )));
     }
+    let mut roads = import::Roads::new();
     if let Some(dist) = child(root, "ParameterValueDistribution") {
         let (scenario, sets) = variation::parameter_sets(f, dist)?;
+        let scenario_text = read(&scenario)?;
         // Variants are labelled by the parameters that differ between them.
         let varies = |name: &str| {
             let value = |set: &variation::ParameterSet| {
@@ -55,11 +57,17 @@ pub fn convert(path: &Path) -> Result<Vec<Converted>, ScenarioError> {
                     .map(|(n, _)| n.as_str())
                     .filter(|n| varies(n))
                     .collect();
-                import::convert_file(&scenario, set, &shown)
+                import::convert_file(&scenario, &scenario_text, set, &shown, &mut roads)
             })
             .collect()
     } else {
-        Ok(vec![import::convert_file(path, &[], &[])?])
+        Ok(vec![import::convert_file(
+            path,
+            &text,
+            &[],
+            &[],
+            &mut roads,
+        )?])
     }
 }
 

@@ -176,13 +176,18 @@ impl OpenDrive {
 
     /// World point and reference-line heading at road coordinates (`s`, `t`) of road `road`.
     pub fn road_pose(&self, road: &str, s: f64, t: f64) -> Result<(DVec2, f64), String> {
+        Ok(self.road_holding(road, s)?.point(s, t))
+    }
+
+    /// Road `road`, which must hold `s`.
+    fn road_holding(&self, road: &str, s: f64) -> Result<&Road, String> {
         let r = self
             .road(road)
             .ok_or_else(|| format!("no road `{road}` in {}", self.source))?;
         if !(-1e-6..=r.length + 1e-6).contains(&s) {
             return Err(format!("s = {s} m is off road `{road}` (0…{} m)", r.length));
         }
-        Ok(r.point(s, t))
+        Ok(r)
     }
 
     /// World point and the lane's travel heading at lane coordinates: `offset` (m, to the left of
@@ -194,12 +199,7 @@ impl OpenDrive {
         s: f64,
         offset: f64,
     ) -> Result<(DVec2, f64), String> {
-        let r = self
-            .road(road)
-            .ok_or_else(|| format!("no road `{road}` in {}", self.source))?;
-        if !(-1e-6..=r.length + 1e-6).contains(&s) {
-            return Err(format!("s = {s} m is off road `{road}` (0…{} m)", r.length));
-        }
+        let r = self.road_holding(road, s)?;
         let (inner, outer) = r
             .lane_t(lane, s)
             .ok_or_else(|| format!("road `{road}` has no lane {lane} at s = {s} m"))?;
