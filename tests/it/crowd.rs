@@ -57,12 +57,12 @@ fn a_crowd_walks_the_sidewalks_round_the_corners_the_same_for_a_seed() {
                 .map(|q| -edges.signed_distance(*q).expect("road edge"))
                 .collect();
             assert!(d.iter().all(|d| (0.0..=7.0).contains(d)), "{model}: {d:?}");
-            // Its line: most of the way within 0.6 m of its median distance (an inner corner
-            // is cut on the diagonal, as people do).
+            // Its line: most of the way within 1 m of its median distance (it wanders across the
+            // sidewalk as the logs' walkers do, and an inner corner is cut on the diagonal).
             let mut sorted = d.clone();
             sorted.sort_by(f64::total_cmp);
             let median = sorted[sorted.len() / 2];
-            let off_line = d.iter().filter(|x| (*x - median).abs() > 0.6).count();
+            let off_line = d.iter().filter(|x| (*x - median).abs() > 1.0).count();
             assert!(
                 off_line * 5 < d.len(),
                 "{model}: strays off its line: {off_line} of {} steps",

@@ -70,8 +70,8 @@ fn the_headed_walker_turns_within_its_bounds_where_the_legs_snap() {
     let dt = headed["dt_s"].as_f64().expect("dt");
     let (yaw_h, accel_h) = pedestrian_rates(&headed, dt);
     let (yaw_l, _) = pedestrian_rates(&legs, dt);
-    // The built-in bounds: 1 rad/s, and 2.31 / 2.74 m/s² up and down.
-    assert!(yaw_h <= 1.0 + 1e-6, "headed yaw rate {yaw_h}");
+    // The built-in bounds: 1.99 rad/s, and 2.31 / 2.74 m/s² up and down.
+    assert!(yaw_h <= 1.99 + 1e-6, "headed yaw rate {yaw_h}");
     assert!(accel_h <= 2.74 + 1e-6, "headed acceleration {accel_h}");
     assert!(yaw_l > 2.0, "the legs turn on the spot: {yaw_l}");
 }
@@ -166,12 +166,13 @@ start = { when = "time", at_s = 4.0 }
         .map(|q| (q[0] - 100.0).hypot(q[1] + 8.0))
         .fold(0.0f64, f64::max);
     assert!(spot > 0.0 && spot < 0.3, "sways {spot} m while it waits");
+    // It wanders about its way as the logs' walkers do (course s.d. ≈ 12°), never far off it.
     let off_path = p[waiting..]
         .iter()
         .map(|q| (q[0] - 100.0).abs())
         .fold(0.0f64, f64::max);
     assert!(
-        off_path < 0.35,
+        off_path < 1.2,
         "strays {off_path} m from its northward path"
     );
     assert!(

@@ -19,6 +19,11 @@ pub const FROM_EDGE_SD_M: f64 = 1.3;
 /// The nearest and farthest a walker keeps from the edge (m).
 pub const FROM_EDGE_RANGE_M: (f64, f64) = (0.5, 6.0);
 
+/// Share of its drift off its line a walker takes back within one lookahead: people wander
+/// across a sidewalk and drift back over several strides (the logs' course deviates from the
+/// kerb's direction by ≈ 10° for seconds at a time, docs/realism.md), not at once.
+const DRIFT_CORRECTION: f64 = 0.35;
+
 /// Steps of the march along the walking line to the point ahead (a corner is rounded, an inner
 /// corner turned, within one lookahead).
 const MARCH_STEPS: usize = 4;
@@ -189,10 +194,10 @@ impl SidewalkWalk {
         let Some((q, n)) = edges.nearest(x) else {
             return Ahead::Done;
         };
-        // Back onto its line where it has drifted off it (heading for a point ahead alone, it
-        // would cut every corner ever more).
+        // Back toward its line where it has drifted off it (heading for a point ahead alone, it
+        // would cut every corner ever more), a share at a time.
         let drift = self.offset_m - (p - q0).dot(n0);
-        Ahead::To(q + n * self.offset_m + n0 * drift)
+        Ahead::To(q + n * self.offset_m + n0 * (drift * DRIFT_CORRECTION))
     }
 
     /// Where a walker starts near `p`: the point `offset_m` off the nearest road edge, with the
@@ -247,13 +252,14 @@ mod tests {
             assert!(path.len() < 1000, "never stops");
         }
         // It walked its 80 m (to within a step), kept 2.5 m off the road all the way (within
-        // 0.35 m: heading for a point ahead it cuts the corner a little, as people do), and went
+        // 0.45 m: heading for a point ahead and taking its drift back a share at a time it cuts
+        // the corner a little, as people do), and went
         // round onto the other street.
         let walked: f64 = path.windows(2).map(|w| w[0].distance(w[1])).sum();
         assert!((walked - 80.0).abs() < 0.3, "{walked}");
         for q in &path {
             let d = -edges.signed_distance(*q).expect("road");
-            assert!((d - 2.5).abs() < 0.35, "{q}: {d} m off the road");
+            assert!((d - 2.5).abs() < 0.45, "{q}: {d} m off the road");
         }
         let end = path[path.len() - 1];
         assert!((end.x - 12.5).abs() < 0.2 && end.y > 20.0, "{end}");

@@ -48,6 +48,9 @@ pub struct WalkerParams {
     pub max_decel_mps2: f64,
     /// Largest rate of change of the acceleration (m/s³).
     pub max_jerk_mps3: f64,
+    /// Time constant of the yaw rate following the turn the heading target asks for (s): a
+    /// walker's course is smooth to its second derivative, as the logs' tracks are.
+    pub yaw_lag_s: f64,
     /// Largest yaw rate (rad/s).
     pub max_yaw_rate_radps: f64,
     /// Largest yaw acceleration (rad/s²).
@@ -67,8 +70,8 @@ pub struct WalkerParams {
 
 impl Default for WalkerParams {
     /// Fitted by `crossloop fit` to the pedestrians of the two AV2 logs in `../shared/av2`
-    /// (7fab2350, Pittsburgh, and 0a1e6f0a; 29 tracks), rounded; docs/realism.md gives the run and
-    /// the published values each number is checked against.
+    /// (7fab2350, Pittsburgh, and 0a1e6f0a; 29 tracks), rounded, but for the chosen yaw lag;
+    /// docs/realism.md gives the run and the published values each number is checked against.
     fn default() -> Self {
         Self {
             speed_mean_mps: 1.26,
@@ -76,14 +79,15 @@ impl Default for WalkerParams {
             speed_tau_s: 1.18,
             speed_noise_mps: 0.208,
             speed_noise_tau_s: 3.42,
-            heading_noise_rad: 0.0166,
-            heading_noise_tau_s: 0.683,
-            turn_tau_s: 0.491,
+            heading_noise_rad: 0.218,
+            heading_noise_tau_s: 6.83,
+            turn_tau_s: 0.683,
             max_accel_mps2: 2.31,
             max_decel_mps2: 2.74,
             max_jerk_mps3: 16.4,
-            max_yaw_rate_radps: 1.0,
-            max_yaw_accel_radps2: 3.0,
+            yaw_lag_s: 0.3,
+            max_yaw_rate_radps: 1.99,
+            max_yaw_accel_radps2: 12.8,
             stop_rate_per_s: 0.0344,
             stand_mean_s: 37.4,
             sway_m: 0.0928,
@@ -105,6 +109,7 @@ impl WalkerParams {
             ("speed_noise_tau_s", self.speed_noise_tau_s),
             ("heading_noise_tau_s", self.heading_noise_tau_s),
             ("turn_tau_s", self.turn_tau_s),
+            ("yaw_lag_s", self.yaw_lag_s),
             ("max_accel_mps2", self.max_accel_mps2),
             ("max_decel_mps2", self.max_decel_mps2),
             ("max_jerk_mps3", self.max_jerk_mps3),
@@ -391,11 +396,13 @@ pub fn step(
     let v = (s.speed_mps + a * dt).max(0.0);
     s.accel_mps2 = (v - s.speed_mps) / dt;
     s.speed_mps = v;
-    // Heading: turn toward the target under bounded yaw rate and yaw acceleration.
+    // Heading: turn toward the target, the yaw rate lagging the turn asked for, under bounded
+    // yaw rate and yaw acceleration.
     let w_want = (wrap_angle(want_heading - s.heading_rad) / p.turn_tau_s)
         .clamp(-p.max_yaw_rate_radps, p.max_yaw_rate_radps);
+    let w_lagged = s.yaw_rate_radps + (w_want - s.yaw_rate_radps) * (dt / p.yaw_lag_s).min(1.0);
     let dw = p.max_yaw_accel_radps2 * dt;
-    s.yaw_rate_radps += (w_want - s.yaw_rate_radps).clamp(-dw, dw);
+    s.yaw_rate_radps += (w_lagged - s.yaw_rate_radps).clamp(-dw, dw);
     s.heading_rad = wrap_angle(s.heading_rad + s.yaw_rate_radps * dt);
     s.position += DVec2::from_angle(s.heading_rad) * s.speed_mps * dt;
     sway(s, p, dt, rng);

@@ -14,6 +14,9 @@ use crate::map::road_edge::RoadEdges;
 
 /// Step of AV2 logs and of the rollouts (s).
 pub const DT_S: f64 = 0.1;
+/// Below this speed a pedestrian's course is held, not measured (m/s): a few centimetres of
+/// tracking jitter turn the direction of a slower step by tens of degrees.
+pub const COURSE_MPS: f64 = 0.5;
 /// A pedestrian's radius against other agents' boxes (m).
 pub const BODY_RADIUS_M: f64 = 0.3;
 
@@ -109,6 +112,26 @@ fn central(x: &[f64], diff: impl Fn(f64, f64) -> f64) -> Vec<f64> {
         .collect()
 }
 
+/// `states` with each heading replaced by the direction of motion (central difference over
+/// `span` steps each way) where the
+/// body moves at [`COURSE_MPS`] or faster, else by the last such direction (the given heading
+/// before the first): AV2 trackers hold a pedestrian's box heading still while it walks round
+/// a corner, so the yaw of walkers is measured on their course, logged and simulated alike.
+pub fn on_course(states: &[(DVec2, f64)], span: usize) -> Vec<(DVec2, f64)> {
+    let mut last = states.first().map_or(0.0, |s| s.1);
+    (0..states.len())
+        .map(|i| {
+            if i >= span && i + span < states.len() {
+                let d = states[i + span].0 - states[i - span].0;
+                if d.length() >= COURSE_MPS * 2.0 * span as f64 * DT_S {
+                    last = d.y.atan2(d.x);
+                }
+            }
+            (states[i].0, last)
+        })
+        .collect()
+}
+
 /// The four kinematic features at every state of `states` (position, heading).
 pub fn kinematics(states: &[(DVec2, f64)]) -> [Vec<f64>; 4] {
     let speed: Vec<f64> = (0..states.len())
@@ -141,7 +164,8 @@ fn nearest(p: DVec2, own: AgentId, others: &[GridEntry]) -> Option<f64> {
 }
 
 /// Every feature at each of the last `frames.len()` states of `states` (the future), given the
-/// other agents at those steps; `NaN` where a feature is undefined.
+/// other agents at those steps, yaw on the course ([`on_course`]); `NaN` where a feature is
+/// undefined.
 pub fn series(
     states: &[(DVec2, f64)],
     own: AgentId,
@@ -149,7 +173,8 @@ pub fn series(
     edges: &RoadEdges,
 ) -> [Vec<f64>; 7] {
     let first = states.len() - frames.len();
-    let [speed, accel, yaw_rate, yaw_accel] = kinematics(states).map(|v| v[first..].to_vec());
+    let [speed, accel, yaw_rate, yaw_accel] =
+        kinematics(&on_course(states, 1)).map(|v| v[first..].to_vec());
     let mut near = Vec::with_capacity(frames.len());
     let mut edge = Vec::with_capacity(frames.len());
     let mut contact = Vec::with_capacity(frames.len());
@@ -186,6 +211,26 @@ mod tests {
             assert!((accel[i] - 2.0).abs() < 1e-9 && (yaw_accel[i] - 1.0).abs() < 1e-9);
         }
         assert!(accel[1].is_nan() && yaw_accel[6].is_nan());
+    }
+
+    #[test]
+    fn the_course_is_the_direction_of_motion_and_held_while_standing() {
+        // Walks along +y at 1 m/s with its box facing +x, then stands still for three steps.
+        let states: Vec<(DVec2, f64)> = (0..8)
+            .map(|i| (DVec2::new(0.0, 0.1 * f64::from(i.min(4))), 0.0))
+            .collect();
+        let c = on_course(&states, 1);
+        assert_eq!(c[0].1, 0.0, "before any motion: the given heading");
+        for (i, s) in c.iter().enumerate().skip(1) {
+            assert!(
+                (s.1 - std::f64::consts::FRAC_PI_2).abs() < 1e-12,
+                "{i}: {}",
+                s.1
+            );
+            assert_eq!(s.0, states[i].0);
+        }
+        let [_, _, yaw_rate, _] = kinematics(&c);
+        assert!(yaw_rate[2..7].iter().all(|w| w.abs() < 1e-12));
     }
 
     #[test]

@@ -5,7 +5,7 @@
 
 use glam::DVec2;
 
-use super::features::{DT_S, kinematics};
+use super::features::{DT_S, kinematics, on_course};
 use crate::agents::walker::{STANDING_MPS, WalkerParams};
 use crate::geometry::wrap_angle;
 use crate::tracks::av2::{ObjectType, TrackLog};
@@ -118,25 +118,111 @@ fn scale_fit(lags: &[(f64, f64)], g: &[f64]) -> (f64, f64) {
     (err, var.max(0.0))
 }
 
+/// The autocovariance at lag `h` of a unit Ornstein–Uhlenbeck target of time constant `tau`
+/// followed by a first-order lag of time constant `lag`.
+fn lagged_cov(tau: f64, lag: f64, h: f64) -> f64 {
+    tau * (tau * (-h / tau).exp() - lag * (-h / lag).exp()) / (tau * tau - lag * lag)
+}
+
+/// The least-squares scale of the shape `g` to the structure function `lags` plus a constant
+/// (the nugget: a tracker's white position noise adds the same to every lag): (squared error,
+/// scale ≥ 0), the nugget kept ≥ 0.
+fn scale_fit_with_nugget(lags: &[(f64, f64)], g: &[f64]) -> (f64, f64) {
+    let n = lags.len() as f64;
+    let (sg, sd) = (g.iter().sum::<f64>(), lags.iter().map(|l| l.1).sum::<f64>());
+    let sgg = g.iter().map(|g| g * g).sum::<f64>();
+    let sgd = lags.iter().zip(g).map(|((_, d), g)| d * g).sum::<f64>();
+    let det = n * sgg - sg * sg;
+    let (var, nugget) = if det.abs() > 1e-300 {
+        ((n * sgd - sg * sd) / det, (sgg * sd - sg * sgd) / det)
+    } else {
+        (0.0, -1.0)
+    };
+    if var < 0.0 || nugget < 0.0 {
+        return scale_fit(lags, g);
+    }
+    let err = lags
+        .iter()
+        .zip(g)
+        .map(|((_, d), g)| (d - var * g - nugget).powi(2))
+        .sum();
+    (err, var)
+}
+
+/// Squared error and spread σ of the structure function of an Ornstein–Uhlenbeck target of time
+/// constant `tau` followed by a first-order lag of time constant `lag` (the series'
+/// autocovariance is σ² τ (τ e^(−h/τ) − τ_l e^(−h/τ_l)) / (τ² − τ_l²)) against `lags`.
+fn lagged_shape_fit(lags: &[(f64, f64)], tau: f64, lag: f64) -> (f64, f64) {
+    let g: Vec<f64> = lags
+        .iter()
+        .map(|(h, _)| 2.0 * (lagged_cov(tau, lag, 0.0) - lagged_cov(tau, lag, *h)))
+        .collect();
+    let (err, var) = scale_fit(lags, &g);
+    (err, var.sqrt())
+}
+
 /// Standard deviation σ and time constant τ of an Ornstein–Uhlenbeck target followed by a
-/// first-order lag of time constant τ_l, fitted to the structure function of the
-/// lagged series `runs` (its autocovariance is σ² τ (τ e^(−h/τ) − τ_l e^(−h/τ_l)) / (τ² − τ_l²))
-/// over a log grid of τ in 0.2…20 s, τ_l given (the time constant of the series' rate of
+/// first-order lag of time constant τ_l, fitted to the structure function of the lagged series
+/// `runs` over a log grid of τ in 0.2…20 s, τ_l given (the time constant of the series' rate of
 /// change: the shape alone is symmetric in τ and τ_l).
 fn lagged_ou_fit(runs: &[Vec<f64>], lag: f64) -> Option<(f64, f64, f64)> {
     let lags = structure_function(runs, |a, b| a - b)?;
     tau_grid(0.2, 20.0)
         .filter(|tau| (tau - lag).abs() > 1e-3)
         .map(|tau| {
-            let c = |h: f64| {
-                tau * (tau * (-h / tau).exp() - lag * (-h / lag).exp()) / (tau * tau - lag * lag)
-            };
-            let g: Vec<f64> = lags.iter().map(|(h, _)| 2.0 * (c(0.0) - c(*h))).collect();
-            let (err, var) = scale_fit(&lags, &g);
+            let (err, sd) = lagged_shape_fit(&lags, tau, lag);
+            (err, sd, tau, lag)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, sd, tau, lag)| (sd, tau, lag))
+}
+
+/// σ, τ and τ_l of an Ornstein–Uhlenbeck target followed by a first-order lag, both time
+/// constants fitted to the structure function of `runs` over log grids in 0.2…20 s; the shape is
+/// symmetric in the two, so the lag is taken to be the shorter (a heading that turns toward its
+/// target within a second or two, the target wandering more slowly).
+fn lagged_ou_fit_both(runs: &[Vec<f64>]) -> Option<(f64, f64, f64)> {
+    let lags = robust_structure_function(runs)?;
+    tau_grid(0.2, 20.0)
+        .flat_map(|tau| tau_grid(0.2, 20.0).map(move |lag| (tau, lag)))
+        .filter(|(tau, lag)| tau - lag > 1e-3)
+        .map(|(tau, lag)| {
+            let g: Vec<f64> = lags
+                .iter()
+                .map(|(h, _)| 2.0 * (lagged_cov(tau, lag, 0.0) - lagged_cov(tau, lag, *h)))
+                .collect();
+            let (err, var) = scale_fit_with_nugget(&lags, &g);
             (err, var.sqrt(), tau, lag)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
         .map(|(_, sd, tau, lag)| (sd, tau, lag))
+}
+
+/// The structure function of `runs` at lags of 0.1…6 s estimated robustly, as (h, D(h)): D(h)
+/// = (median |x(t+h) − x(t)| / 0.6745)², the mean square of a normal increment with that
+/// median, so that the few corners turned in a log do not set a walker's wander.
+fn robust_structure_function(runs: &[Vec<f64>]) -> Option<Vec<(f64, f64)>> {
+    let lags: Vec<(f64, f64)> = (1..=MAX_LAG)
+        .filter_map(|h| {
+            let inc: Vec<f64> = runs
+                .iter()
+                .filter(|r| r.len() > h)
+                .flat_map(|r| (0..r.len() - h).map(move |t| (r[t + h] - r[t]).abs()))
+                .collect();
+            median(&inc).map(|m| (h as f64 * DT_S, (m / 0.6745).powi(2)))
+        })
+        .collect();
+    (!lags.is_empty()).then_some(lags)
+}
+
+/// `headings` unwrapped: each step's wrapped change added to the last value.
+fn unwrapped(headings: &[f64]) -> Vec<f64> {
+    let mut out: Vec<f64> = Vec::with_capacity(headings.len());
+    for &h in headings {
+        let next = out.last().map_or(h, |&last| last + wrap_angle(h - last));
+        out.push(next);
+    }
+    out
 }
 
 /// The structure function D(h) of `runs` at lags of 0.1…6 s, as (h, D(h)); `diff` is the
@@ -181,28 +267,26 @@ fn rms(v: &[f64]) -> Option<f64> {
     (!f.is_empty()).then(|| (f.iter().map(|x| x * x).sum::<f64>() / f.len() as f64).sqrt())
 }
 
-/// One walking stretch's fluctuations: (σ, τ) of speed and of heading, and the root mean
-/// square of its acceleration and yaw rate.
-#[derive(Clone, Copy, Debug)]
+/// One walking stretch's fluctuations: (σ, τ) of speed, (σ, τ, turning lag) of heading (on the
+/// course), and the root mean square of its acceleration.
+#[derive(Clone, Debug)]
 struct Stretch {
     speed: (f64, f64),
-    heading: (f64, f64),
+    heading: Vec<f64>,
     accel_rms: f64,
-    yaw_rate_rms: f64,
 }
 
 impl Stretch {
-    /// The fluctuations of one stretch of (speed, heading, acceleration, yaw rate) samples.
-    fn of(samples: &[(f64, f64, f64, f64)]) -> Option<Self> {
+    /// The fluctuations of one stretch of (speed, heading, acceleration) samples.
+    fn of(samples: &[(f64, f64, f64)]) -> Option<Self> {
         if samples.len() < MIN_STRETCH_STEPS {
             return None;
         }
-        let pick = |f: fn(&(f64, f64, f64, f64)) -> f64| samples.iter().map(f).collect::<Vec<_>>();
+        let pick = |f: fn(&(f64, f64, f64)) -> f64| samples.iter().map(f).collect::<Vec<_>>();
         Some(Self {
             speed: ou_fit(&[pick(|s| s.0)], |a, b| a - b)?,
-            heading: ou_fit(&[pick(|s| s.1)], |a, b| wrap_angle(a - b))?,
+            heading: unwrapped(&pick(|s| s.1)),
             accel_rms: rms(&pick(|s| s.2))?,
-            yaw_rate_rms: rms(&pick(|s| s.3))?,
         })
     }
 }
@@ -239,13 +323,19 @@ fn runs(flags: &[bool]) -> Vec<(bool, usize)> {
     out
 }
 
+/// Steps each way of the central difference that gives the course of the heading fluctuation
+/// (±0.2 s: over ±0.1 s a tracker's centimetres of jitter dominate a walker's turns).
+const COURSE_SPAN: usize = 2;
+
 /// A contiguous piece of a track (a missing step splits it): its states and their kinematics.
 struct Piece {
     states: Vec<(DVec2, f64)>,
     kinematics: [Vec<f64>; 4],
 }
 
-/// The contiguous pieces of at least 5 steps of `track`.
+/// The contiguous pieces of at least 5 steps of `track`: the states with headings on the course
+/// over ±[`COURSE_SPAN`] steps, and the kinematic features (course over ±1 step, as the realism
+/// score measures it).
 fn pieces(track: &crate::tracks::av2::Track) -> Vec<Piece> {
     let mut out: Vec<Vec<(DVec2, f64)>> = Vec::new();
     let mut prev = None;
@@ -261,8 +351,8 @@ fn pieces(track: &crate::tracks::av2::Track) -> Vec<Piece> {
     out.into_iter()
         .filter(|p| p.len() >= 5)
         .map(|states| Piece {
-            kinematics: kinematics(&states),
-            states,
+            kinematics: kinematics(&on_course(&states, 1)),
+            states: on_course(&states, COURSE_SPAN),
         })
         .collect()
 }
@@ -271,7 +361,9 @@ fn pieces(track: &crate::tracks::av2::Track) -> Vec<Piece> {
 /// speed over walkers, the fluctuations of the typical walking stretch (medians over stretches,
 /// so a few turning or badly tracked pedestrians do not set them), the relaxation and turning
 /// times that give its acceleration and yaw rate, bounds from high percentiles, and stop and
-/// standing rates, and the sway of the typical standing stretch. Parameters the tracks cannot tell keep `base`'s values.
+/// standing rates, and the sway of the typical standing stretch; the heading's fluctuation
+/// from the robust structure function of every walking stretch's course pooled. Parameters the
+/// tracks cannot tell keep `base`'s values.
 pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitReport), FitError> {
     let mut preferred = Vec::new();
     let mut stretches: Vec<Stretch> = Vec::new();
@@ -325,7 +417,7 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
                     if i + 1 < acc.len() && acc[i].is_finite() && acc[i + 1].is_finite() {
                         jerk.push(((acc[i + 1] - acc[i]) / DT_S).abs());
                     }
-                    stretch.push((speed[i], piece.states[i].1, acc[i], yr[i]));
+                    stretch.push((speed[i], piece.states[i].1, acc[i]));
                     stands.extend(standing_axes(&std::mem::take(&mut standing)));
                     continue;
                 }
@@ -360,14 +452,15 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
     let typical = |f: fn(&Stretch) -> f64| median(&stretches.iter().map(f).collect::<Vec<_>>());
     let speed_noise = typical(|s| s.speed.0).unwrap_or(base.speed_noise_mps);
     let speed_noise_tau = typical(|s| s.speed.1).unwrap_or(base.speed_noise_tau_s);
-    let heading_noise = typical(|s| s.heading.0).unwrap_or(base.heading_noise_rad);
-    let heading_tau = typical(|s| s.heading.1).unwrap_or(base.heading_noise_tau_s);
+    let headings: Vec<Vec<f64>> = stretches.iter().map(|s| s.heading.clone()).collect();
+    let (heading_noise, heading_tau, turn_tau) = lagged_ou_fit_both(&headings).unwrap_or((
+        base.heading_noise_rad,
+        base.heading_noise_tau_s,
+        base.turn_tau_s,
+    ));
     let speed_tau = typical(|s| s.accel_rms)
         .and_then(|a| relaxation_s(speed_noise, speed_noise_tau, a))
         .unwrap_or(base.speed_tau_s);
-    let turn_tau = typical(|s| s.yaw_rate_rms)
-        .and_then(|w| relaxation_s(heading_noise, heading_tau, w))
-        .unwrap_or(base.turn_tau_s);
     // The lag is the time constant of the typical standing stretch's velocity (the median over
     // stretches, as for walking: a few jumpy tracks do not set it); the target's spread and time
     // constant then follow from the pooled positions' structure function.
@@ -403,6 +496,7 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
         max_accel_mps2: bound(&pos, MIN_ACCEL_MPS2),
         max_decel_mps2: bound(&neg, MIN_DECEL_MPS2),
         max_jerk_mps3: bound(&jerk, MIN_JERK_MPS3),
+        yaw_lag_s: base.yaw_lag_s,
         max_yaw_rate_radps: bound(&yaw_rate, MIN_YAW_RATE_RADPS),
         max_yaw_accel_radps2: bound(&yaw_accel, MIN_YAW_ACCEL_RADPS2),
         stop_rate_per_s: if walking_s > 0.0 {
@@ -427,7 +521,8 @@ mod tests {
     use super::*;
     use crate::tracks::av2::{Track, TrackState};
 
-    /// A walker at `speed` along x with a slow sinusoidal heading wobble.
+    /// A walker at `speed` along x with a slow sinusoidal wobble of its course (±0.05 rad; its
+    /// box heading stays still, as AV2's do).
     fn walker(id: &str, speed: f64, steps: i64) -> Track {
         Track {
             id: id.into(),
@@ -436,8 +531,11 @@ mod tests {
             states: (0..steps)
                 .map(|k| TrackState {
                     timestep: k,
-                    position: DVec2::new(speed * k as f64 * DT_S, 0.0),
-                    heading_rad: 0.05 * (k as f64 * 0.3).sin(),
+                    position: DVec2::new(
+                        speed * k as f64 * DT_S,
+                        0.05 * speed * DT_S / 0.3 * (k as f64 * 0.3).sin(),
+                    ),
+                    heading_rad: 0.0,
                     velocity_mps: DVec2::new(speed, 0.0),
                     observed: true,
                 })
@@ -465,12 +563,21 @@ mod tests {
         let (p, r) = fit(&[log], &WalkerParams::default()).expect("fit");
         assert_eq!((r.tracks, r.walkers), (2, 2));
         // The median of {1.2, 1.6} and 1.4826 × their median absolute deviation (0.2).
-        assert!((p.speed_mean_mps - 1.4).abs() < 1e-9, "{p:?}");
-        assert!((p.speed_sd_mps - 1.4826 * 0.2).abs() < 1e-9, "{p:?}");
+        // (The wobble adds ≈ 0.1 % to the speeds.)
+        assert!((p.speed_mean_mps - 1.4).abs() < 3e-3, "{p:?}");
+        assert!((p.speed_sd_mps - 1.4826 * 0.2).abs() < 3e-3, "{p:?}");
         // Steady walkers: no speed fluctuation, no stops, the bounds at their floors.
-        assert!(p.speed_noise_mps < 1e-6 && p.stop_rate_per_s == 0.0);
+        assert!(
+            p.speed_noise_mps < 1e-2 && p.stop_rate_per_s == 0.0,
+            "{p:?}"
+        );
         assert_eq!(p.max_accel_mps2, MIN_ACCEL_MPS2);
-        assert!(p.heading_noise_rad > 0.0 && p.heading_noise_rad < 0.06);
+        // The course's wobble (s.d. 0.035 rad) is the heading's fluctuation; the box's stillness
+        // is not.
+        assert!(
+            p.heading_noise_rad > 0.02 && p.heading_noise_rad < 0.1,
+            "{p:?}"
+        );
         assert!(p.check().is_ok());
         let one = TrackLog {
             scenario_id: "s".into(),
