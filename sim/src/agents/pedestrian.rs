@@ -6,7 +6,7 @@
 use bevy_ecs::prelude::*;
 use glam::DVec2;
 
-use super::sidewalk::{Ahead, SidewalkWalk, Sidewalks};
+use super::sidewalk::{Ahead, DRIFT_CORRECTION, LOOKAHEAD_M, SidewalkWalk, Sidewalks};
 use super::trigger::{EgoView, ScriptedWalk, StartTrigger};
 use super::walker::{self, HeadedWalker, Intent, PedestrianModel, WalkerParams};
 use super::{AgentGrid, GridEntry};
@@ -452,7 +452,37 @@ pub struct Scratch {
     guards: Vec<DVec2>,
 }
 
-/// The velocity a pedestrian at `p` wants this tick: toward its next waypoint at its desired
+/// How a walking pedestrian heads for its next waypoint.
+#[derive(Clone, Copy, Debug, PartialEq)]
+enum Aim {
+    /// Straight at it (the straight legs).
+    Waypoint,
+    /// Along the leg to it, taking back a share of its drift off the leg ([`along_leg`]: the
+    /// headed walker, whose heading wanders).
+    Leg,
+}
+
+/// The direction a walker at `p` takes along its leg (from the waypoint it left to the next):
+/// toward the point [`LOOKAHEAD_M`] ahead on the leg, taking back [`DRIFT_CORRECTION`] of its
+/// drift off it, as a sidewalk walker does; `None` (straight at the waypoint) within a lookahead
+/// of the waypoint or without a leg.
+fn along_leg(b: &PedestrianBehaviour, p: DVec2) -> Option<DVec2> {
+    let a = *b.waypoints.get(b.next.checked_sub(1)?)?;
+    let c = *b.waypoints.get(b.next)?;
+    let len = a.distance(c);
+    if len < 1e-6 {
+        return None;
+    }
+    let d = (c - a) / len;
+    let s = (p - a).dot(d);
+    if len - s <= LOOKAHEAD_M {
+        return None;
+    }
+    let drift = (p - a) - d * s;
+    Some((d * LOOKAHEAD_M - drift * DRIFT_CORRECTION).normalize())
+}
+
+/// The velocity a pedestrian at `p` wants this tick: toward its next waypoint (as `aim` says) at its desired
 /// speed (slowing on the last approach) unless traffic or a hesitation holds it, around a
 /// vehicle footprint it touches rather than into it. Lists the vehicles near it in `near_cars`.
 fn desired_velocity(
@@ -462,6 +492,7 @@ fn desired_velocity(
     sidewalks: Option<Sidewalks>,
     now_s: f64,
     near_cars: &mut Vec<NearCar>,
+    aim: Aim,
 ) -> DVec2 {
     if let (Some(walk), Some(map)) = (&mut b.sidewalk, sidewalks) {
         if walk.crossing && b.next >= b.waypoints.len() {
@@ -511,7 +542,11 @@ fn desired_velocity(
                 } else {
                     b.desired_speed_mps
                 };
-                to / dist.max(1e-9) * speed
+                let toward = match aim {
+                    Aim::Waypoint => None,
+                    Aim::Leg => along_leg(b, p),
+                };
+                toward.unwrap_or(to / dist.max(1e-9)) * speed
             }
         };
     }
@@ -543,7 +578,7 @@ pub fn step(
     scratch: &mut Scratch,
 ) -> DVec2 {
     let Scratch { near_cars, guards } = scratch;
-    let desired = desired_velocity(b, p, grid, sidewalks, now_s, near_cars);
+    let desired = desired_velocity(b, p, grid, sidewalks, now_s, near_cars, Aim::Waypoint);
     let mut accel = (desired - v) / RELAXATION_S;
     add_push(&mut accel, id, p, grid, near_cars);
     guards.clear();
@@ -580,7 +615,15 @@ pub fn step_headed(
     dt: f64,
     scratch: &mut Scratch,
 ) -> DVec2 {
-    let desired = desired_velocity(b, p, grid, sidewalks, now_s, &mut scratch.near_cars);
+    let desired = desired_velocity(
+        b,
+        p,
+        grid,
+        sidewalks,
+        now_s,
+        &mut scratch.near_cars,
+        Aim::Leg,
+    );
     let speed = desired.length();
     w.state.position = p;
     w.state.preferred_mps = b.desired_speed_mps;
@@ -728,6 +771,25 @@ mod tests {
             velocity_mps: DVec2::new(speed, 0.0),
             footprint: Footprint::CAR,
         }
+    }
+
+    #[test]
+    fn a_headed_walker_off_its_leg_heads_back_a_share_at_a_time_and_straight_at_a_near_waypoint() {
+        let b = PedestrianBehaviour::new(vec![DVec2::ZERO, DVec2::new(20.0, 0.0)], 1.4, None);
+        // On the leg: along it.
+        let on = along_leg(&b, DVec2::new(5.0, 0.0)).expect("a leg");
+        assert!(on.distance(DVec2::X) < 1e-12, "{on}");
+        // 1 m off it: back toward it at atan(0.35 × 1 m / 2 m), not at the waypoint's bearing.
+        let off = along_leg(&b, DVec2::new(5.0, 1.0)).expect("a leg");
+        let angle = off.y.atan2(off.x);
+        assert!(
+            (angle + (DRIFT_CORRECTION / LOOKAHEAD_M).atan()).abs() < 1e-12,
+            "{angle}"
+        );
+        // Within a lookahead of the waypoint, and on a walk's first waypoint: straight at it.
+        assert_eq!(along_leg(&b, DVec2::new(18.5, 1.0)), None);
+        let first = PedestrianBehaviour::new(vec![DVec2::ZERO], 1.4, None);
+        assert_eq!(along_leg(&first, DVec2::ZERO), None);
     }
 
     #[test]

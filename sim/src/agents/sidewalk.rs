@@ -22,7 +22,7 @@ pub const FROM_EDGE_RANGE_M: (f64, f64) = (0.5, 6.0);
 /// Share of its drift off its line a walker takes back within one lookahead: people wander
 /// across a sidewalk and drift back over several strides (the logs' course deviates from the
 /// kerb's direction by ≈ 10° for seconds at a time, docs/realism.md), not at once.
-const DRIFT_CORRECTION: f64 = 0.35;
+pub const DRIFT_CORRECTION: f64 = 0.35;
 
 /// Steps of the march along the walking line to the point ahead (a corner is rounded, an inner
 /// corner turned, within one lookahead).
