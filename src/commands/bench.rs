@@ -161,7 +161,7 @@ pub struct TickArgs {
     #[arg(long, default_value_t = 0)]
     pub occluders: usize,
     /// The model of the pedestrians (docs/realism.md).
-    #[arg(long, value_enum, default_value = "legs")]
+    #[arg(long, value_enum, default_value = "headed")]
     pub pedestrian_model: super::dataset::PedestrianModelArg,
     /// Pedestrians choose their own way along the road's edge, each at its own distance from it
     /// (what a `[[crowd]]` member does every tick), instead of walking to a point.

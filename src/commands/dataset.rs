@@ -81,7 +81,7 @@ pub struct SimArgs {
     #[arg(long)]
     pub jobs: Option<usize>,
     /// The model of the simulated pedestrians (docs/realism.md).
-    #[arg(long, value_enum, default_value = "legs")]
+    #[arg(long, value_enum, default_value = "headed")]
     pub pedestrian_model: PedestrianModelArg,
     /// Features and output.
     #[command(flatten)]

@@ -275,10 +275,13 @@ fn start_tick(log: &RunLog) -> u64 {
 
 #[test]
 fn time_distance_and_time_to_arrival_triggers_start_the_pedestrian_when_due() {
+    // The straight legs: a waiting pedestrian stands exactly still until its start (the headed
+    // walker sways on its spot).
     let base = r#"
 name = "t"
 map = "builtin:straight_crosswalk"
 duration_s = 20.0
+pedestrian_model = "legs"
 [ego]
 start = [10.0, -1.75]
 goal = [190.0, -1.75]

@@ -289,9 +289,15 @@ fn a_host_app_running_the_tick_from_its_own_schedule_gives_the_run_log_of_simula
         assert!(reference.log.plans.iter().all(|p| p.speeds_mps.len() == 60));
         let want = serde_json::to_vec(&reference.log).expect("json");
         let got = std::fs::read(&log).expect("written");
+        let at = got.iter().zip(&want).take_while(|(a, b)| a == b).count();
+        let around = |v: &[u8]| {
+            String::from_utf8_lossy(&v[at.saturating_sub(80)..(at + 80).min(v.len())]).into_owned()
+        };
         assert!(
             got == want,
-            "{name}: the host's run log differs from Simulation::step's"
+            "{name}: the host's run log differs from Simulation::step's at byte {at}: host …{}… step …{}…",
+            around(&got),
+            around(&want)
         );
     }
 }

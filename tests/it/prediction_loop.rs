@@ -29,10 +29,12 @@ fn first_brake(out: &RunOutput) -> Option<u64> {
         .map(|t| t.tick)
 }
 
+// A walker at constant velocity: the straight legs (the headed walker's wander is not).
 const CONSTANT_CROSSING: &str = r#"
 name = "constant_crossing"
 map = "builtin:straight_crosswalk"
 duration_s = 12.0
+pedestrian_model = "legs"
 
 [ego]
 start = [20.0, -1.75]

@@ -199,11 +199,13 @@ fn a_duration_override_is_checked_like_the_file() {
     assert!(err.contains("over the limit of 3600 s"), "{err}");
 }
 
+// The pedestrian stands exactly still (the straight legs: the headed walker sways).
 const FAST_CAR: &str = r#"
 name = "fast_car"
 map = "builtin:straight_crosswalk"
 duration_s = 6.0
 dt_s = 0.5
+pedestrian_model = "legs"
 
 [[vehicle]]
 start = [10.0, -1.75]

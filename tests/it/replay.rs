@@ -240,13 +240,15 @@ fn logged_vehicles_and_pedestrians_hand_over_to_the_models_after_their_logged_pa
     let parquet = scenario_files()[0].clone();
     let log = av2::load(&parquet).expect("log");
     let (first, _) = log.steps().expect("steps");
-    let s = replayed(
+    // The straight legs first (the headed walker, the default, below).
+    let mut s = replayed(
         &parquet,
         &[
             ("agents", "reactive".into()),
             ("reactive_from_s", 2.0.into()),
         ],
     );
+    s.pedestrian_model = crossloop_scenarios::format::PedestrianModelName::Legs;
     let out = run(&s, &RunOptions::default()).expect("runs");
     let r = out.report.replay.as_ref().expect("replay");
     let tracks = tracks_of(&log, r);

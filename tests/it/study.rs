@@ -118,7 +118,9 @@ fn two_prediction_families_on_the_pittsburgh_map_separate_cvm_from_the_oracle() 
     // Needs ../shared/av2 beside the checkout (the scenario files name the map there).
     let dir = tempfile::tempdir().expect("tmp");
     let av2 = concat!(env!("CARGO_MANIFEST_DIR"), "/scenarios/av2");
-    let (_, v) = study(dir.path(), &[av2], "2", &[]);
+    // The straight legs: under the headed walker (the default) the runner's min-TTC interval
+    // over these 27 pairs includes 0 (its wander spreads the runs).
+    let (_, v) = study(dir.path(), &[av2], "2", &["--pedestrian-model", "legs"]);
     assert_eq!(v["runs"].as_array().map(Vec::len), Some(162));
     for f in v["families"].as_array().expect("families") {
         assert_eq!(f["errors"], 0, "{}", f["family"]);

@@ -461,6 +461,10 @@ fn a_waiting_pedestrian_crosses_only_in_a_gap_of_at_least_its_critical_gap() {
         .expect("queue");
     let mut sim = Simulation::new(map, SimConfig::default());
     sim.app.insert_resource(queue);
+    // The straight legs: it stands exactly still at the kerb (the headed walker sways there, so
+    // the first tick it moves would not be the tick it went).
+    sim.app
+        .insert_resource(crossloop_sim::agents::walker::PedestrianModel::Legs);
     for _ in 0..300 {
         sim.step().expect("tick");
     }
@@ -725,6 +729,7 @@ const HESITATE: &str = r#"
 name = "hesitate"
 map = "builtin:straight_crosswalk"
 duration_s = 20.0
+pedestrian_model = "MODEL"
 
 [[pedestrian]]
 waypoints = [[100.0, -8.0], [100.0, -1.0], [100.0, 8.0]]
@@ -734,9 +739,16 @@ hesitate = { at_waypoint = 1, wait_s = 2.0, then = "THEN" }
 
 #[test]
 fn a_hesitating_pedestrian_stands_in_the_lane_then_goes_on_or_turns_back() {
-    for then in ["continue", "return"] {
-        let s =
-            Scenario::parse(&HESITATE.replace("THEN", then), Path::new("t.toml")).expect("valid");
+    // Under the headed walker the slowing and the start each spread over about a second (its
+    // fitted speed relaxation), so it is below 0.5 m/s for longer than its 2 s.
+    for (model, then, stands) in [
+        ("legs", "continue", 16..=26),
+        ("legs", "return", 16..=26),
+        ("headed", "continue", 20..=40),
+        ("headed", "return", 20..=40),
+    ] {
+        let text = HESITATE.replace("THEN", then).replace("MODEL", model);
+        let s = Scenario::parse(&text, Path::new("t.toml")).expect("valid");
         let out = run(&s, &RunOptions::default()).expect("run");
         let track: Vec<_> = out
             .log
@@ -751,8 +763,8 @@ fn a_hesitating_pedestrian_stands_in_the_lane_then_goes_on_or_turns_back() {
             .filter(|(_, s)| s.velocity_mps.length() < 0.5 && (s.position.y + 1.0).abs() < 0.6)
             .count();
         assert!(
-            (16..=26).contains(&standing),
-            "{then}: stood {standing} ticks"
+            stands.contains(&standing),
+            "{model} {then}: stood {standing} ticks"
         );
         let last = track.last().expect("track").1.position;
         let furthest = track
@@ -760,10 +772,10 @@ fn a_hesitating_pedestrian_stands_in_the_lane_then_goes_on_or_turns_back() {
             .map(|(_, s)| s.position.y)
             .fold(f64::NEG_INFINITY, f64::max);
         match then {
-            "continue" => assert!(furthest > 7.0, "went on to {furthest}"),
+            "continue" => assert!(furthest > 7.0, "{model}: went on to {furthest}"),
             _ => assert!(
                 furthest < -0.5 && last.y < -7.0,
-                "turned back: furthest {furthest}, last {last}"
+                "{model}: turned back: furthest {furthest}, last {last}"
             ),
         }
     }

@@ -144,14 +144,14 @@ fn the_replay_page_draws_the_recorded_run_at_the_slider_tick() {
             assert_eq!(st["predictions"], json!(made), "tick {tick}");
         }
     }
-    // The pedestrian's path crosses the ego's route (y = −1.75 m) once, on its walk at x = 140 m:
-    // one conflict point there, reached at the first tick its recorded path is past the route.
+    // The pedestrian's path crosses the ego's route (y = −1.75 m) once, on its walk at x ≈ 140 m
+    // (it wanders about its way): one conflict point where its recorded path crosses the route,
+    // reached at the first tick its recorded path is past it.
     b.eval("(() => { const r = document.getElementById('run'); r.value = '1'; r.dispatchEvent(new Event('change')); })()");
     let conflicts = b.eval("crossloopViewer.conflicts()");
     assert_eq!(conflicts.as_array().map(Vec::len), Some(1), "{conflicts}");
     let c = &conflicts[0];
     let (cx, cy) = (c["x"].as_f64().expect("x"), c["y"].as_f64().expect("y"));
-    assert!((cx - 140.0).abs() < 0.05 && (cy + 1.75).abs() < 0.05, "{c}");
     let cvm = &runs[1]["report"];
     let reached = c["tick"].as_u64().expect("tick");
     let ped_id = c["id"].as_u64().expect("id");
@@ -160,6 +160,12 @@ fn the_replay_page_draws_the_recorded_run_at_the_slider_tick() {
     assert!(
         before[1] < -1.75 && after[1] >= -1.75,
         "{before:?} {after:?}"
+    );
+    let k = (-1.75 - before[1]) / (after[1] - before[1]);
+    let crossing_x = before[0] + k * (after[0] - before[0]);
+    assert!(
+        (cx - crossing_x).abs() < 0.05 && (cx - 140.0).abs() < 2.5 && (cy + 1.75).abs() < 0.05,
+        "{c} vs the path's crossing at x = {crossing_x}"
     );
     // Zoomed onto the pedestrian of the snapshot run while it is on the road: its pixel is
     // pedestrian green, and one of Snapshot's predicted points lies on Snapshot's purple.

@@ -711,10 +711,11 @@ pub struct ReplayEntry {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq, Serialize, Deserialize, JsonSchema)]
 #[serde(rename_all = "lowercase")]
 pub enum PedestrianModelName {
-    /// Straight legs at constant speed (the model every scenario walked with before).
-    #[default]
+    /// Straight legs at constant speed (the model every scenario walked with before the
+    /// headed walker; kept for comparison).
     Legs,
-    /// The headed walker fitted to AV2 pedestrians (docs/realism.md).
+    /// The headed walker fitted to AV2 pedestrians (docs/realism.md; the default).
+    #[default]
     Headed,
 }
 
@@ -761,7 +762,7 @@ pub struct Scenario {
     /// Pedestrians that choose their own way along the sidewalks of an area.
     #[serde(default)]
     pub crowd: Vec<crowd::CrowdEntry>,
-    /// The model that moves the pedestrians walking waypoints (default `legs`; scripted ones
+    /// The model that moves the pedestrians walking waypoints (default `headed`; scripted ones
     /// keep their exact profiles under either).
     #[serde(default)]
     pub pedestrian_model: PedestrianModelName,

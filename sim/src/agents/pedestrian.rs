@@ -462,6 +462,12 @@ enum Aim {
     Leg,
 }
 
+/// Whether the pedestrian means to stand at its next waypoint for a hesitation (its stand is
+/// timed from the waypoint, so a walker that took seconds to stop would hardly stand).
+fn stands_at_next(b: &PedestrianBehaviour) -> bool {
+    !b.finished() && b.hesitation.is_some_and(|h| h.at_waypoint == b.next)
+}
+
 /// The direction a walker at `p` takes along its leg (from the waypoint it left to the next):
 /// toward the point [`LOOKAHEAD_M`] ahead on the leg, taking back [`DRIFT_CORRECTION`] of its
 /// drift off it, as a sidewalk walker does; `None` (straight at the waypoint) within a lookahead
@@ -627,12 +633,21 @@ pub fn step_headed(
     let speed = desired.length();
     w.state.position = p;
     w.state.preferred_mps = b.desired_speed_mps;
+    // Slowing toward a waypoint it hesitates at so that it comes to a stand there: the cap
+    // falls with the distance over twice the walker's speed relaxation time (a stop over ≈ 3 s,
+    // which the lag behind the cap turns into a near critically damped approach).
+    let stop_cap = if stands_at_next(b) {
+        (b.waypoints[b.next].distance(p) - 0.5 * WAYPOINT_RADIUS_M).max(0.0)
+            / (2.0 * params.speed_tau_s)
+    } else {
+        f64::INFINITY
+    };
     let intent = Intent {
         direction: desired.normalize_or_zero(),
         speed_cap_mps: if speed >= b.desired_speed_mps - 1e-9 {
-            f64::INFINITY
+            stop_cap
         } else {
-            speed
+            speed.min(stop_cap)
         },
         goal_m: if b.finished() {
             f64::INFINITY
@@ -642,7 +657,29 @@ pub fn step_headed(
         push_mps2: closing_push(id, p, w.state.velocity(), grid, &scratch.near_cars),
     };
     walker::step(&mut w.state, params, &intent, now_s, dt, &mut w.rng);
-    w.state.velocity()
+    // Never into a footprint it touches (as the straight legs): the part of its velocity into
+    // the car goes, and its speed and heading follow what is left.
+    let mut v = w.state.velocity();
+    let mut guarded = false;
+    for c in scratch
+        .near_cars
+        .iter()
+        .filter(|c| c.0 < BODY_RADIUS_M + CONTACT_GUARD_M)
+    {
+        let into = v.dot(c.1);
+        if into < 0.0 {
+            v -= c.1 * into;
+            guarded = true;
+        }
+    }
+    if guarded {
+        w.state.speed_mps = v.length();
+        if v.length() > 1e-9 {
+            w.state.heading_rad = v.to_angle();
+        }
+        w.state.accel_mps2 = 0.0;
+    }
+    v
 }
 
 /// What [`walk`] reads and writes of a pedestrian.
@@ -683,9 +720,9 @@ pub fn walk(
     // The fitted rate of random stops is not used for the pedestrians of a scenario's author:
     // their stops are the author's (hesitations, kerb waits, gaps). Those that choose their own
     // way along a sidewalk stop and stand as the logged pedestrians do.
-    let fitted = match model.as_deref() {
-        Some(PedestrianModel::Headed(p)) => Some(*p),
-        _ => None,
+    let fitted = match model.as_deref().copied().unwrap_or_default() {
+        PedestrianModel::Headed(p) => Some(p),
+        PedestrianModel::Legs => None,
     };
     let headed = fitted.map(|p| WalkerParams {
         stop_rate_per_s: 0.0,

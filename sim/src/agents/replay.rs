@@ -213,7 +213,10 @@ pub fn hand_over(
     ),
     q: Query<(Entity, &AgentId, &Replay, &Pose, &Velocity)>,
 ) {
-    let headed = matches!(model.as_deref(), Some(PedestrianModel::Headed(_)));
+    let headed = matches!(
+        model.as_deref().copied().unwrap_or_default(),
+        PedestrianModel::Headed(_)
+    );
     for (entity, id, replay, pose, vel) in &q {
         let Some(h) = replay.handover.as_ref().filter(|h| h.tick <= clock.tick) else {
             continue;

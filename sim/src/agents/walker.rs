@@ -161,15 +161,20 @@ impl WalkerParams {
 }
 
 /// Which model moves the scenario pedestrians that walk waypoints (a scripted pedestrian keeps
-/// its exact profile under either).
-#[derive(Resource, Clone, Copy, Debug, Default, PartialEq)]
+/// its exact profile under either); the headed walker with its fitted parameters by default.
+#[derive(Resource, Clone, Copy, Debug, PartialEq)]
 pub enum PedestrianModel {
     /// The straight-leg walker of `agents::pedestrian` (constant speed along straight legs).
-    #[default]
     Legs,
     /// The headed walker with these parameters, steered by the same decisions (waypoints, kerb
     /// waits, gap acceptance, hesitations).
     Headed(WalkerParams),
+}
+
+impl Default for PedestrianModel {
+    fn default() -> Self {
+        Self::Headed(WalkerParams::default())
+    }
 }
 
 /// A pedestrian the headed walker moves: its state and its own seeded generator.

@@ -332,7 +332,10 @@ pub fn spawn_due(
     config: Res<SimConfig>,
     model: Option<Res<PedestrianModel>>,
 ) {
-    let headed = matches!(model.as_deref(), Some(PedestrianModel::Headed(_)));
+    let headed = matches!(
+        model.as_deref().copied().unwrap_or_default(),
+        PedestrianModel::Headed(_)
+    );
     if queue.pending.iter().all(|(t, _, _)| *t > clock.tick) {
         return;
     }
