@@ -607,7 +607,9 @@ pub fn step(
 
 /// The velocity the headed walker `w` takes this tick at `p`, steered by the same decisions as
 /// [`step`]: free walking at its own fluctuating speed (following the pace the pedestrian
-/// wants), slowed or stopped where the decision asks less, pushed by what it closes in on.
+/// wants) along the leg to its next waypoint, slowed or stopped where the decision asks less
+/// (slowing toward a waypoint it hesitates at), pushed by what it closes in on, never into a
+/// footprint it touches.
 #[allow(clippy::too_many_arguments)]
 pub fn step_headed(
     b: &mut PedestrianBehaviour,
