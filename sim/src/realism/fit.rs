@@ -153,12 +153,15 @@ fn scale_fit_with_nugget(lags: &[(f64, f64)], g: &[f64]) -> (f64, f64) {
 /// constant `tau` followed by a first-order lag of time constant `lag` (the series'
 /// autocovariance is σ² τ (τ e^(−h/τ) − τ_l e^(−h/τ_l)) / (τ² − τ_l²)) against `lags`.
 fn lagged_shape_fit(lags: &[(f64, f64)], tau: f64, lag: f64) -> (f64, f64) {
-    let g: Vec<f64> = lags
-        .iter()
-        .map(|(h, _)| 2.0 * (lagged_cov(tau, lag, 0.0) - lagged_cov(tau, lag, *h)))
-        .collect();
-    let (err, var) = scale_fit(lags, &g);
+    let (err, var) = scale_fit(lags, &lagged_shape(lags, tau, lag));
     (err, var.sqrt())
+}
+
+/// The structure function of a unit lagged OU series (`tau`, `lag`) at the lags of `lags`.
+fn lagged_shape(lags: &[(f64, f64)], tau: f64, lag: f64) -> Vec<f64> {
+    lags.iter()
+        .map(|(h, _)| 2.0 * (lagged_cov(tau, lag, 0.0) - lagged_cov(tau, lag, *h)))
+        .collect()
 }
 
 /// Standard deviation σ and time constant τ of an Ornstein–Uhlenbeck target followed by a
@@ -187,11 +190,7 @@ fn lagged_ou_fit_both(runs: &[Vec<f64>]) -> Option<(f64, f64, f64)> {
         .flat_map(|tau| tau_grid(0.2, 20.0).map(move |lag| (tau, lag)))
         .filter(|(tau, lag)| tau - lag > 1e-3)
         .map(|(tau, lag)| {
-            let g: Vec<f64> = lags
-                .iter()
-                .map(|(h, _)| 2.0 * (lagged_cov(tau, lag, 0.0) - lagged_cov(tau, lag, *h)))
-                .collect();
-            let (err, var) = scale_fit_with_nugget(&lags, &g);
+            let (err, var) = scale_fit_with_nugget(&lags, &lagged_shape(&lags, tau, lag));
             (err, var.sqrt(), tau, lag)
         })
         .min_by(|a, b| a.0.total_cmp(&b.0))
@@ -267,8 +266,8 @@ fn rms(v: &[f64]) -> Option<f64> {
     (!f.is_empty()).then(|| (f.iter().map(|x| x * x).sum::<f64>() / f.len() as f64).sqrt())
 }
 
-/// One walking stretch's fluctuations: (σ, τ) of speed, (σ, τ, turning lag) of heading (on the
-/// course), and the root mean square of its acceleration.
+/// One walking stretch: (σ, τ) of its speed's fluctuation, its course unwrapped (pooled over
+/// stretches for the heading's fit), and the root mean square of its acceleration.
 #[derive(Clone, Debug)]
 struct Stretch {
     speed: (f64, f64),
@@ -636,6 +635,62 @@ mod tests {
         assert!((p.sway_lag_s - 0.7).abs() < 0.25, "{p:?}");
         assert!((p.sway_tau_s - 3.0).abs() < 1.5, "{p:?}");
         assert!((p.sway_m - 0.08).abs() < 0.025, "{p:?}");
+    }
+
+    #[test]
+    fn the_robust_structure_function_is_the_median_increment_scaled_to_a_normal() {
+        // Increments at lag 0.1 s: 1, 1, 1, 10 (a corner): the median 1, not the mean square.
+        let run = vec![0.0, 1.0, 2.0, 3.0, 13.0];
+        let d = robust_structure_function(&[run]).expect("lags");
+        // Lags 0.1…0.4 s: a 5-step run has no longer ones.
+        assert_eq!(d.len(), 4);
+        assert!((d[0].0 - 0.1).abs() < 1e-12);
+        assert!(
+            (d[0].1 - (1.0 / 0.6745f64).powi(2)).abs() < 1e-12,
+            "{:?}",
+            d[0]
+        );
+        // Lag 0.2 s: 2, 2, 11 → median 2.
+        assert!((d[1].1 - (2.0 / 0.6745f64).powi(2)).abs() < 1e-12);
+        // A run of one value has no increment at all.
+        assert!(robust_structure_function(&[vec![0.0]]).is_none());
+    }
+
+    #[test]
+    fn a_lagged_ou_heading_with_tracker_jitter_gives_back_its_three_numbers() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
+        let (sd, tau, lag, jitter) = (0.2, 4.0, 0.8, 0.01);
+        let a = (-DT_S / tau).exp();
+        let runs: Vec<Vec<f64>> = (0..40)
+            .map(|_| {
+                let (mut target, mut heading) = (0.0, 0.0);
+                (0..600)
+                    .map(|_| {
+                        let z: f64 = rng.sample(rand_distr::StandardNormal);
+                        target = a * target + sd * (1.0 - a * a).sqrt() * z;
+                        heading += (target - heading) * DT_S / lag;
+                        let n: f64 = rng.sample(rand_distr::StandardNormal);
+                        heading + jitter * n
+                    })
+                    .collect()
+            })
+            .collect();
+        let (s, t, l) = lagged_ou_fit_both(&runs).expect("fit");
+        // Over lags up to 6 s the two time constants trade off against each other and the
+        // spread (here (0.2, 4, 0.8) comes back as ≈ (0.235, 1.85, 1.59)): what the fit gives
+        // back is the structure function the walker's next 6 s depend on.
+        assert!(l < t && (s - sd).abs() < 0.05, "σ {s}, τ {t}, lag {l}");
+        let d = |s: f64, t: f64, l: f64, h: f64| {
+            2.0 * s * s * (lagged_cov(t, l, 0.0) - lagged_cov(t, l, h))
+        };
+        for h in [0.5, 1.0, 2.0, 4.0, 6.0] {
+            let (fit, truth) = (d(s, t, l, h), d(sd, tau, lag, h));
+            assert!(
+                (fit / truth - 1.0).abs() < 0.15,
+                "D({h}) {fit} vs {truth} (σ {s}, τ {t}, lag {l})"
+            );
+        }
     }
 
     #[test]
