@@ -448,8 +448,23 @@ pub fn closing_push(
 pub struct Scratch {
     /// Distance, outward normal and way around of each vehicle footprint near the pedestrian.
     near_cars: Vec<NearCar>,
-    /// Normals of the footprints it touches.
-    guards: Vec<DVec2>,
+}
+
+/// `v` less its part into each footprint of `near_cars` the pedestrian touches, and whether any
+/// was taken off: a pedestrian never walks into a car.
+fn off_footprints(mut v: DVec2, near_cars: &[NearCar]) -> (DVec2, bool) {
+    let mut guarded = false;
+    for c in near_cars
+        .iter()
+        .filter(|c| c.0 < BODY_RADIUS_M + CONTACT_GUARD_M)
+    {
+        let into = v.dot(c.1);
+        if into < 0.0 {
+            v -= c.1 * into;
+            guarded = true;
+        }
+    }
+    (v, guarded)
 }
 
 /// How a walking pedestrian heads for its next waypoint.
@@ -583,26 +598,16 @@ pub fn step(
     dt: f64,
     scratch: &mut Scratch,
 ) -> DVec2 {
-    let Scratch { near_cars, guards } = scratch;
+    let Scratch { near_cars } = scratch;
     let desired = desired_velocity(b, p, grid, sidewalks, now_s, near_cars, Aim::Waypoint);
     let mut accel = (desired - v) / RELAXATION_S;
     add_push(&mut accel, id, p, grid, near_cars);
-    guards.clear();
-    guards.extend(
-        near_cars
-            .iter()
-            .filter(|c| c.0 < BODY_RADIUS_M + CONTACT_GUARD_M)
-            .map(|c| c.1),
-    );
     let accel = accel.clamp_length_max(b.max_accel_mps2);
-    let mut v = (v + accel * dt).clamp_length_max(b.max_speed_mps);
-    for &n in guards.iter() {
-        let into = v.dot(n);
-        if into < 0.0 {
-            v -= n * into;
-        }
-    }
-    v
+    off_footprints(
+        (v + accel * dt).clamp_length_max(b.max_speed_mps),
+        near_cars,
+    )
+    .0
 }
 
 /// The velocity the headed walker `w` takes this tick at `p`, steered by the same decisions as
@@ -638,9 +643,13 @@ pub fn step_headed(
     // Slowing toward a waypoint it hesitates at so that it comes to a stand there: the cap
     // falls with the distance over twice the walker's speed relaxation time (a stop over ≈ 3 s,
     // which the lag behind the cap turns into a near critically damped approach).
+    let goal_m = if b.finished() {
+        f64::INFINITY
+    } else {
+        b.waypoints[b.next].distance(p)
+    };
     let stop_cap = if stands_at_next(b) {
-        (b.waypoints[b.next].distance(p) - 0.5 * WAYPOINT_RADIUS_M).max(0.0)
-            / (2.0 * params.speed_tau_s)
+        (goal_m - 0.5 * WAYPOINT_RADIUS_M).max(0.0) / (2.0 * params.speed_tau_s)
     } else {
         f64::INFINITY
     };
@@ -651,29 +660,13 @@ pub fn step_headed(
         } else {
             speed.min(stop_cap)
         },
-        goal_m: if b.finished() {
-            f64::INFINITY
-        } else {
-            b.waypoints[b.next].distance(p)
-        },
+        goal_m,
         push_mps2: closing_push(id, p, w.state.velocity(), grid, &scratch.near_cars),
     };
     walker::step(&mut w.state, params, &intent, now_s, dt, &mut w.rng);
     // Never into a footprint it touches (as the straight legs): the part of its velocity into
     // the car goes, and its speed and heading follow what is left.
-    let mut v = w.state.velocity();
-    let mut guarded = false;
-    for c in scratch
-        .near_cars
-        .iter()
-        .filter(|c| c.0 < BODY_RADIUS_M + CONTACT_GUARD_M)
-    {
-        let into = v.dot(c.1);
-        if into < 0.0 {
-            v -= c.1 * into;
-            guarded = true;
-        }
-    }
+    let (v, guarded) = off_footprints(w.state.velocity(), &scratch.near_cars);
     if guarded {
         w.state.speed_mps = v.length();
         if v.length() > 1e-9 {
@@ -700,11 +693,7 @@ pub fn walk(
     ego: Query<(&Pose, &Velocity, &RoutePath, &Footprint), With<Ego>>,
     mut peds: Query<WalkingPedestrian, Without<Ego>>,
     replay: Option<Res<ReplayStarts>>,
-    (model, edges, map): (
-        Option<Res<PedestrianModel>>,
-        Option<Res<RoadEdges>>,
-        Res<RoadMap>,
-    ),
+    (model, edges, map): (Res<PedestrianModel>, Option<Res<RoadEdges>>, Res<RoadMap>),
     mut log: ResMut<RunLog>,
 ) {
     let dt = clock.dt_s;
@@ -722,7 +711,7 @@ pub fn walk(
     // The fitted rate of random stops is not used for the pedestrians of a scenario's author:
     // their stops are the author's (hesitations, kerb waits, gaps). Those that choose their own
     // way along a sidewalk stop and stand as the logged pedestrians do.
-    let fitted = match model.as_deref().copied().unwrap_or_default() {
+    let fitted = match *model {
         PedestrianModel::Headed(p) => Some(p),
         PedestrianModel::Legs => None,
     };

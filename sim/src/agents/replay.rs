@@ -206,17 +206,10 @@ fn sidewalk_handover(p: DVec2, v: DVec2, walk_m: f64, edges: &RoadEdges) -> Opti
 pub fn hand_over(
     mut commands: Commands,
     (clock, config): (Res<Clock>, Res<SimConfig>),
-    (map, edges, model): (
-        Res<RoadMap>,
-        Option<Res<RoadEdges>>,
-        Option<Res<PedestrianModel>>,
-    ),
+    (map, edges, model): (Res<RoadMap>, Option<Res<RoadEdges>>, Res<PedestrianModel>),
     q: Query<(Entity, &AgentId, &Replay, &Pose, &Velocity)>,
 ) {
-    let headed = matches!(
-        model.as_deref().copied().unwrap_or_default(),
-        PedestrianModel::Headed(_)
-    );
+    let headed = matches!(*model, PedestrianModel::Headed(_));
     for (entity, id, replay, pose, vel) in &q {
         let Some(h) = replay.handover.as_ref().filter(|h| h.tick <= clock.tick) else {
             continue;

@@ -116,6 +116,7 @@ impl Plugin for SimPlugin {
             })
             .insert_resource(SimRng(ChaCha8Rng::seed_from_u64(self.config.seed)))
             .init_resource::<spawn::SpawnQueue>()
+            .init_resource::<agents::walker::PedestrianModel>()
             .init_resource::<agents::AgentGrid>()
             .init_resource::<physics::PhysicsState>()
             .init_resource::<physics::Contacts>()

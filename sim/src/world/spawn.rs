@@ -330,12 +330,9 @@ pub fn spawn_due(
     mut fault: ResMut<RunFault>,
     present: Query<(&AgentId, &AgentKind, &Pose, &Footprint)>,
     config: Res<SimConfig>,
-    model: Option<Res<PedestrianModel>>,
+    model: Res<PedestrianModel>,
 ) {
-    let headed = matches!(
-        model.as_deref().copied().unwrap_or_default(),
-        PedestrianModel::Headed(_)
-    );
+    let headed = matches!(*model, PedestrianModel::Headed(_));
     if queue.pending.iter().all(|(t, _, _)| *t > clock.tick) {
         return;
     }
