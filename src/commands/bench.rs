@@ -24,8 +24,11 @@ use rand::{Rng, SeedableRng};
 pub enum BenchCommand {
     /// World tick without prediction at N agents (single thread).
     Tick(TickArgs),
-    /// Snapshot inference throughput on real feature matrices.
+    /// Snapshot inference throughput on realistic synthetic feature matrices.
     Predict(PredictArgs),
+    /// Snapshot training throughput: forward, backward and Adam step of a batch of synthetic
+    /// windows (what `train` does per batch).
+    Train(TrainBenchArgs),
     /// Closed loop with Snapshot on every pedestrian every tick (single thread).
     Loop(LoopArgs),
     /// Replayed AV2 logs in the closed loop: logs per minute on one core, per predictor.
@@ -87,6 +90,26 @@ pub struct LoopArgs {
     /// Weights (default: `CROSSLOOP_WEIGHTS`, else the embedded weights).
     #[arg(long)]
     pub weights: Option<std::path::PathBuf>,
+}
+
+/// Arguments of `bench train`.
+#[derive(Args, Debug)]
+pub struct TrainBenchArgs {
+    /// Windows per batch.
+    #[arg(long, default_value_t = 64)]
+    pub batch: usize,
+    /// Worker threads (the batch split across them, as `train --threads`).
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Stage-2 steps (each batch split across observation lengths 2…10).
+    #[arg(long)]
+    pub stage2: bool,
+    /// Timed seconds (after one warm-up step).
+    #[arg(long, default_value_t = 10.0)]
+    pub seconds: f64,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 /// Arguments of `bench predict`.
@@ -183,6 +206,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Tick(a) => tick(a),
         BenchCommand::Predict(a) => predict(a),
+        BenchCommand::Train(a) => train(a),
         BenchCommand::Loop(a) => closed_loop(a),
         BenchCommand::Replay(a) => replay(a),
         BenchCommand::Protocol(a) => protocol(a),
@@ -467,9 +491,106 @@ fn tick(args: TickArgs) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Synthetic but realistic feature matrices: a walking focal, three neighbours, a full map matrix.
+fn synthetic_features(
+    n: usize,
+) -> Vec<(
+    crossloop_predictor::train::dataset::SocialMatrix,
+    crossloop_predictor::train::dataset::MapMatrix,
+)> {
+    use crossloop_predictor::model::{MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS};
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+    (0..n)
+        .map(|_| {
+            let mut social = [[0.0f32; SOCIAL_COLS]; SOCIAL_ROWS];
+            social[0][0] = -1.0;
+            for k in 0..10 {
+                social[0][2 + 2 * k] = -0.13 * k as f32;
+            }
+            for row in social.iter_mut().skip(1).take(3) {
+                row[0] = 0.6;
+                for v in row.iter_mut().skip(1) {
+                    *v = rng.random_range(-15.0..15.0);
+                }
+            }
+            let mut map = [[0.0f32; MAP_COLS]; MAP_ROWS];
+            for (i, row) in map.iter_mut().enumerate() {
+                *row = [
+                    if i % 3 == 0 { 0.3 } else { -0.9 },
+                    rng.random_range(-1.0..1.0),
+                    rng.random_range(-20.0..20.0),
+                    rng.random_range(-20.0..20.0),
+                    rng.random_range(-20.0..20.0),
+                    rng.random_range(-20.0..20.0),
+                ];
+            }
+            (social, map)
+        })
+        .collect()
+}
+
+fn train(args: TrainBenchArgs) -> anyhow::Result<()> {
+    use crossloop_predictor::features::windows::FUTURE_STEPS;
+    use crossloop_predictor::train::{TrainConfig, Trainer, dataset::Window};
+    anyhow::ensure!(
+        (1..=MAX_BATCH).contains(&args.batch) && (1..=MAX_JOBS).contains(&args.threads),
+        "--batch must be 1…{MAX_BATCH} and --threads 1…{MAX_JOBS}"
+    );
+    anyhow::ensure!(
+        args.seconds.is_finite() && args.seconds > 0.0 && args.seconds <= 3600.0,
+        "--seconds must be in (0, 3600]"
+    );
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.threads)
+        .build()?;
+    // A pedestrian walking on at 1.3 m/s: the loss stays of the order of real training's.
+    let mut future = [[0.0f32; 2]; FUTURE_STEPS];
+    for (k, p) in future.iter_mut().enumerate() {
+        *p = [0.13 * (k + 1) as f32, 0.0];
+    }
+    let batch: Vec<Window> = synthetic_features(args.batch)
+        .into_iter()
+        .map(|(social, map)| Window {
+            social,
+            map: Box::new(map),
+            future,
+        })
+        .collect();
+    let mut trainer = Trainer::new(TrainConfig {
+        batch_size: args.batch,
+        ..TrainConfig::default()
+    })?;
+    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
+    let (steps, secs) = pool.install(|| -> anyhow::Result<(usize, f64)> {
+        trainer.step(&batch, args.stage2, &mut rng)?;
+        let t0 = Instant::now();
+        let mut n = 0;
+        while t0.elapsed().as_secs_f64() < args.seconds || n == 0 {
+            trainer.step(&batch, args.stage2, &mut rng)?;
+            n += 1;
+        }
+        Ok((n, t0.elapsed().as_secs_f64()))
+    })?;
+    let ms_per_step = secs * 1e3 / steps as f64;
+    let windows_per_s = (steps * args.batch) as f64 / secs;
+    if args.json {
+        print(&format!(
+            "{}\n",
+            serde_json::json!({"batch": args.batch, "threads": args.threads, "stage2": args.stage2, "steps": steps, "ms_per_step": ms_per_step, "windows_per_s": windows_per_s})
+        ))
+    } else {
+        print(&format!(
+            "training steps, batch {} on {} thread(s){}: {ms_per_step:.1} ms per step, {windows_per_s:.1} windows/s\n",
+            args.batch,
+            args.threads,
+            if args.stage2 { ", stage 2" } else { "" }
+        ))
+    }
+}
+
 fn predict(args: PredictArgs) -> anyhow::Result<()> {
     use burn::tensor::Device;
-    use crossloop_predictor::model::{MAP_COLS, MAP_ROWS, SOCIAL_COLS, SOCIAL_ROWS, SnapshotInput};
+    use crossloop_predictor::model::SnapshotInput;
     anyhow::ensure!(
         (1..=MAX_BATCH).contains(&args.batch) && (1..=MAX_JOBS).contains(&args.threads),
         "--batch must be 1…{MAX_BATCH} and --threads 1…{MAX_JOBS}"
@@ -501,32 +622,8 @@ fn predict(args: PredictArgs) -> anyhow::Result<()> {
         fast = fast.with_isa(isa)?;
     }
     let isa = fast.isa().name();
-    // Synthetic but realistic inputs: a walking focal, three neighbours, a full map matrix.
-    let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
     let mut input = SnapshotInput::default();
-    for _ in 0..args.batch {
-        let mut social = [[0.0f32; SOCIAL_COLS]; SOCIAL_ROWS];
-        social[0][0] = -1.0;
-        for k in 0..10 {
-            social[0][2 + 2 * k] = -0.13 * k as f32;
-        }
-        for row in social.iter_mut().skip(1).take(3) {
-            row[0] = 0.6;
-            for v in row.iter_mut().skip(1) {
-                *v = rng.random_range(-15.0..15.0);
-            }
-        }
-        let mut map = [[0.0f32; MAP_COLS]; MAP_ROWS];
-        for (i, row) in map.iter_mut().enumerate() {
-            *row = [
-                if i % 3 == 0 { 0.3 } else { -0.9 },
-                rng.random_range(-1.0..1.0),
-                rng.random_range(-20.0..20.0),
-                rng.random_range(-20.0..20.0),
-                rng.random_range(-20.0..20.0),
-                rng.random_range(-20.0..20.0),
-            ];
-        }
+    for (social, map) in synthetic_features(args.batch) {
         input.push(&social, &map);
     }
     let run_for = |secs: f64| -> anyhow::Result<(usize, f64)> {

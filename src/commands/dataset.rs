@@ -7,7 +7,9 @@ use anyhow::Context;
 use clap::{Args, Subcommand};
 use crossloop_predictor::features::MapVectors;
 use crossloop_predictor::features::windows::benchmark_samples;
-use crossloop_predictor::train::dataset::{DatasetHeader, DatasetWriter, Window, WindowStats};
+use crossloop_predictor::train::dataset::{
+    Dataset, DatasetHeader, DatasetWriter, Window, WindowStats,
+};
 use crossloop_scenarios::dataset;
 use crossloop_sim::limits::MAX_DURATION_S;
 use crossloop_sim::map::av2;
@@ -26,6 +28,19 @@ pub enum DatasetCommand {
     Av2(Av2Args),
     /// Windows from runs of scenario files (each variant with each of its seeds).
     Runs(RunsArgs),
+    /// One dataset of the windows of several (same feature mode and neighbour ordering), in order.
+    Merge(MergeArgs),
+}
+
+/// Arguments of `dataset merge`.
+#[derive(Args, Debug)]
+pub struct MergeArgs {
+    /// Dataset files, in the order their windows are written.
+    #[arg(required = true, num_args = 2..)]
+    pub paths: Vec<PathBuf>,
+    /// Output dataset file.
+    #[arg(long)]
+    pub out: PathBuf,
 }
 
 /// Arguments of `dataset runs`.
@@ -108,7 +123,52 @@ pub fn run(cmd: DatasetCommand) -> anyhow::Result<()> {
         DatasetCommand::Sim(a) => sim(a),
         DatasetCommand::Av2(a) => from_av2(a),
         DatasetCommand::Runs(a) => from_runs(a),
+        DatasetCommand::Merge(a) => merge(a),
     }
+}
+
+fn merge(a: MergeArgs) -> anyhow::Result<()> {
+    Outputs::reading(a.paths.iter().map(PathBuf::as_path)).claim(&a.out)?;
+    let mut inputs = a
+        .paths
+        .iter()
+        .map(|p| Dataset::open(p))
+        .collect::<Result<Vec<_>, _>>()?;
+    let first = inputs[0].header().clone();
+    if let Some(other) = inputs
+        .iter()
+        .find(|d| (d.header().mode, d.header().selection) != (first.mode, first.selection))
+    {
+        anyhow::bail!(
+            "{} and {} were made with different feature modes or neighbour orderings",
+            inputs[0].path().display(),
+            other.path().display()
+        );
+    }
+    let source = format!(
+        "crossloop dataset merge of: {}",
+        inputs
+            .iter()
+            .map(|d| format!("{} [{}]", d.path().display(), d.header().source))
+            .collect::<Vec<_>>()
+            .join("; ")
+    );
+    let mut writer = DatasetWriter::create(
+        &a.out,
+        &DatasetHeader {
+            source,
+            ..first.clone()
+        },
+    )?;
+    let mut all = Vec::new();
+    for d in &mut inputs {
+        for i in 0..d.len() {
+            let w = d.get(i)?;
+            writer.push(&w)?;
+            all.push(w.future);
+        }
+    }
+    finish(writer, &a.out, &WindowStats::of_futures(&all))
 }
 
 /// The pedestrian model of `dataset sim`.

@@ -26,7 +26,8 @@ pub struct TrainArgs {
     /// Checkpoint directory: weights, optimizer, state, `best.bpk`, `epochs.csv`, `loss.svg`.
     #[arg(long)]
     pub checkpoint: PathBuf,
-    /// Continue the run saved in `--checkpoint` (its schedule, unless the epochs are given).
+    /// Continue the run saved in `--checkpoint` (its schedule and learning rate, unless the
+    /// epochs or `--lr` are given).
     #[arg(long)]
     pub resume: bool,
     /// Also write the best weights (burnpack) here at the end.
@@ -41,9 +42,9 @@ pub struct TrainArgs {
     /// Windows per batch.
     #[arg(long, default_value_t = 64)]
     pub batch_size: usize,
-    /// Initial learning rate (Adam).
-    #[arg(long, default_value_t = 1e-4)]
-    pub lr: f64,
+    /// Initial learning rate (Adam; default 1e-4); with `--resume`, the rate to go on at.
+    #[arg(long)]
+    pub lr: Option<f64>,
     /// L2 weight decay.
     #[arg(long, default_value_t = 5e-4)]
     pub weight_decay: f64,
@@ -91,6 +92,9 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             a.stage1_epochs.unwrap_or(c.stage1_epochs),
             a.stage2_epochs.unwrap_or(c.stage2_epochs),
         )?;
+        if let Some(lr) = a.lr {
+            t.set_learning_rate(lr)?;
+        }
         t
     } else {
         anyhow::ensure!(
@@ -103,7 +107,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             stage1_epochs: a.stage1_epochs.unwrap_or(d.stage1_epochs),
             stage2_epochs: a.stage2_epochs.unwrap_or(d.stage2_epochs),
             batch_size: a.batch_size,
-            learning_rate: a.lr,
+            learning_rate: a.lr.unwrap_or(d.learning_rate),
             weight_decay: a.weight_decay,
             patience: a.patience,
             lr_factor: d.lr_factor,
@@ -155,7 +159,12 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     }
     let s = trainer.state();
     print(&format!(
-        "best validation ADE {:.4} m at epoch {} → {}{}; table {}, plot {}\n",
+        "best {} {:.4} m at epoch {} → {}{}; table {}, plot {}\n",
+        if s.config.stage2_epochs > 0 && s.epochs_done > s.config.stage1_epochs {
+            "short-history validation ADE (stage 2)"
+        } else {
+            "validation ADE"
+        },
         s.best_val_ade.unwrap_or(f64::NAN),
         s.best_epoch.unwrap_or(0),
         best.display(),
@@ -170,7 +179,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
 
 fn epoch_line(r: &EpochRecord, total: usize, best: bool) -> String {
     format!(
-        "epoch {}/{} stage {}  lr {:.1e}  loss {:.4}  val ADE {:.4} FDE {:.4}  (CVM {:.4} / {:.4})  {:.0} windows/s{}\n",
+        "epoch {}/{} stage {}  lr {:.1e}  loss {:.4}  val ADE {:.4} FDE {:.4}{}  (CVM {:.4} / {:.4})  {:.0} windows/s{}\n",
         r.epoch,
         total,
         r.stage,
@@ -178,6 +187,9 @@ fn epoch_line(r: &EpochRecord, total: usize, best: bool) -> String {
         r.train_loss,
         r.val_ade,
         r.val_fde,
+        r.val_ade_short
+            .map(|v| format!("  short histories ADE {v:.4}"))
+            .unwrap_or_default(),
         r.cvm_ade,
         r.cvm_fde,
         r.windows as f64 / r.train_s.max(1e-9),

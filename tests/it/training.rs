@@ -63,7 +63,7 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
         std::fs::read(&train).expect("read"),
         std::fs::read(&again).expect("read")
     );
-    ok(&crossloop(
+    let val_text = ok(&crossloop(
         &[
             "dataset",
             "sim",
@@ -76,6 +76,78 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
         ],
         None,
     ));
+    // `dataset merge` writes the windows of both, in order; files of another feature mode are
+    // refused, naming both.
+    let count = |text: &str| -> usize {
+        let n = text
+            .split("wrote ")
+            .nth(1)
+            .and_then(|t| t.split(' ').next());
+        n.and_then(|n| n.parse().ok()).expect("a window count")
+    };
+    let (n_train, n_val) = (count(&text), count(&val_text));
+    let merged = dir.path().join("merged.windows");
+    let text = ok(&crossloop(
+        &["dataset", "merge", s(&train), s(&val), "--out", s(&merged)],
+        None,
+    ));
+    assert_eq!(count(&text), n_train + n_val, "{text}");
+    let cvm_errors = |data: &Path| -> Vec<f64> {
+        let out = dir.path().join("errors.jsonl");
+        ok(&crossloop(
+            &[
+                "eval",
+                "windows",
+                "--data",
+                s(data),
+                "--per-window",
+                s(&out),
+            ],
+            None,
+        ));
+        let text = std::fs::read_to_string(&out).expect("per-window errors");
+        text.lines()
+            .map(|l| {
+                let v: Value = serde_json::from_str(l).expect("json line");
+                v["cvm_ade"].as_f64().expect("cvm ade")
+            })
+            .collect()
+    };
+    let mut both = cvm_errors(&train);
+    both.extend(cvm_errors(&val));
+    assert_eq!(cvm_errors(&merged), both, "the windows of both, in order");
+    let official = dir.path().join("official.windows");
+    ok(&crossloop(
+        &[
+            "dataset",
+            "sim",
+            "--scenarios",
+            "1",
+            "--mode",
+            "official",
+            "--out",
+            s(&official),
+        ],
+        None,
+    ));
+    let refused = crossloop(
+        &[
+            "dataset",
+            "merge",
+            s(&train),
+            s(&official),
+            "--out",
+            s(&dir.path().join("mixed.windows")),
+        ],
+        None,
+    );
+    let err = String::from_utf8_lossy(&refused.stderr);
+    assert!(!refused.status.success());
+    assert!(
+        err.contains(s(&train)) && err.contains(s(&official)) && err.contains("feature modes"),
+        "{err}"
+    );
+    assert!(!dir.path().join("mixed.windows").exists());
     let base = [
         "train",
         "--data",
@@ -88,26 +160,31 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
         "16",
         "--max-batches",
         "3",
-        "--lr",
-        "1e-3",
         "--stage1-epochs",
         "1",
     ];
     let with = |extra: &[&'static str]| -> Vec<&str> {
         base.iter().copied().chain(extra.iter().copied()).collect()
     };
-    let out = ok(&crossloop(&with(&["--stage2-epochs", "0"]), None));
-    assert!(out.contains("epoch 1/1 stage 1"), "{out}");
+    let out = ok(&crossloop(
+        &with(&["--stage2-epochs", "0", "--lr", "1e-3"]),
+        None,
+    ));
+    assert!(out.contains("epoch 1/1 stage 1  lr 1.0e-3"), "{out}");
     // A second start into the same folder is refused; --resume goes on, here with a stage 2.
     let refused = crossloop(&with(&["--stage2-epochs", "0"]), None);
     assert!(!refused.status.success());
     assert!(String::from_utf8_lossy(&refused.stderr).contains("--resume"));
     let out = ok(&crossloop(
-        &with(&["--stage2-epochs", "1", "--resume"]),
+        &with(&["--stage2-epochs", "1", "--resume", "--lr", "5e-4"]),
         None,
     ));
     assert!(
-        out.contains("epoch 2/2 stage 2") && !out.contains("epoch 1/"),
+        out.contains("epoch 2/2 stage 2  lr 5.0e-4") && !out.contains("epoch 1/"),
+        "{out}"
+    );
+    assert!(
+        out.contains("short histories ADE") && out.contains("best short-history validation ADE"),
         "{out}"
     );
     let csv = std::fs::read_to_string(ck.join("epochs.csv")).expect("csv");
@@ -195,12 +272,12 @@ fn commands_say_which_weights_they_use() {
         None,
     ));
     assert!(
-        text.contains("snapshot weights: crossloop-sim-v1 (embedded) (sha256 "),
+        text.contains("snapshot weights: crossloop-sim-v2 (embedded) (sha256 "),
         "{text}"
     );
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(&run).expect("run")).expect("json");
-    assert_eq!(report["weights"]["name"], "crossloop-sim-v1 (embedded)");
+    assert_eq!(report["weights"]["name"], "crossloop-sim-v2 (embedded)");
     let cmp = dir.path().join("cmp.json");
     ok(&crossloop(
         &[
@@ -223,12 +300,12 @@ fn commands_say_which_weights_they_use() {
     );
     assert_eq!(
         c["runs"][1]["weights"]["name"],
-        "crossloop-sim-v1 (embedded)"
+        "crossloop-sim-v2 (embedded)"
     );
     // CROSSLOOP_WEIGHTS replaces the default; a bad one is an error naming the variable and file.
     let info = ok(&crossloop(&["model", "info"], None));
     assert!(
-        info.contains("weights: crossloop-sim-v1 (embedded)"),
+        info.contains("weights: crossloop-sim-v2 (embedded)"),
         "{info}"
     );
     let missing = dir.path().join("nowhere.bpk");

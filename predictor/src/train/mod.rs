@@ -128,6 +128,10 @@ pub struct EpochRecord {
     pub val_ade: f64,
     /// Validation FDE (m).
     pub val_fde: f64,
+    /// Stage 2: validation ADE with window `i` observed for `2 + i % 9` steps (m), the figure
+    /// stage-2 epochs are selected on.
+    #[serde(default)]
+    pub val_ade_short: Option<f64>,
     /// Constant velocity on the same validation windows: ADE (m).
     pub cvm_ade: f64,
     /// Constant velocity: FDE (m).
@@ -140,18 +144,21 @@ pub struct EpochRecord {
 
 impl EpochRecord {
     /// The CSV header of [`EpochRecord::csv_row`].
-    pub const CSV_HEADER: &str = "epoch,stage,learning_rate,train_loss,val_ade,val_fde,cvm_ade,cvm_fde,windows,train_s,windows_per_s";
+    pub const CSV_HEADER: &str = "epoch,stage,learning_rate,train_loss,val_ade,val_fde,val_ade_short,cvm_ade,cvm_fde,windows,train_s,windows_per_s";
 
     /// One CSV line.
     pub fn csv_row(&self) -> String {
         format!(
-            "{},{},{:.3e},{:.5},{:.5},{:.5},{:.5},{:.5},{},{:.2},{:.1}",
+            "{},{},{:.3e},{:.5},{:.5},{:.5},{},{:.5},{:.5},{},{:.2},{:.1}",
             self.epoch,
             self.stage,
             self.learning_rate,
             self.train_loss,
             self.val_ade,
             self.val_fde,
+            self.val_ade_short
+                .map(|v| format!("{v:.5}"))
+                .unwrap_or_default(),
             self.cvm_ade,
             self.cvm_fde,
             self.windows,
@@ -171,9 +178,10 @@ pub struct TrainState {
     pub epochs_done: usize,
     /// Learning rate of the next epoch.
     pub learning_rate: f64,
-    /// Best validation ADE so far (m).
+    /// Best selection figure of the current stage so far (m): the validation ADE in stage 1, the
+    /// short-history validation ADE ([`EpochRecord::val_ade_short`]) in stage 2.
     pub best_val_ade: Option<f64>,
-    /// Epoch of the best validation ADE.
+    /// Epoch of that best (stage 2 starts afresh, so a finished run's best is a stage-2 epoch).
     pub best_epoch: Option<usize>,
     /// Epochs since the best (or since the last drop).
     pub bad_epochs: usize,
@@ -308,6 +316,15 @@ impl Trainer {
         Ok(())
     }
 
+    /// Sets the learning rate of the next epoch (to go on at another rate in a resumed run).
+    pub fn set_learning_rate(&mut self, lr: f64) -> Result<(), TrainError> {
+        if !(lr.is_finite() && lr > 0.0) {
+            return Err(PredictorError::Input("learning rate must be positive".into()).into());
+        }
+        self.state.learning_rate = lr;
+        Ok(())
+    }
+
     /// Whether every epoch of the schedule is done.
     pub fn finished(&self) -> bool {
         self.state.epochs_done >= self.state.config.epochs()
@@ -355,7 +372,13 @@ impl Trainer {
         }
         let train_s = started.elapsed().as_secs_f64();
         self.recalibrate(train)?;
-        let v = validate(&self.model.valid(), val)?;
+        let model = self.model.valid();
+        let v = validate(&model, val)?;
+        let short = if stage == 2 {
+            Some(validate_with(&model, val, true, |_| {})?.ade)
+        } else {
+            None
+        };
         let record = EpochRecord {
             epoch,
             stage,
@@ -363,14 +386,19 @@ impl Trainer {
             train_loss: loss_sum / windows.max(1) as f64,
             val_ade: v.ade,
             val_fde: v.fde,
+            val_ade_short: short,
             cvm_ade: v.cvm_ade,
             cvm_fde: v.cvm_fde,
             windows,
             train_s,
         };
         let s = &mut self.state;
-        if s.best_val_ade.is_none_or(|b| v.ade < b) {
-            s.best_val_ade = Some(v.ade);
+        if epoch == cfg.stage1_epochs + 1 {
+            (s.best_val_ade, s.bad_epochs) = (None, 0);
+        }
+        let score = short.unwrap_or(v.ade);
+        if s.best_val_ade.is_none_or(|b| score < b) {
+            s.best_val_ade = Some(score);
             s.best_epoch = Some(epoch);
             s.bad_epochs = 0;
         } else {
@@ -402,7 +430,9 @@ impl Trainer {
         Ok(())
     }
 
-    fn step(
+    /// One optimisation step on `batch` (in stage 2 split across observation lengths 2…10, as
+    /// [`Trainer::epoch`] does); noise draws come from `rng`. Returns the batch's loss (m).
+    pub fn step(
         &mut self,
         batch: &[Window],
         stage2: bool,
@@ -626,6 +656,22 @@ pub fn validate(model: &Snapshot, data: &mut Dataset) -> Result<Validation, Trai
 pub fn validate_each(
     model: &Snapshot,
     data: &mut Dataset,
+    each: impl FnMut(WindowErrors),
+) -> Result<Validation, TrainError> {
+    validate_with(model, data, false, each)
+}
+
+/// Observation length of validation window `i` in a short-history validation: 2…10 in turn.
+fn short_length(i: usize) -> usize {
+    2 + i % (OBS_STEPS - 1)
+}
+
+/// [`validate_each`]; with `short`, window `i` is observed for [`short_length`] steps only
+/// (older social columns zeroed, as in stage-2 training).
+fn validate_with(
+    model: &Snapshot,
+    data: &mut Dataset,
+    short: bool,
     mut each: impl FnMut(WindowErrors),
 ) -> Result<Validation, TrainError> {
     let model = crate::fast::FastSnapshot::from_model(&model.valid().to_device(&Device::flex()));
@@ -637,7 +683,13 @@ pub fn validate_each(
             .map(|i| data.get(i))
             .collect::<Result<_, _>>()?;
         let mut input = SnapshotInput::default();
-        batch.iter().for_each(|w| input.push(&w.social, &w.map));
+        for (i, w) in batch.iter().enumerate() {
+            let mut social = w.social;
+            if short {
+                keep_newest(&mut social, short_length(start + i));
+            }
+            input.push(&social, &w.map);
+        }
         let raw = model.forward(&input)?;
         for (i, w) in batch.iter().enumerate() {
             let truth = w.future_positions();
@@ -728,6 +780,14 @@ mod tests {
     }
 
     #[test]
+    fn short_history_validation_cycles_through_two_to_ten_observations() {
+        let ks: Vec<usize> = (0..20).map(short_length).collect();
+        assert_eq!(&ks[..9], &[2, 3, 4, 5, 6, 7, 8, 9, 10]);
+        assert_eq!(&ks[9..18], &ks[..9]);
+        assert_eq!(ks[18], 2);
+    }
+
+    #[test]
     fn the_loss_is_the_ade_of_the_decoded_positions() {
         let device = Device::flex();
         // Straight ahead at 1 m/s: heading/π = 0.5 on every step; truth 0.5 m to the side.
@@ -804,5 +864,17 @@ mod tests {
             .expect("epoch 4");
         assert_eq!((r.epoch, r.stage), (4, 2));
         assert!(resumed.finished());
+        // Stage 1 is selected on the full-history ADE, stage 2 afresh on the short-history one.
+        assert!(t.state().history.iter().all(|e| e.val_ade_short.is_none()));
+        let short = r
+            .val_ade_short
+            .expect("a stage-2 epoch validates short histories");
+        assert_eq!(resumed.state().best_epoch, Some(4));
+        assert_eq!(resumed.state().best_val_ade, Some(short));
+        assert!(
+            short.is_finite() && short != r.val_ade,
+            "{short} vs {}",
+            r.val_ade
+        );
     }
 }
