@@ -21,13 +21,12 @@ import platform
 import subprocess
 import sys
 import tempfile
-import time
 
 import numpy as np
 import torch
 import onnxruntime as ort
 
-from snapshot_torch import Snapshot, inputs, masks
+from snapshot_torch import Snapshot, inputs, masks, timed
 
 
 def golden_check(model, golden, key):
@@ -41,20 +40,6 @@ def golden_check(model, golden, key):
         out = model(social, map_, *masks(social, map_)).numpy()
     want = np.array([c["outputs"][key]["raw"] for c in cases], np.float32)
     return float(np.abs(out.reshape(want.shape) - want).max())
-
-
-def timed(fn, seconds):
-    """Calls per second of `fn` over `seconds` (after a warm-up of a quarter of that)."""
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds / 4:
-        fn()
-    n, t0 = 0, time.perf_counter()
-    while True:
-        fn()
-        n += 1
-        dt = time.perf_counter() - t0
-        if dt >= seconds:
-            return n / dt
 
 
 def sgemm_peak(seconds):

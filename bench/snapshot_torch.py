@@ -1,5 +1,8 @@
-"""The Snapshot network in PyTorch (the official architecture and state-dict names) and
-realistic synthetic inputs shaped like crossloop's benches; shared by the side-by-side benches."""
+"""The Snapshot network in PyTorch (the official architecture and state-dict names), realistic
+synthetic inputs shaped like crossloop's benches and the timing loop; shared by the side-by-side
+benches."""
+
+import time
 
 import numpy as np
 import torch
@@ -88,3 +91,17 @@ def inputs(n, rng):
     map_[:, :, 1] = rng.uniform(-1, 1, (n, MAP_ROWS))
     map_[:, :, 2:] = rng.uniform(-20, 20, (n, MAP_ROWS, 4))
     return social, map_
+
+
+def timed(fn, seconds):
+    """Calls per second of `fn` over `seconds` (after a warm-up of a quarter of that)."""
+    t0 = time.perf_counter()
+    while time.perf_counter() - t0 < seconds / 4:
+        fn()
+    n, t0 = 0, time.perf_counter()
+    while True:
+        fn()
+        n += 1
+        dt = time.perf_counter() - t0
+        if dt >= seconds:
+            return n / dt

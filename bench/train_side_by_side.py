@@ -14,12 +14,11 @@ import json
 import os
 import subprocess
 import sys
-import time
 
 import numpy as np
 import torch
 
-from snapshot_torch import Snapshot, inputs, masks
+from snapshot_torch import Snapshot, inputs, masks, timed
 
 FUTURE_STEPS = 60
 
@@ -51,16 +50,7 @@ def torch_steps_per_s(batch, threads, seconds):
         loss.backward()
         optim.step()
 
-    t0 = time.perf_counter()
-    while time.perf_counter() - t0 < seconds / 4:
-        step()
-    n, t0 = 0, time.perf_counter()
-    while True:
-        step()
-        n += 1
-        dt = time.perf_counter() - t0
-        if dt >= seconds:
-            return n / dt
+    return timed(step, seconds)
 
 
 def crossloop(binary, batch, threads, seconds):
