@@ -9,7 +9,7 @@ use crossloop_predictor::eval::{Predictor, evaluate};
 use crossloop_predictor::features::windows::{Mode, benchmark_samples};
 use crossloop_predictor::features::{MapVectors, Selection};
 use crossloop_predictor::train::dataset::{Dataset, MotionClass};
-use crossloop_predictor::train::validate_each;
+use crossloop_predictor::train::{Observed, validate_with};
 use crossloop_sim::map::av2;
 use crossloop_sim::tracks;
 
@@ -40,6 +40,10 @@ pub struct WindowsArgs {
     /// Snapshot and of constant velocity).
     #[arg(long)]
     pub per_window: Option<PathBuf>,
+    /// Observed steps Snapshot sees (2…10; older ones zeroed, as in stage-2 training); constant
+    /// velocity uses the newest two at any length.
+    #[arg(long, default_value_t = 10, value_parser = clap::value_parser!(u8).range(2..=10))]
+    pub observed: u8,
 }
 
 fn windows(a: WindowsArgs) -> anyhow::Result<()> {
@@ -50,7 +54,11 @@ fn windows(a: WindowsArgs) -> anyhow::Result<()> {
     let mut data = Dataset::open(&a.data)?;
     let (model, id) = super::model::load_weights(a.weights.as_deref())?;
     let mut lines = Vec::new();
-    let v = validate_each(&model, &mut data, |e| {
+    let observed = match a.observed {
+        10 => Observed::All,
+        k => Observed::Newest(usize::from(k)),
+    };
+    let v = validate_with(&model, &mut data, observed, |e| {
         if a.per_window.is_some() {
             lines.push(e);
         }
@@ -64,9 +72,10 @@ fn windows(a: WindowsArgs) -> anyhow::Result<()> {
         write_output(path, text.as_bytes())?;
     }
     let mut text = format!(
-        "{} windows of {}\n  snapshot  ADE {:.4} m  FDE {:.4} m   weights: {id}\n  cvm       ADE {:.4} m  FDE {:.4} m\n",
+        "{} windows of {}, {} observed steps\n  snapshot  ADE {:.4} m  FDE {:.4} m   weights: {id}\n  cvm       ADE {:.4} m  FDE {:.4} m\n",
         v.windows,
         a.data.display(),
+        a.observed,
         v.ade,
         v.fde,
         v.cvm_ade,
@@ -90,6 +99,7 @@ fn windows(a: WindowsArgs) -> anyhow::Result<()> {
         let json = serde_json::json!({
             "data": a.data.display().to_string(),
             "windows": v.windows,
+            "observed_steps": a.observed,
             "weights": id,
             "snapshot": {"ade": v.ade, "fde": v.fde},
             "cvm": {"ade": v.cvm_ade, "fde": v.cvm_fde},

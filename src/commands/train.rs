@@ -30,6 +30,9 @@ pub struct TrainArgs {
     /// epochs or `--lr` are given).
     #[arg(long)]
     pub resume: bool,
+    /// Start a fresh run from these weights (`.pth` or burnpack) instead of the seed's: fine-tuning.
+    #[arg(long, conflicts_with = "resume")]
+    pub init: Option<PathBuf>,
     /// Also write the best weights (burnpack) here at the end.
     #[arg(long)]
     pub out: Option<PathBuf>,
@@ -54,6 +57,9 @@ pub struct TrainArgs {
     /// Gaussian noise on observed positions (standard deviation, m).
     #[arg(long, default_value_t = 0.0)]
     pub noise: f64,
+    /// Draw each window's noise σ uniformly from [0, --noise] (perception from perfect to that).
+    #[arg(long)]
+    pub noise_uniform: bool,
     /// Seed of the initial weights, batch order and noise.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
@@ -70,7 +76,11 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
     if let Some(t) = a.threads {
         super::compare::check_workers("--threads", t)?;
     }
-    let mut outputs = Outputs::reading([a.data.as_path(), a.val.as_path()]);
+    let mut outputs = Outputs::reading(
+        [a.data.as_path(), a.val.as_path()]
+            .into_iter()
+            .chain(a.init.as_deref()),
+    );
     if let Some(out) = &a.out {
         outputs.claim(out)?;
     }
@@ -103,7 +113,7 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             a.checkpoint.display()
         );
         let d = TrainConfig::default();
-        Trainer::new(TrainConfig {
+        let config = TrainConfig {
             stage1_epochs: a.stage1_epochs.unwrap_or(d.stage1_epochs),
             stage2_epochs: a.stage2_epochs.unwrap_or(d.stage2_epochs),
             batch_size: a.batch_size,
@@ -112,9 +122,14 @@ pub fn run(a: TrainArgs) -> anyhow::Result<()> {
             patience: a.patience,
             lr_factor: d.lr_factor,
             noise_std_m: a.noise,
+            noise_uniform: a.noise_uniform,
             seed: a.seed,
             max_batches: a.max_batches,
-        })?
+        };
+        match &a.init {
+            Some(init) => Trainer::new_from(config, init)?,
+            None => Trainer::new(config)?,
+        }
     };
     let pool = rayon::ThreadPoolBuilder::new()
         .num_threads(a.threads.unwrap_or(0))

@@ -2,7 +2,7 @@
 //! the weights in the loop; and which weights a command uses (`--weights`, `CROSSLOOP_WEIGHTS`,
 //! the embedded default), reported by name and hash.
 
-use std::path::Path;
+use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 use serde_json::Value;
@@ -194,6 +194,111 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
             .expect("plot")
             .contains("<svg")
     );
+    // --init starts a fresh run from given weights: after three batches at a tiny rate its
+    // validation ADE is near the shipped weights' (batch norm recalibrated on these few
+    // windows), far from the seed's.
+    let val_ade = |dir: &Path| -> f64 {
+        let csv = std::fs::read_to_string(dir.join("epochs.csv")).expect("csv");
+        let mut lines = csv.lines();
+        let col = lines
+            .next()
+            .and_then(|h| h.split(',').position(|c| c == "val_ade"))
+            .expect("val_ade column");
+        lines
+            .next()
+            .and_then(|l| l.split(',').nth(col))
+            .and_then(|v| v.parse().ok())
+            .expect("first epoch's val_ade")
+    };
+    let shipped =
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("predictor/weights/crossloop-sim-v3.bpk");
+    let tuned = dir.path().join("tuned");
+    let init = |out: &Path, weights: &Path| {
+        crossloop(
+            &[
+                "train",
+                "--data",
+                s(&train),
+                "--val",
+                s(&val),
+                "--checkpoint",
+                s(out),
+                "--batch-size",
+                "16",
+                "--max-batches",
+                "3",
+                "--stage1-epochs",
+                "1",
+                "--stage2-epochs",
+                "0",
+                "--lr",
+                "1e-6",
+                "--init",
+                s(weights),
+            ],
+            None,
+        )
+    };
+    ok(&init(&tuned, &shipped));
+    let shipped_eval = ok(&crossloop(
+        &[
+            "eval",
+            "windows",
+            "--data",
+            s(&val),
+            "--weights",
+            s(&shipped),
+        ],
+        None,
+    ));
+    let shipped_ade: f64 = shipped_eval
+        .split("snapshot  ADE ")
+        .nth(1)
+        .and_then(|t| t.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .expect("shipped ADE");
+    // With two observed steps Snapshot's figure changes and constant velocity's does not; one
+    // step is refused.
+    let short = ok(&crossloop(
+        &[
+            "eval",
+            "windows",
+            "--data",
+            s(&val),
+            "--weights",
+            s(&shipped),
+            "--observed",
+            "2",
+        ],
+        None,
+    ));
+    let line = |text: &str, name: &str| -> String {
+        text.lines()
+            .find(|l| l.trim_start().starts_with(name))
+            .map(|l| l.split("weights").next().unwrap_or(l).to_string())
+            .expect("a line")
+    };
+    assert!(short.contains("2 observed steps") && shipped_eval.contains("10 observed steps"));
+    assert_eq!(line(&short, "cvm"), line(&shipped_eval, "cvm"));
+    assert_ne!(line(&short, "snapshot"), line(&shipped_eval, "snapshot"));
+    let one = crossloop(
+        &["eval", "windows", "--data", s(&val), "--observed", "1"],
+        None,
+    );
+    assert!(!one.status.success());
+    let (fresh_ade, tuned_ade) = (val_ade(&ck), val_ade(&tuned));
+    assert!(
+        (tuned_ade - shipped_ade).abs() < 0.25 * shipped_ade && tuned_ade < 0.8 * fresh_ade,
+        "tuned {tuned_ade}, shipped {shipped_ade}, from the seed {fresh_ade}"
+    );
+    let missing = dir.path().join("missing.pth");
+    let refused = init(&dir.path().join("none"), &missing);
+    assert!(!refused.status.success());
+    assert!(
+        String::from_utf8_lossy(&refused.stderr).contains(s(&missing)),
+        "{}",
+        String::from_utf8_lossy(&refused.stderr)
+    );
     let best = ck.join("best.bpk");
     let per_window = dir.path().join("per_window.jsonl");
     let eval = ok(&crossloop(
@@ -272,12 +377,12 @@ fn commands_say_which_weights_they_use() {
         None,
     ));
     assert!(
-        text.contains("snapshot weights: crossloop-sim-v2 (embedded) (sha256 "),
+        text.contains("snapshot weights: crossloop-sim-v3 (embedded) (sha256 "),
         "{text}"
     );
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(&run).expect("run")).expect("json");
-    assert_eq!(report["weights"]["name"], "crossloop-sim-v2 (embedded)");
+    assert_eq!(report["weights"]["name"], "crossloop-sim-v3 (embedded)");
     let cmp = dir.path().join("cmp.json");
     ok(&crossloop(
         &[
@@ -300,12 +405,12 @@ fn commands_say_which_weights_they_use() {
     );
     assert_eq!(
         c["runs"][1]["weights"]["name"],
-        "crossloop-sim-v2 (embedded)"
+        "crossloop-sim-v3 (embedded)"
     );
     // CROSSLOOP_WEIGHTS replaces the default; a bad one is an error naming the variable and file.
     let info = ok(&crossloop(&["model", "info"], None));
     assert!(
-        info.contains("weights: crossloop-sim-v2 (embedded)"),
+        info.contains("weights: crossloop-sim-v3 (embedded)"),
         "{info}"
     );
     let missing = dir.path().join("nowhere.bpk");

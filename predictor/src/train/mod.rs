@@ -27,7 +27,7 @@ use burn::tensor::{Device, Tensor, TensorData};
 use rand::seq::SliceRandom;
 use rand::{Rng, SeedableRng};
 use rand_chacha::ChaCha8Rng;
-use rand_distr::{Distribution, Normal};
+use rand_distr::{Distribution, StandardNormal};
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
@@ -59,6 +59,10 @@ pub struct TrainConfig {
     pub lr_factor: f64,
     /// Standard deviation of Gaussian noise on observed positions (m; 0 = none).
     pub noise_std_m: f64,
+    /// Each window's noise σ drawn uniformly from [0, `noise_std_m`] (perception from perfect to
+    /// that), instead of `noise_std_m` for every window.
+    #[serde(default)]
+    pub noise_uniform: bool,
     /// Seed of the initial weights, the batch order and the noise.
     pub seed: u64,
     /// At most this many batches per epoch (a short run); all when absent.
@@ -76,6 +80,7 @@ impl Default for TrainConfig {
             patience: 3,
             lr_factor: 0.2,
             noise_std_m: 0.0,
+            noise_uniform: false,
             seed: 1,
             max_batches: None,
         }
@@ -269,6 +274,19 @@ impl Trainer {
         })
     }
 
+    /// A fresh run that starts from the weights in `init` (`.pth` or burnpack): fine-tuning.
+    pub fn new_from(config: TrainConfig, init: &Path) -> Result<Self, TrainError> {
+        let mut t = Self::new(config)?;
+        t.model = Snapshot::load(init, &t.device)?;
+        if let Some(name) = t.model.first_non_finite() {
+            return Err(TrainError::Checkpoint {
+                path: init.to_path_buf(),
+                message: format!("{name} holds NaN or infinity"),
+            });
+        }
+        Ok(t)
+    }
+
     /// Continues the run saved in `dir` by [`Trainer::save_checkpoint`].
     pub fn resume(dir: &Path) -> Result<Self, TrainError> {
         let fail = |file: &str, message: String| TrainError::Checkpoint {
@@ -375,7 +393,7 @@ impl Trainer {
         let model = self.model.valid();
         let v = validate(&model, val)?;
         let short = if stage == 2 {
-            Some(validate_with(&model, val, true, |_| {})?.ade)
+            Some(validate_with(&model, val, Observed::Cycling, |_| {})?.ade)
         } else {
             None
         };
@@ -438,14 +456,21 @@ impl Trainer {
         stage2: bool,
         rng: &mut ChaCha8Rng,
     ) -> Result<f64, TrainError> {
-        let noise = Normal::new(0.0, self.state.config.noise_std_m.max(f64::MIN_POSITIVE))
-            .map_err(|e| PredictorError::Input(e.to_string()))?;
+        let (sigma, uniform) = (
+            self.state.config.noise_std_m,
+            self.state.config.noise_uniform,
+        );
         let n = batch.len();
         let mut socials: Vec<dataset::SocialMatrix> = Vec::with_capacity(n);
         for (j, w) in batch.iter().enumerate() {
             let mut social = w.social;
-            if self.state.config.noise_std_m > 0.0 {
-                add_noise(&mut social, &noise, rng);
+            if sigma > 0.0 {
+                let sigma = if uniform {
+                    sigma * rng.random::<f64>()
+                } else {
+                    sigma
+                };
+                add_noise(&mut social, sigma, rng);
             }
             if stage2 {
                 keep_newest(&mut social, observation_length(j, n));
@@ -558,9 +583,9 @@ fn observation_length(j: usize, n: usize) -> usize {
     2 + j * (OBS_STEPS - 1) / n.max(1)
 }
 
-/// Gaussian noise on every observed position of the social matrix but the focal's newest (the
-/// frame origin); zero-padded columns stay zero.
-fn add_noise(social: &mut dataset::SocialMatrix, noise: &Normal<f64>, rng: &mut impl Rng) {
+/// Gaussian noise of standard deviation `sigma` (m) on every observed position of the social
+/// matrix but the focal's newest (the frame origin); zero-padded columns stay zero.
+fn add_noise(social: &mut dataset::SocialMatrix, sigma: f64, rng: &mut impl Rng) {
     for (r, row) in social.iter_mut().enumerate() {
         if row[0] == 0.0 {
             continue;
@@ -573,8 +598,9 @@ fn add_noise(social: &mut dataset::SocialMatrix, noise: &Normal<f64>, rng: &mut 
             if x == 0.0 && y == 0.0 {
                 continue;
             }
-            row[1 + 2 * k] = x + noise.sample(rng) as f32;
-            row[2 + 2 * k] = y + noise.sample(rng) as f32;
+            let (dx, dy): (f64, f64) = (StandardNormal.sample(rng), StandardNormal.sample(rng));
+            row[1 + 2 * k] = x + (sigma * dx) as f32;
+            row[2 + 2 * k] = y + (sigma * dy) as f32;
         }
     }
 }
@@ -658,7 +684,30 @@ pub fn validate_each(
     data: &mut Dataset,
     each: impl FnMut(WindowErrors),
 ) -> Result<Validation, TrainError> {
-    validate_with(model, data, false, each)
+    validate_with(model, data, Observed::All, each)
+}
+
+/// How many of its observed steps each validation window keeps (older social columns zeroed,
+/// as in stage-2 training).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Observed {
+    /// All ten.
+    All,
+    /// Short histories: window `i` keeps [`short_length`]`(i)`, 2…10 in turn.
+    Cycling,
+    /// The newest `k` (2…10).
+    Newest(usize),
+}
+
+impl Observed {
+    /// Steps window `i` keeps.
+    fn length(self, i: usize) -> usize {
+        match self {
+            Observed::All => OBS_STEPS,
+            Observed::Cycling => short_length(i),
+            Observed::Newest(k) => k.clamp(2, OBS_STEPS),
+        }
+    }
 }
 
 /// Observation length of validation window `i` in a short-history validation: 2…10 in turn.
@@ -666,12 +715,11 @@ fn short_length(i: usize) -> usize {
     2 + i % (OBS_STEPS - 1)
 }
 
-/// [`validate_each`]; with `short`, window `i` is observed for [`short_length`] steps only
-/// (older social columns zeroed, as in stage-2 training).
-fn validate_with(
+/// [`validate_each`] with each window observed for the steps `observed` keeps.
+pub fn validate_with(
     model: &Snapshot,
     data: &mut Dataset,
-    short: bool,
+    observed: Observed,
     mut each: impl FnMut(WindowErrors),
 ) -> Result<Validation, TrainError> {
     let model = crate::fast::FastSnapshot::from_model(&model.valid().to_device(&Device::flex()));
@@ -685,8 +733,9 @@ fn validate_with(
         let mut input = SnapshotInput::default();
         for (i, w) in batch.iter().enumerate() {
             let mut social = w.social;
-            if short {
-                keep_newest(&mut social, short_length(start + i));
+            let k = observed.length(start + i);
+            if k < OBS_STEPS {
+                keep_newest(&mut social, k);
             }
             input.push(&social, &w.map);
         }
@@ -780,11 +829,47 @@ mod tests {
     }
 
     #[test]
+    fn noise_spares_the_origin_and_the_padding_and_has_the_given_spread() {
+        let mut rng = ChaCha8Rng::seed_from_u64(3);
+        let mut m = [[0.0f32; SOCIAL_COLS]; SOCIAL_ROWS];
+        m[0][0] = -1.0;
+        for k in 1..OBS_STEPS {
+            m[0][1 + 2 * k] = -0.1 * k as f32;
+        }
+        let clean = m;
+        let (mut sum, mut sq, mut n) = (0.0f64, 0.0f64, 0usize);
+        for _ in 0..2000 {
+            let mut noisy = clean;
+            add_noise(&mut noisy, 0.05, &mut rng);
+            assert_eq!(&noisy[0][..3], &clean[0][..3], "the origin is exact");
+            assert!(
+                noisy[1..].iter().flatten().all(|v| *v == 0.0),
+                "padding stays 0"
+            );
+            for k in 1..OBS_STEPS {
+                for c in [1 + 2 * k, 2 + 2 * k] {
+                    let d = f64::from(noisy[0][c] - clean[0][c]);
+                    (sum, sq, n) = (sum + d, sq + d * d, n + 1);
+                }
+            }
+        }
+        let mean = sum / n as f64;
+        let sd = (sq / n as f64 - mean * mean).sqrt();
+        assert!(
+            mean.abs() < 0.002 && (sd - 0.05).abs() < 0.002,
+            "{mean} {sd}"
+        );
+    }
+
+    #[test]
     fn short_history_validation_cycles_through_two_to_ten_observations() {
         let ks: Vec<usize> = (0..20).map(short_length).collect();
         assert_eq!(&ks[..9], &[2, 3, 4, 5, 6, 7, 8, 9, 10]);
         assert_eq!(&ks[9..18], &ks[..9]);
         assert_eq!(ks[18], 2);
+        assert!((0..20).all(|i| Observed::Cycling.length(i) == ks[i]));
+        assert!((0..20).all(|i| Observed::All.length(i) == OBS_STEPS));
+        assert!((0..20).all(|i| Observed::Newest(3).length(i) == 3));
     }
 
     #[test]
