@@ -28,6 +28,28 @@ fn s(p: &Path) -> &str {
     p.to_str().expect("utf-8 path")
 }
 
+/// A short `train` run: batches of 16, 3 per epoch, one stage-1 epoch, then `extra`.
+fn train_args<'a>(train: &'a Path, val: &'a Path, ck: &'a Path, extra: &[&'a str]) -> Vec<&'a str> {
+    [
+        "train",
+        "--data",
+        s(train),
+        "--val",
+        s(val),
+        "--checkpoint",
+        s(ck),
+        "--batch-size",
+        "16",
+        "--max-batches",
+        "3",
+        "--stage1-epochs",
+        "1",
+    ]
+    .into_iter()
+    .chain(extra.iter().copied())
+    .collect()
+}
+
 #[test]
 fn simulated_windows_train_resume_and_drive_the_loop() {
     let dir = tempfile::tempdir().expect("tmp");
@@ -148,24 +170,7 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
         "{err}"
     );
     assert!(!dir.path().join("mixed.windows").exists());
-    let base = [
-        "train",
-        "--data",
-        s(&train),
-        "--val",
-        s(&val),
-        "--checkpoint",
-        s(&ck),
-        "--batch-size",
-        "16",
-        "--max-batches",
-        "3",
-        "--stage1-epochs",
-        "1",
-    ];
-    let with = |extra: &[&'static str]| -> Vec<&str> {
-        base.iter().copied().chain(extra.iter().copied()).collect()
-    };
+    let with = |extra: &[&'static str]| train_args(&train, &val, &ck, extra);
     let out = ok(&crossloop(
         &with(&["--stage2-epochs", "0", "--lr", "1e-3"]),
         None,
@@ -214,30 +219,8 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
         PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("predictor/weights/crossloop-sim-v3.bpk");
     let tuned = dir.path().join("tuned");
     let init = |out: &Path, weights: &Path| {
-        crossloop(
-            &[
-                "train",
-                "--data",
-                s(&train),
-                "--val",
-                s(&val),
-                "--checkpoint",
-                s(out),
-                "--batch-size",
-                "16",
-                "--max-batches",
-                "3",
-                "--stage1-epochs",
-                "1",
-                "--stage2-epochs",
-                "0",
-                "--lr",
-                "1e-6",
-                "--init",
-                s(weights),
-            ],
-            None,
-        )
+        let init = ["--stage2-epochs", "0", "--lr", "1e-6", "--init", s(weights)];
+        crossloop(&train_args(&train, &val, out, &init), None)
     };
     ok(&init(&tuned, &shipped));
     let shipped_eval = ok(&crossloop(

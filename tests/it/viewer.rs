@@ -167,35 +167,52 @@ fn the_replay_page_draws_the_recorded_run_at_the_slider_tick() {
         (cx - crossing_x).abs() < 0.05 && (cx - 140.0).abs() < 2.5 && (cy + 1.75).abs() < 0.05,
         "{c} vs the path's crossing at x = {crossing_x}"
     );
-    // Zoomed onto the pedestrian of the snapshot run while it is on the road: its pixel is
-    // pedestrian green, and one of Snapshot's predicted points lies on Snapshot's purple.
+    // Zoomed onto a pedestrian of the snapshot run: its pixel is pedestrian green, and one of
+    // Snapshot's predicted points lies on Snapshot's purple.
     let snap = &runs[2]["report"];
-    let pred = snap["recording"]["predictions"]
+    let inner = |p: &Value| -> Vec<[f64; 2]> {
+        let all: Vec<[f64; 2]> = p["positions"]
+            .as_array()
+            .expect("positions")
+            .iter()
+            .map(|q| [q[0].as_f64().expect("x"), q[1].as_f64().expect("y")])
+            .collect();
+        all[1..all.len() - 1].to_vec()
+    };
+    // The first prediction from tick 40 on that reaches 2 m from the pedestrian, and its inner
+    // point farthest away (clear of the pedestrian's box; the last point is only half covered by
+    // the line's end).
+    let (tick, id, ped, far) = snap["recording"]["predictions"]
         .as_array()
         .expect("predictions")
         .iter()
-        .find(|p| p["tick"] == json!(60))
-        .expect("a prediction at tick 60");
-    let id = pred["id"].as_u64().expect("id");
-    let ped = position(snap, id, 60).expect("pedestrian at 60");
+        .filter(|p| p["tick"].as_u64().is_some_and(|t| t >= 40))
+        .find_map(|p| {
+            let (tick, id) = (p["tick"].as_u64()?, p["id"].as_u64()?);
+            let ped = position(snap, id, tick)?;
+            let away = |q: &[f64; 2]| (q[0] - ped[0]).hypot(q[1] - ped[1]);
+            let far = inner(p)
+                .into_iter()
+                .max_by(|a, b| away(a).total_cmp(&away(b)))?;
+            (away(&far) > 2.0).then_some((tick, id, ped, far))
+        })
+        .expect("a prediction that moves");
     b.eval(&format!(
         "(() => {{ const r = document.getElementById('run'); r.value = '2'; r.dispatchEvent(new Event('change'));
                    crossloopViewer.centreOn({}, {}, 40); }})()",
         ped[0], ped[1]
     ));
-    let st = at_tick(&mut b, 60, ped);
+    let st = at_tick(&mut b, tick, ped);
     assert!(
         close(&st["probePixel"], [44, 160, 44], 12),
-        "{}",
+        "pedestrian {id} at tick {tick}: {}",
         st["probePixel"]
     );
-    let mid = &pred["positions"][30];
-    let far = [mid[0].as_f64().expect("x"), mid[1].as_f64().expect("y")];
     b.eval(&format!(
         "crossloopViewer.centreOn({}, {}, 8)",
         far[0], far[1]
     ));
-    let st = at_tick(&mut b, 60, far);
+    let st = at_tick(&mut b, tick, far);
     assert!(
         close(&st["probePixel"], [148, 103, 189], 40),
         "{}",
