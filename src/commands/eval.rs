@@ -54,10 +54,7 @@ fn windows(a: WindowsArgs) -> anyhow::Result<()> {
     let mut data = Dataset::open(&a.data)?;
     let (model, id) = super::model::load_weights(a.weights.as_deref())?;
     let mut lines = Vec::new();
-    let observed = match a.observed {
-        10 => Observed::All,
-        k => Observed::Newest(usize::from(k)),
-    };
+    let observed = Observed::Newest(usize::from(a.observed));
     let v = validate_with(&model, &mut data, observed, |e| {
         if a.per_window.is_some() {
             lines.push(e);

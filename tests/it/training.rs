@@ -223,17 +223,21 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
         crossloop(&train_args(&train, &val, out, &init), None)
     };
     ok(&init(&tuned, &shipped));
-    let shipped_eval = ok(&crossloop(
-        &[
+    let eval_shipped = |extra: &[&str]| {
+        let args: Vec<&str> = [
             "eval",
             "windows",
             "--data",
             s(&val),
             "--weights",
             s(&shipped),
-        ],
-        None,
-    ));
+        ]
+        .into_iter()
+        .chain(extra.iter().copied())
+        .collect();
+        ok(&crossloop(&args, None))
+    };
+    let shipped_eval = eval_shipped(&[]);
     let shipped_ade: f64 = shipped_eval
         .split("snapshot  ADE ")
         .nth(1)
@@ -242,19 +246,7 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
         .expect("shipped ADE");
     // With two observed steps Snapshot's figure changes and constant velocity's does not; one
     // step is refused.
-    let short = ok(&crossloop(
-        &[
-            "eval",
-            "windows",
-            "--data",
-            s(&val),
-            "--weights",
-            s(&shipped),
-            "--observed",
-            "2",
-        ],
-        None,
-    ));
+    let short = eval_shipped(&["--observed", "2"]);
     let line = |text: &str, name: &str| -> String {
         text.lines()
             .find(|l| l.trim_start().starts_with(name))

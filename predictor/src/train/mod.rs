@@ -278,12 +278,6 @@ impl Trainer {
     pub fn new_from(config: TrainConfig, init: &Path) -> Result<Self, TrainError> {
         let mut t = Self::new(config)?;
         t.model = Snapshot::load(init, &t.device)?;
-        if let Some(name) = t.model.first_non_finite() {
-            return Err(TrainError::Checkpoint {
-                path: init.to_path_buf(),
-                message: format!("{name} holds NaN or infinity"),
-            });
-        }
         Ok(t)
     }
 
