@@ -35,13 +35,13 @@ pub fn members(
     entry: &CrowdEntry,
     center: DVec2,
     edges: &RoadEdges,
-    duration_s: f64,
     rng: &mut impl Rng,
 ) -> Result<Vec<(f64, PedestrianSpec)>, String> {
     let params = WalkerParams::default();
     let pace =
         Normal::new(params.speed_mean_mps, params.speed_sd_mps).map_err(|e| e.to_string())?;
     let from_edge = Normal::new(FROM_EDGE_M, FROM_EDGE_SD_M).map_err(|e| e.to_string())?;
+    let standing = rand_distr::Exp::new(1.0 / params.stand_mean_s).map_err(|e| e.to_string())?;
     let critical_gap = rand_distr::LogNormal::new(CRITICAL_GAP_MEDIAN_S.ln(), CRITICAL_GAP_LOG_SD)
         .map_err(|e| e.to_string())?;
     let mut starts: Vec<DVec2> = Vec::with_capacity(entry.count);
@@ -78,7 +78,7 @@ pub fn members(
         let trigger = rng
             .random_bool(entry.standing_share)
             .then(|| StartTrigger::AtTime {
-                at_s: entry.spawn_s + rng.random_range(0.0..=duration_s),
+                at_s: entry.spawn_s + standing.sample(rng),
             });
         let walk = SidewalkWalk::new(offset, side, walk_m).crossing_at_crosswalks(
             entry.cross_share,
@@ -128,7 +128,6 @@ mod tests {
                 &crowd(30, 40.0),
                 DVec2::new(100.0, 0.0),
                 &edges,
-                60.0,
                 &mut rng,
             )
             .expect("room")
@@ -158,6 +157,7 @@ mod tests {
             (5..=25).contains(&standing),
             "{standing} of 30 standing at a share of 0.5"
         );
+
         let again = draw(7);
         assert!(
             m.iter()
@@ -165,6 +165,32 @@ mod tests {
                 .all(|(a, b)| a.1.waypoints == b.1.waypoints && a.1.speed_mps == b.1.speed_mps)
         );
         assert!(draw(8)[0].1.waypoints != m[0].1.waypoints);
+    }
+
+    #[test]
+    fn standing_members_stand_for_the_fitted_standing_time() {
+        let map = builtin::load("builtin:straight_crosswalk").expect("map");
+        let edges = RoadEdges::of(&map);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(3);
+        let entry = CrowdEntry {
+            standing_share: 1.0,
+            ..crowd(150, 90.0)
+        };
+        let m = members(&entry, DVec2::new(100.0, 0.0), &edges, &mut rng).expect("room");
+        let stood: Vec<f64> = m
+            .iter()
+            .map(|(spawn, s)| match s.trigger {
+                Some(StartTrigger::AtTime { at_s }) => at_s - spawn,
+                _ => f64::NAN,
+            })
+            .collect();
+        // Exponential with the fitted mean (120 s): the mean of 150 draws within ±25 %, and
+        // longer than a 60 s run for ≈ 61 % of them (not all starting within the run).
+        let mean = stood.iter().sum::<f64>() / stood.len() as f64;
+        let fitted = WalkerParams::default().stand_mean_s;
+        assert!((mean / fitted - 1.0).abs() < 0.25, "{mean}");
+        let beyond = stood.iter().filter(|t| **t > 60.0).count();
+        assert!((70..=110).contains(&beyond), "{beyond} of 150");
     }
 
     #[test]
@@ -176,7 +202,6 @@ mod tests {
             &crowd(200, 2.0),
             DVec2::new(100.0, 0.0),
             &edges,
-            60.0,
             &mut rng,
         )
         .expect_err("too many");

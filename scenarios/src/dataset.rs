@@ -278,8 +278,10 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
     };
     p.spawn_s = rng.random_range(0.0..12.0);
     if rng.random_bool(STANDING_SHARE) {
+        let stand_mean_s = crossloop_sim::agents::walker::WalkerParams::default().stand_mean_s;
+        let stood = -stand_mean_s * (1.0 - rng.random::<f64>()).ln();
         p.start = Some(TriggerEntry::Time {
-            at_s: p.spawn_s + rng.random_range(2.0..60.0),
+            at_s: p.spawn_s + 2.0 + stood,
         });
     }
     if p.hesitate.is_none() && p.waypoints.len() > 2 && rng.random_bool(0.2) {

@@ -586,7 +586,7 @@ fn queue_agents_on(
         for (i, c) in scenario.crowd.iter().enumerate() {
             let field = format!("crowd.{i}");
             let center = r.point(&c.center, &format!("{field}.center"))?;
-            let members = crate::crowd::members(c, center, edges, scenario.duration_s, &mut rng)
+            let members = crate::crowd::members(c, center, edges, &mut rng)
                 .map_err(|m| scenario.invalid(&field, m))?;
             for (spawn_s, spec) in members {
                 queue

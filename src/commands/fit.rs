@@ -48,7 +48,7 @@ pub fn run(a: FitArgs) -> anyhow::Result<()> {
         })
         .collect();
     let comment = format!(
-        "The headed walker fitted by `crossloop fit` to {} pedestrian tracks ({} left out as runners;\n{} walking long enough for a preferred speed; fluctuations the medians of {} walking stretches\nof 3 s or more; the sway fitted to {} standing stretches of 3 s or more pooled; {} walking\nand {} standing samples at 10 Hz; {} stops, {} starts) of\n{}.",
+        "The headed walker fitted by `crossloop fit` to {} pedestrian tracks ({} left out as runners;\n{} walking long enough for a preferred speed; fluctuations fitted to {} walking stretches\nof 3 s or more; the sway fitted to {} standing stretches of 3 s or more pooled; {} walking\nand {} standing samples at 10 Hz; {} stops, {} starts) of\n{}.",
         report.tracks,
         report.runners,
         report.walkers,

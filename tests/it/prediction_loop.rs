@@ -74,10 +74,14 @@ fn constant_velocity_crossing_cvm_is_exact_snapshot_is_scored_alike_and_predicti
     }
 }
 
+/// A child darting out in front of the ego, timed to the tenth of a second: on straight legs, so
+/// that the headed walker's fluctuations (tens of centimetres over the dart) do not decide
+/// whether it is hit.
 const DART_OUT: &str = r#"
 name = "dart_out"
 map = "builtin:straight_crosswalk"
 duration_s = 8.0
+pedestrian_model = "legs"
 
 [ego]
 start = [20.0, -1.75]

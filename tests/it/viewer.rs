@@ -144,9 +144,10 @@ fn the_replay_page_draws_the_recorded_run_at_the_slider_tick() {
             assert_eq!(st["predictions"], json!(made), "tick {tick}");
         }
     }
-    // The pedestrian's path crosses the ego's route (y = −1.75 m) once, on its walk at x ≈ 140 m
-    // (it wanders about its way): one conflict point where its recorded path crosses the route,
-    // reached at the first tick its recorded path is past it.
+    // The pedestrian's path crosses the ego's route (y = −1.75 m) once, on its walk across at
+    // x = 140 m (it wanders about its way: its heading's fluctuation is drawn settled at its
+    // spawn, and it runs the last leg): one conflict point where its recorded path crosses the
+    // route, reached at the first tick its recorded path is past it.
     b.eval("(() => { const r = document.getElementById('run'); r.value = '1'; r.dispatchEvent(new Event('change')); })()");
     let conflicts = b.eval("crossloopViewer.conflicts()");
     assert_eq!(conflicts.as_array().map(Vec::len), Some(1), "{conflicts}");
@@ -164,7 +165,7 @@ fn the_replay_page_draws_the_recorded_run_at_the_slider_tick() {
     let k = (-1.75 - before[1]) / (after[1] - before[1]);
     let crossing_x = before[0] + k * (after[0] - before[0]);
     assert!(
-        (cx - crossing_x).abs() < 0.05 && (cx - 140.0).abs() < 2.5 && (cy + 1.75).abs() < 0.05,
+        (cx - crossing_x).abs() < 0.05 && (cx - 140.0).abs() < 6.0 && (cy + 1.75).abs() < 0.05,
         "{c} vs the path's crossing at x = {crossing_x}"
     );
     // Zoomed onto a pedestrian of the snapshot run: its pixel is pedestrian green, and one of

@@ -24,8 +24,8 @@ pub struct CrowdEntry {
     /// Shortest and longest distance a member walks before it stands (m; default 30…300).
     #[serde(default = "default_walk_m")]
     pub walk_m: [f64; 2],
-    /// Share of the members that stand where they start until a drawn time within the run
-    /// (default 0).
+    /// Share of the members that stand where they start before they walk, each for a standing
+    /// time drawn from the walker's fitted one (exponential, mean `stand_mean_s`; default 0).
     #[serde(default)]
     pub standing_share: f64,
     /// When the crowd appears (s).

@@ -655,7 +655,9 @@ pub fn step_headed(
     };
     let intent = Intent {
         direction: desired.normalize_or_zero(),
-        speed_cap_mps: if speed >= b.desired_speed_mps - 1e-9 {
+        // Walking freely (its own pace wanted): its own fluctuating speed; wanting less (a
+        // decision to slow, or to stand: nothing wanted at all): at most that.
+        speed_cap_mps: if speed > 0.0 && speed >= b.desired_speed_mps - 1e-9 {
             stop_cap
         } else {
             speed.min(stop_cap)

@@ -74,22 +74,22 @@ impl Default for WalkerParams {
     /// docs/realism.md gives the run and the published values each number is checked against.
     fn default() -> Self {
         Self {
-            speed_mean_mps: 1.26,
-            speed_sd_mps: 0.331,
+            speed_mean_mps: 1.41,
+            speed_sd_mps: 0.354,
             speed_tau_s: 1.18,
-            speed_noise_mps: 0.208,
-            speed_noise_tau_s: 3.42,
+            speed_noise_mps: 0.156,
+            speed_noise_tau_s: 1.17,
             heading_noise_rad: 0.218,
             heading_noise_tau_s: 6.83,
             turn_tau_s: 0.683,
-            max_accel_mps2: 2.31,
-            max_decel_mps2: 2.74,
-            max_jerk_mps3: 16.4,
+            max_accel_mps2: 2.33,
+            max_decel_mps2: 2.78,
+            max_jerk_mps3: 17.7,
             yaw_lag_s: 0.3,
-            max_yaw_rate_radps: 1.99,
-            max_yaw_accel_radps2: 12.8,
-            stop_rate_per_s: 0.0344,
-            stand_mean_s: 37.4,
+            max_yaw_rate_radps: 1.6,
+            max_yaw_accel_radps2: 12.9,
+            stop_rate_per_s: 0.0092,
+            stand_mean_s: 120.0,
             sway_m: 0.0928,
             sway_tau_s: 3.17,
             sway_lag_s: 1.08,
@@ -215,6 +215,15 @@ impl HeadedWalker {
             },
             rng,
         }
+    }
+
+    /// The same walker with its fluctuations of speed and heading drawn from their stationary
+    /// spread (a pedestrian who appears has been walking a while, not just started fluctuating).
+    pub fn settled(mut self, params: &WalkerParams) -> Self {
+        let mut draw = |sd: f64| sd * self.rng.sample::<f64, _>(rand_distr::StandardNormal);
+        self.state.speed_noise_mps = draw(params.speed_noise_mps);
+        self.state.heading_noise_rad = draw(params.heading_noise_rad);
+        self
     }
 }
 
@@ -449,6 +458,23 @@ mod tests {
             goal_m: f64::INFINITY,
             push_mps2: DVec2::ZERO,
         }
+    }
+
+    #[test]
+    fn a_settled_walker_starts_with_fluctuations_of_their_stationary_spread() {
+        let p = WalkerParams::default();
+        let (speeds, headings): (Vec<f64>, Vec<f64>) = (0..2000)
+            .map(|k| {
+                let w = HeadedWalker::new(DVec2::ZERO, 0.0, 1.4, 1.4, 5, k).settled(&p);
+                (w.state.speed_noise_mps, w.state.heading_noise_rad)
+            })
+            .unzip();
+        let sd = |v: &[f64]| (v.iter().map(|x| x * x).sum::<f64>() / v.len() as f64).sqrt();
+        assert!((sd(&speeds) / p.speed_noise_mps - 1.0).abs() < 0.06);
+        assert!((sd(&headings) / p.heading_noise_rad - 1.0).abs() < 0.06);
+        // Unsettled, a walker starts on its way.
+        let w = HeadedWalker::new(DVec2::ZERO, 0.0, 1.4, 1.4, 5, 0);
+        assert_eq!((w.state.speed_noise_mps, w.state.heading_noise_rad), (0.0, 0.0));
     }
 
     #[test]

@@ -19,6 +19,10 @@ const MIN_STRETCH_STEPS: usize = 30;
 const MAX_WALKER_MPS: f64 = 3.0;
 /// A run of walking or standing shorter than this (steps) does not count as a stop or a start.
 const MIN_RUN_STEPS: usize = 5;
+/// A run above the standing speed whose median speed is below this is a standing pedestrian's
+/// sway or its tracker's jitter, not a walk (m/s): on 7fab2350 a pedestrian of median speed
+/// 0.17 m/s crosses 0.2 m/s three times and counted as three stops and three starts.
+const MIN_WALK_MEDIAN_MPS: f64 = 0.5;
 /// Percentile of the bounds.
 const BOUND_PERCENTILE: f64 = 99.5;
 /// Floors of the bounds (published values; docs/realism.md): start-up ≈ 0.14 g, a planned stop
@@ -180,6 +184,21 @@ fn lagged_ou_fit(runs: &[Vec<f64>], lag: f64) -> Option<(f64, f64, f64)> {
         .map(|(_, sd, tau, lag)| (sd, tau, lag))
 }
 
+/// σ and τ of an Ornstein–Uhlenbeck target followed by a first-order lag of time constant
+/// `lag`, fitted with a nugget to the robust structure function of `runs` over a log grid of τ
+/// in 0.2…20 s.
+fn lagged_ou_fit_robust(runs: &[Vec<f64>], lag: f64) -> Option<(f64, f64)> {
+    let lags = robust_structure_function(runs)?;
+    tau_grid(0.2, 20.0)
+        .filter(|tau| (tau - lag).abs() > 1e-3)
+        .map(|tau| {
+            let (err, var) = scale_fit_with_nugget(&lags, &lagged_shape(&lags, tau, lag));
+            (err, var.sqrt(), tau)
+        })
+        .min_by(|a, b| a.0.total_cmp(&b.0))
+        .map(|(_, sd, tau)| (sd, tau))
+}
+
 /// σ, τ and τ_l of an Ornstein–Uhlenbeck target followed by a first-order lag, both time
 /// constants fitted to the structure function of `runs` over log grids in 0.2…20 s; the shape is
 /// symmetric in the two, so the lag is taken to be the shorter (a heading that turns toward its
@@ -266,11 +285,13 @@ fn rms(v: &[f64]) -> Option<f64> {
     (!f.is_empty()).then(|| (f.iter().map(|x| x * x).sum::<f64>() / f.len() as f64).sqrt())
 }
 
-/// One walking stretch: (σ, τ) of its speed's fluctuation, its course unwrapped (pooled over
-/// stretches for the heading's fit), and the root mean square of its acceleration.
+/// One walking stretch: (σ, τ) of its speed's fluctuation, its speeds and its course unwrapped
+/// (pooled over stretches for the speed's and the heading's fits), and the root mean square of
+/// its acceleration.
 #[derive(Clone, Debug)]
 struct Stretch {
     speed: (f64, f64),
+    speeds: Vec<f64>,
     heading: Vec<f64>,
     accel_rms: f64,
 }
@@ -284,6 +305,7 @@ impl Stretch {
         let pick = |f: fn(&(f64, f64, f64)) -> f64| samples.iter().map(f).collect::<Vec<_>>();
         Some(Self {
             speed: ou_fit(&[pick(|s| s.0)], |a, b| a - b)?,
+            speeds: pick(|s| s.0),
             heading: unwrapped(&pick(|s| s.1)),
             accel_rms: rms(&pick(|s| s.2))?,
         })
@@ -322,6 +344,24 @@ fn runs(flags: &[bool]) -> Vec<(bool, usize)> {
     out
 }
 
+/// Per sample of `speed`, whether the pedestrian walks (`None` where the speed is unknown): at
+/// least the standing speed, in a run whose median speed is a walk's ([`MIN_WALK_MEDIAN_MPS`]).
+fn walking_flags(speed: &[f64]) -> Vec<Option<bool>> {
+    let mut out: Vec<Option<bool>> = speed
+        .iter()
+        .map(|v| v.is_finite().then_some(*v >= STANDING_MPS))
+        .collect();
+    let mut i = 0;
+    while i < out.len() {
+        let j = (i..out.len()).find(|&j| out[j] != Some(true)).unwrap_or(out.len());
+        if j > i && median(&speed[i..j]).is_some_and(|m| m < MIN_WALK_MEDIAN_MPS) {
+            out[i..j].fill(Some(false));
+        }
+        i = j + 1;
+    }
+    out
+}
+
 /// Steps each way of the central difference that gives the course of the heading fluctuation
 /// (±0.2 s: over ±0.1 s a tracker's centimetres of jitter dominate a walker's turns).
 const COURSE_SPAN: usize = 2;
@@ -356,13 +396,13 @@ fn pieces(track: &crate::tracks::av2::Track) -> Vec<Piece> {
         .collect()
 }
 
-/// Fits the headed walker to the pedestrian tracks of `logs` (runners left out): the preferred
-/// speed over walkers, the fluctuations of the typical walking stretch (medians over stretches,
-/// so a few turning or badly tracked pedestrians do not set them), the relaxation and turning
-/// times that give its acceleration and yaw rate, bounds from high percentiles, and stop and
-/// standing rates, and the sway of the typical standing stretch; the heading's fluctuation
-/// from the robust structure function of every walking stretch's course pooled. Parameters the
-/// tracks cannot tell keep `base`'s values.
+/// Fits the headed walker to the pedestrian tracks of `logs` (runners left out; a shuffle
+/// below a walk's median speed counts as standing): the preferred speed over walkers, the
+/// relaxation time that gives the typical walking stretch's acceleration, the speed's and the
+/// heading's fluctuations from the robust structure functions of every walking stretch's speed
+/// and course pooled (so a few turning, starting or badly tracked pedestrians do not set
+/// them), bounds from high percentiles, stop and standing rates, and the sway of the typical
+/// standing stretch. Parameters the tracks cannot tell keep `base`'s values.
 pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitReport), FitError> {
     let mut preferred = Vec::new();
     let mut stretches: Vec<Stretch> = Vec::new();
@@ -387,25 +427,28 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
     {
         report.tracks += 1;
         let pieces = pieces(t);
+        let walks: Vec<Vec<Option<bool>>> =
+            pieces.iter().map(|p| walking_flags(&p.kinematics[0])).collect();
         let track_walking: Vec<f64> = pieces
             .iter()
-            .flat_map(|p| p.kinematics[0].iter().copied())
-            .filter(|v| *v >= STANDING_MPS)
+            .zip(&walks)
+            .flat_map(|(p, w)| p.kinematics[0].iter().zip(w))
+            .filter(|(_, w)| **w == Some(true))
+            .map(|(v, _)| *v)
             .collect();
         if median(&track_walking).is_some_and(|m| m > MAX_WALKER_MPS) {
             report.runners += 1;
             continue;
         }
-        for piece in &pieces {
+        for (piece, walks) in pieces.iter().zip(&walks) {
             let [speed, acc, yr, ya] = &piece.kinematics;
             let mut flags = Vec::new();
             let mut stretch = Vec::new();
             let mut standing = Vec::new();
             for i in 0..speed.len() {
-                if !speed[i].is_finite() {
+                let Some(walking) = walks[i] else {
                     continue;
-                }
-                let walking = speed[i] >= STANDING_MPS;
+                };
                 flags.push(walking);
                 if walking {
                     report.walking_samples += 1;
@@ -422,8 +465,14 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
                 }
                 report.standing_samples += 1;
                 standing_s += DT_S;
-                standing.push(piece.states[i].0);
                 stretches.extend(Stretch::of(&std::mem::take(&mut stretch)));
+                // The sway is that of the still: a shuffle above the standing speed ends a
+                // standing stretch as a walk does.
+                if speed[i] >= STANDING_MPS {
+                    stands.extend(standing_axes(&std::mem::take(&mut standing)));
+                } else {
+                    standing.push(piece.states[i].0);
+                }
             }
             stretches.extend(Stretch::of(&stretch));
             stands.extend(standing_axes(&standing));
@@ -449,8 +498,8 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
     }
     let (mean, sd) = robust_spread(&preferred).unwrap_or((base.speed_mean_mps, base.speed_sd_mps));
     let typical = |f: fn(&Stretch) -> f64| median(&stretches.iter().map(f).collect::<Vec<_>>());
-    let speed_noise = typical(|s| s.speed.0).unwrap_or(base.speed_noise_mps);
-    let speed_noise_tau = typical(|s| s.speed.1).unwrap_or(base.speed_noise_tau_s);
+    let stretch_noise = typical(|s| s.speed.0).unwrap_or(base.speed_noise_mps);
+    let stretch_noise_tau = typical(|s| s.speed.1).unwrap_or(base.speed_noise_tau_s);
     let headings: Vec<Vec<f64>> = stretches.iter().map(|s| s.heading.clone()).collect();
     let (heading_noise, heading_tau, turn_tau) = lagged_ou_fit_both(&headings).unwrap_or((
         base.heading_noise_rad,
@@ -458,8 +507,15 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
         base.turn_tau_s,
     ));
     let speed_tau = typical(|s| s.accel_rms)
-        .and_then(|a| relaxation_s(speed_noise, speed_noise_tau, a))
+        .and_then(|a| relaxation_s(stretch_noise, stretch_noise_tau, a))
         .unwrap_or(base.speed_tau_s);
+    // The walker's speed lags its fluctuating target by the relaxation time: the target's spread
+    // and time constant are those that, behind that lag, give the robust structure function of
+    // every walking stretch's speed pooled (as for the heading: a few starts, stops and badly
+    // tracked stretches do not set everybody's fluctuation).
+    let speeds: Vec<Vec<f64>> = stretches.iter().map(|s| s.speeds.clone()).collect();
+    let (speed_noise, speed_noise_tau) = lagged_ou_fit_robust(&speeds, speed_tau)
+        .unwrap_or((stretch_noise, stretch_noise_tau));
     // The lag is the time constant of the typical standing stretch's velocity (the median over
     // stretches, as for walking: a few jumpy tracks do not set it); the target's spread and time
     // constant then follow from the pooled positions' structure function.
@@ -691,6 +747,48 @@ mod tests {
                 "D({h}) {fit} vs {truth} (σ {s}, τ {t}, lag {l})"
             );
         }
+    }
+
+    #[test]
+    fn with_its_lag_given_a_lagged_speed_gives_back_its_target_spread_and_time_constant() {
+        use rand::{Rng, SeedableRng};
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
+        let (sd, tau, lag, jitter) = (0.15, 1.2, 1.2 * 0.98, 0.02);
+        let a = (-DT_S / tau).exp();
+        let runs: Vec<Vec<f64>> = (0..40)
+            .map(|_| {
+                let (mut target, mut speed) = (0.0, 0.0);
+                (0..600)
+                    .map(|_| {
+                        let z: f64 = rng.sample(rand_distr::StandardNormal);
+                        target = a * target + sd * (1.0 - a * a).sqrt() * z;
+                        speed += (target - speed) * DT_S / lag;
+                        let n: f64 = rng.sample(rand_distr::StandardNormal);
+                        1.4 + speed + jitter * n
+                    })
+                    .collect()
+            })
+            .collect();
+        let (s, t) = lagged_ou_fit_robust(&runs, lag).expect("fit");
+        assert!((s / sd - 1.0).abs() < 0.15, "σ {s}");
+        assert!((t / tau - 1.0).abs() < 0.25, "τ {t}");
+    }
+
+    #[test]
+    fn a_shuffle_above_the_standing_speed_is_standing_and_a_walk_is_walking() {
+        // Standing at 0.1 m/s, a shuffle at 0.25 m/s, standing, a walk at 1.3 m/s, an unknown
+        // sample, the walk on.
+        let mut speed = vec![0.1; 10];
+        speed.extend([0.25; 8]);
+        speed.extend([0.1; 10]);
+        speed.extend([1.3; 10]);
+        speed.push(f64::NAN);
+        speed.extend([1.3; 5]);
+        let w = walking_flags(&speed);
+        assert!(w[..28].iter().all(|f| *f == Some(false)), "{w:?}");
+        assert!(w[28..38].iter().all(|f| *f == Some(true)), "{w:?}");
+        assert_eq!(w[38], None);
+        assert!(w[39..].iter().all(|f| *f == Some(true)), "{w:?}");
     }
 
     #[test]

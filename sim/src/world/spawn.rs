@@ -332,7 +332,10 @@ pub fn spawn_due(
     config: Res<SimConfig>,
     model: Res<PedestrianModel>,
 ) {
-    let headed = matches!(*model, PedestrianModel::Headed(_));
+    let headed = match *model {
+        PedestrianModel::Headed(params) => Some(params),
+        PedestrianModel::Legs => None,
+    };
     if queue.pending.iter().all(|(t, _, _)| *t > clock.tick) {
         return;
     }
@@ -501,7 +504,7 @@ pub fn spawn_due(
                 } else {
                     dir * s.speed_mps
                 };
-                let walker = (headed && script.is_none()).then(|| {
+                let walker = headed.filter(|_| script.is_none()).map(|params| {
                     HeadedWalker::new(
                         p,
                         h,
@@ -510,6 +513,7 @@ pub fn spawn_due(
                         config.seed,
                         u64::from(id.0),
                     )
+                    .settled(&params)
                 });
                 let mut ped = commands.spawn((
                     (id, AgentKind::Pedestrian, s.footprint),
