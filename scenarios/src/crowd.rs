@@ -124,13 +124,7 @@ mod tests {
         let edges = RoadEdges::of(&map);
         let draw = |seed| {
             let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
-            members(
-                &crowd(30, 40.0),
-                DVec2::new(100.0, 0.0),
-                &edges,
-                &mut rng,
-            )
-            .expect("room")
+            members(&crowd(30, 40.0), DVec2::new(100.0, 0.0), &edges, &mut rng).expect("room")
         };
         let m = draw(7);
         assert_eq!(m.len(), 30);
@@ -198,13 +192,8 @@ mod tests {
         let map = builtin::load("builtin:straight_crosswalk").expect("map");
         let edges = RoadEdges::of(&map);
         let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(1);
-        let e = members(
-            &crowd(200, 2.0),
-            DVec2::new(100.0, 0.0),
-            &edges,
-            &mut rng,
-        )
-        .expect_err("too many");
+        let e = members(&crowd(200, 2.0), DVec2::new(100.0, 0.0), &edges, &mut rng)
+            .expect_err("too many");
         assert!(e.contains("of 200 members"), "{e}");
     }
 }

@@ -474,7 +474,10 @@ mod tests {
         assert!((sd(&headings) / p.heading_noise_rad - 1.0).abs() < 0.06);
         // Unsettled, a walker starts on its way.
         let w = HeadedWalker::new(DVec2::ZERO, 0.0, 1.4, 1.4, 5, 0);
-        assert_eq!((w.state.speed_noise_mps, w.state.heading_noise_rad), (0.0, 0.0));
+        assert_eq!(
+            (w.state.speed_noise_mps, w.state.heading_noise_rad),
+            (0.0, 0.0)
+        );
     }
 
     #[test]

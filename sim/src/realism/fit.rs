@@ -353,7 +353,9 @@ fn walking_flags(speed: &[f64]) -> Vec<Option<bool>> {
         .collect();
     let mut i = 0;
     while i < out.len() {
-        let j = (i..out.len()).find(|&j| out[j] != Some(true)).unwrap_or(out.len());
+        let j = (i..out.len())
+            .find(|&j| out[j] != Some(true))
+            .unwrap_or(out.len());
         if j > i && median(&speed[i..j]).is_some_and(|m| m < MIN_WALK_MEDIAN_MPS) {
             out[i..j].fill(Some(false));
         }
@@ -427,8 +429,10 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
     {
         report.tracks += 1;
         let pieces = pieces(t);
-        let walks: Vec<Vec<Option<bool>>> =
-            pieces.iter().map(|p| walking_flags(&p.kinematics[0])).collect();
+        let walks: Vec<Vec<Option<bool>>> = pieces
+            .iter()
+            .map(|p| walking_flags(&p.kinematics[0]))
+            .collect();
         let track_walking: Vec<f64> = pieces
             .iter()
             .zip(&walks)
@@ -514,8 +518,8 @@ pub fn fit(logs: &[TrackLog], base: &WalkerParams) -> Result<(WalkerParams, FitR
     // every walking stretch's speed pooled (as for the heading: a few starts, stops and badly
     // tracked stretches do not set everybody's fluctuation).
     let speeds: Vec<Vec<f64>> = stretches.iter().map(|s| s.speeds.clone()).collect();
-    let (speed_noise, speed_noise_tau) = lagged_ou_fit_robust(&speeds, speed_tau)
-        .unwrap_or((stretch_noise, stretch_noise_tau));
+    let (speed_noise, speed_noise_tau) =
+        lagged_ou_fit_robust(&speeds, speed_tau).unwrap_or((stretch_noise, stretch_noise_tau));
     // The lag is the time constant of the typical standing stretch's velocity (the median over
     // stretches, as for walking: a few jumpy tracks do not set it); the target's spread and time
     // constant then follow from the pooled positions' structure function.
@@ -712,26 +716,32 @@ mod tests {
         assert!(robust_structure_function(&[vec![0.0]]).is_none());
     }
 
-    #[test]
-    fn a_lagged_ou_heading_with_tracker_jitter_gives_back_its_three_numbers() {
+    /// 40 runs of 60 s of a series that follows an OU target (`sd`, `tau`) through a first-order
+    /// lag, with white jitter, drawn from `seed`.
+    fn lagged_ou_runs(seed: u64, sd: f64, tau: f64, lag: f64, jitter: f64) -> Vec<Vec<f64>> {
         use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(7);
-        let (sd, tau, lag, jitter) = (0.2, 4.0, 0.8, 0.01);
+        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed);
         let a = (-DT_S / tau).exp();
-        let runs: Vec<Vec<f64>> = (0..40)
+        (0..40)
             .map(|_| {
-                let (mut target, mut heading) = (0.0, 0.0);
+                let (mut target, mut x) = (0.0, 0.0);
                 (0..600)
                     .map(|_| {
                         let z: f64 = rng.sample(rand_distr::StandardNormal);
                         target = a * target + sd * (1.0 - a * a).sqrt() * z;
-                        heading += (target - heading) * DT_S / lag;
+                        x += (target - x) * DT_S / lag;
                         let n: f64 = rng.sample(rand_distr::StandardNormal);
-                        heading + jitter * n
+                        x + jitter * n
                     })
                     .collect()
             })
-            .collect();
+            .collect()
+    }
+
+    #[test]
+    fn a_lagged_ou_heading_with_tracker_jitter_gives_back_its_three_numbers() {
+        let (sd, tau, lag) = (0.2, 4.0, 0.8);
+        let runs = lagged_ou_runs(7, sd, tau, lag, 0.01);
         let (s, t, l) = lagged_ou_fit_both(&runs).expect("fit");
         // Over lags up to 6 s the two time constants trade off against each other and the
         // spread (here (0.2, 4, 0.8) comes back as ≈ (0.235, 1.85, 1.59)): what the fit gives
@@ -751,23 +761,11 @@ mod tests {
 
     #[test]
     fn with_its_lag_given_a_lagged_speed_gives_back_its_target_spread_and_time_constant() {
-        use rand::{Rng, SeedableRng};
-        let mut rng = rand_chacha::ChaCha8Rng::seed_from_u64(11);
-        let (sd, tau, lag, jitter) = (0.15, 1.2, 1.2 * 0.98, 0.02);
-        let a = (-DT_S / tau).exp();
-        let runs: Vec<Vec<f64>> = (0..40)
-            .map(|_| {
-                let (mut target, mut speed) = (0.0, 0.0);
-                (0..600)
-                    .map(|_| {
-                        let z: f64 = rng.sample(rand_distr::StandardNormal);
-                        target = a * target + sd * (1.0 - a * a).sqrt() * z;
-                        speed += (target - speed) * DT_S / lag;
-                        let n: f64 = rng.sample(rand_distr::StandardNormal);
-                        1.4 + speed + jitter * n
-                    })
-                    .collect()
-            })
+        // The fitted walker's regime: a target about as quick as the lag behind it.
+        let (sd, tau, lag) = (0.15, 1.2, 1.18);
+        let runs: Vec<Vec<f64>> = lagged_ou_runs(11, sd, tau, lag, 0.02)
+            .into_iter()
+            .map(|r| r.into_iter().map(|v| 1.4 + v).collect())
             .collect();
         let (s, t) = lagged_ou_fit_robust(&runs, lag).expect("fit");
         assert!((s / sd - 1.0).abs() < 0.15, "σ {s}");
