@@ -12,10 +12,10 @@ use crate::error::PredictorError;
 use crate::model::Snapshot;
 
 /// Name of the embedded weights.
-pub const NAME: &str = "crossloop-sim-v3";
+pub const NAME: &str = "crossloop-sim-v4";
 
 /// The embedded weights (burnpack).
-pub const BYTES: &[u8] = include_bytes!("../weights/crossloop-sim-v3.bpk");
+pub const BYTES: &[u8] = include_bytes!("../weights/crossloop-sim-v4.bpk");
 
 /// Which weights a run used.
 #[derive(Clone, Debug, PartialEq, Eq, Serialize, Deserialize)]
@@ -84,7 +84,7 @@ mod tests {
         assert_eq!(id.sha256.len(), 64);
         assert!(
             id.to_string()
-                .starts_with("crossloop-sim-v3 (embedded) (sha256 ")
+                .starts_with("crossloop-sim-v4 (embedded) (sha256 ")
         );
     }
 }

@@ -216,7 +216,7 @@ fn simulated_windows_train_resume_and_drive_the_loop() {
             .expect("first epoch's val_ade")
     };
     let shipped =
-        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("predictor/weights/crossloop-sim-v3.bpk");
+        PathBuf::from(env!("CARGO_MANIFEST_DIR")).join("predictor/weights/crossloop-sim-v4.bpk");
     let tuned = dir.path().join("tuned");
     let init = |out: &Path, weights: &Path| {
         let init = ["--stage2-epochs", "0", "--lr", "1e-6", "--init", s(weights)];
@@ -352,12 +352,12 @@ fn commands_say_which_weights_they_use() {
         None,
     ));
     assert!(
-        text.contains("snapshot weights: crossloop-sim-v3 (embedded) (sha256 "),
+        text.contains("snapshot weights: crossloop-sim-v4 (embedded) (sha256 "),
         "{text}"
     );
     let report: Value =
         serde_json::from_str(&std::fs::read_to_string(&run).expect("run")).expect("json");
-    assert_eq!(report["weights"]["name"], "crossloop-sim-v3 (embedded)");
+    assert_eq!(report["weights"]["name"], "crossloop-sim-v4 (embedded)");
     let cmp = dir.path().join("cmp.json");
     ok(&crossloop(
         &[
@@ -380,12 +380,12 @@ fn commands_say_which_weights_they_use() {
     );
     assert_eq!(
         c["runs"][1]["weights"]["name"],
-        "crossloop-sim-v3 (embedded)"
+        "crossloop-sim-v4 (embedded)"
     );
     // CROSSLOOP_WEIGHTS replaces the default; a bad one is an error naming the variable and file.
     let info = ok(&crossloop(&["model", "info"], None));
     assert!(
-        info.contains("weights: crossloop-sim-v3 (embedded)"),
+        info.contains("weights: crossloop-sim-v4 (embedded)"),
         "{info}"
     );
     let missing = dir.path().join("nowhere.bpk");

@@ -72,8 +72,8 @@ impl PointDistance for MapSegment {
     }
 }
 
-/// At most this many segments are searched one by one for the nearest: below it a scan beats
-/// the tree's search (measured with `crossloop bench tick --own-way`, whose built-in map's road
+/// At most this many segments are searched one by one (for the nearest, for those within a
+/// radius): below it a scan beats the tree's search (measured with `crossloop bench tick --own-way`, whose built-in map's road
 /// edge has 4 segments: 14.1 → 10.9 ms per tick).
 const SCAN_MAX: usize = 32;
 
@@ -131,8 +131,15 @@ impl SegmentIndex {
 
     /// Every segment within `radius` metres of `p`.
     pub fn within(&self, p: DVec2, radius: f64) -> impl Iterator<Item = &MapSegment> {
-        self.tree
-            .locate_within_distance([p.x, p.y], radius * radius)
+        let (q, r2) = ([p.x, p.y], radius * radius);
+        let (few, tree) = match &self.few {
+            Some(few) => (
+                Some(few.iter().filter(move |s| s.distance_2(&q) <= r2)),
+                None,
+            ),
+            None => (None, Some(self.tree.locate_within_distance(q, r2))),
+        };
+        few.into_iter().flatten().chain(tree.into_iter().flatten())
     }
 
     /// The segment nearest to `p` (a pruned search: cheaper than the first of [`Self::nearest_iter`]).
@@ -204,7 +211,7 @@ mod tests {
     }
 
     #[test]
-    fn a_scan_of_few_segments_and_the_tree_find_the_same_nearest_distance() {
+    fn a_scan_of_few_segments_and_the_tree_find_the_same_nearest_and_the_same_within_a_radius() {
         // Segments of a fan of zigzags: SCAN_MAX of them scanned, one more searched in the tree.
         let segs: Vec<MapSegment> = (0..=SCAN_MAX)
             .map(|i| {
@@ -233,6 +240,12 @@ mod tests {
                 .map(|s| s.distance(p))
                 .fold(f64::INFINITY, f64::min);
             assert!((d(&tree) - all).abs() < 1e-12, "{p}");
+            let near = |i: &SegmentIndex| {
+                let mut v: Vec<usize> = i.within(p, 2.0).map(|s| s.owner).collect();
+                v.sort_unstable();
+                v
+            };
+            assert_eq!(near(&scanned), near(&tree_of_few), "{p}");
         }
     }
 }
