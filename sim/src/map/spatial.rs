@@ -73,8 +73,8 @@ impl PointDistance for MapSegment {
 }
 
 /// At most this many segments are searched one by one (for the nearest, for those within a
-/// radius): below it a scan beats the tree's search (measured with `crossloop bench tick --own-way`, whose built-in map's road
-/// edge has 4 segments: 14.1 → 10.9 ms per tick).
+/// radius): below it a scan beats the tree's search (measured with `crossloop bench tick
+/// --own-way`, whose built-in map's road edge has 4 segments: 14.1 → 10.9 ms per tick).
 const SCAN_MAX: usize = 32;
 
 /// R-tree over every map segment.
