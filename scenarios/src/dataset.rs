@@ -278,8 +278,7 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
     };
     p.spawn_s = rng.random_range(0.0..12.0);
     if rng.random_bool(STANDING_SHARE) {
-        let stand_mean_s = crossloop_sim::agents::walker::WalkerParams::default().stand_mean_s;
-        let stood = -stand_mean_s * (1.0 - rng.random::<f64>()).ln();
+        let stood = crossloop_sim::agents::walker::WalkerParams::default().draw_stand_s(rng);
         p.start = Some(TriggerEntry::Time {
             at_s: p.spawn_s + 2.0 + stood,
         });

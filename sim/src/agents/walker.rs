@@ -158,6 +158,12 @@ impl WalkerParams {
         (self.speed_mean_mps + self.speed_sd_mps * z)
             .clamp(0.3, crate::limits::MAX_PEDESTRIAN_SPEED_MPS)
     }
+
+    /// A standing time drawn for one stand (s): exponential with mean `stand_mean_s`.
+    pub fn draw_stand_s(&self, rng: &mut impl Rng) -> f64 {
+        let u: f64 = rng.random();
+        self.stand_mean_s * -(1.0 - u).ln()
+    }
 }
 
 /// Which model moves the scenario pedestrians that walk waypoints (a scripted pedestrian keeps
@@ -361,12 +367,9 @@ pub fn step(
     );
     let stop_draw: f64 = rng.random();
     s.gait = match s.gait {
-        Gait::Walking if stop_draw < p.stop_rate_per_s * dt => {
-            let u: f64 = rng.random();
-            Gait::Standing {
-                until_s: now_s + p.stand_mean_s * -(1.0 - u).ln(),
-            }
-        }
+        Gait::Walking if stop_draw < p.stop_rate_per_s * dt => Gait::Standing {
+            until_s: now_s + p.draw_stand_s(rng),
+        },
         Gait::Standing { until_s } if now_s >= until_s => Gait::Walking,
         g => g,
     };

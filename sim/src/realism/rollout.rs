@@ -111,7 +111,6 @@ fn headed(
     params: &WalkerParams,
     rng: &mut ChaCha8Rng,
 ) -> Vec<(DVec2, f64)> {
-    use rand::Rng;
     let n = w.history.len();
     let (p0, h0) = w.history[n - 1];
     let speed = w.velocity_mps.length();
@@ -119,9 +118,8 @@ fn headed(
     let gait = if walking {
         Gait::Walking
     } else {
-        let u: f64 = rng.random();
         Gait::Standing {
-            until_s: params.stand_mean_s * -(1.0 - u).ln(),
+            until_s: params.draw_stand_s(rng),
         }
     };
     let direction = if walking {
