@@ -65,6 +65,10 @@ fn host_app(scenario: &Scenario) -> Result<App, String> {
         .instantiate(&runner::map_name(scenario))
         .map_err(|e| e.to_string())?;
     let mut app = App::new();
+    // The road's edge, where the scenario's pedestrians walk the sidewalks.
+    if let Some(edges) = runner::road_edges(scenario, &map) {
+        app.insert_resource(edges);
+    }
     app.insert_resource(map)
         .insert_resource(queue)
         .insert_resource(runner::sensor_model(scenario))

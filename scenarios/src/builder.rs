@@ -62,6 +62,7 @@ impl PedestrianEntry {
             kerb_wait: None,
             hesitate: None,
             speed_change: None,
+            walk_on: None,
         }
     }
 

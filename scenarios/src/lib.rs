@@ -18,6 +18,7 @@ pub mod runner;
 pub mod soak;
 pub mod study;
 pub mod verdict;
+pub mod walk_on;
 pub mod walker_params;
 
 pub use format::{Scenario, ScenarioError};

@@ -417,6 +417,8 @@ fn trigger(
 
 /// Mixed into the run's seed for the crowds' draws.
 const CROWD_STREAM: u64 = 0xC0_0D5E_ED00_C0D5;
+/// Mixed into the run's seed for the draws of the pedestrians' walks on (`walk_on`).
+const WALK_ON_STREAM: u64 = 0x3A1C_0A57_EE75_0A11;
 
 /// Queues every agent of the scenario through the spawn builder API (a replayed log's first);
 /// per-seed jitter is drawn from a generator seeded with `seed`. Returns what was replayed.
@@ -435,14 +437,16 @@ pub fn queue_agents(
     )
 }
 
-/// The road's edge a run of `scenario` needs (for its crowds and the pedestrians a replayed log
-/// hands over), once per run.
-fn road_edges(scenario: &Scenario, map: &RoadMap) -> Option<RoadEdges> {
+/// The road's edge a run of `scenario` needs (for its crowds, its pedestrians' walks on and the
+/// pedestrians a replayed log hands over), once per run; a host app that queues the agents
+/// itself ([`queue_agents`]) inserts it as a resource.
+pub fn road_edges(scenario: &Scenario, map: &RoadMap) -> Option<RoadEdges> {
     let reactive_pedestrians = scenario
         .replay
         .as_ref()
         .is_some_and(|r| r.agents == ReplayAgents::Reactive);
-    (!scenario.crowd.is_empty() || reactive_pedestrians).then(|| RoadEdges::of(map))
+    let walks_on = scenario.pedestrian.iter().any(|p| p.walk_on.is_some());
+    (!scenario.crowd.is_empty() || reactive_pedestrians || walks_on).then(|| RoadEdges::of(map))
 }
 
 /// [`queue_agents`] with the map's road edges already built (`None`: the scenario needs none).
@@ -509,6 +513,8 @@ fn queue_agents_on(
             )
             .map_err(sim_err)?;
     }
+    // Their own stream: a walk on changes no other agent's draws.
+    let mut walk_on_rng = rand_chacha::ChaCha8Rng::seed_from_u64(seed ^ WALK_ON_STREAM);
     for (i, p) in scenario.pedestrian.iter().enumerate() {
         let speed_mps = match (p.speed_kmh, p.walker) {
             (Some(kmh), _) => kmh_to_mps((kmh + jitter(&mut rng, p.speed_jitter_kmh)).max(0.0)),
@@ -527,6 +533,23 @@ fn queue_agents_on(
             .enumerate()
             .map(|(k, w)| r.point(w, &format!("pedestrian.{i}.waypoints.{k}")))
             .collect::<Result<Vec<DVec2>, _>>()?;
+        let sidewalk = p
+            .walk_on
+            .map(|w| {
+                let field = format!("pedestrian.{i}.walk_on");
+                if waypoints.last().is_some_and(|e| map.on_road(*e)) {
+                    return Err(scenario.invalid(
+                        &field,
+                        "a walk on starts off the road: the last waypoint lies on it",
+                    ));
+                }
+                let edges = edges.ok_or_else(|| {
+                    scenario.invalid(&field, "the map has no road edge to walk along")
+                })?;
+                crate::walk_on::walk_on(&w, &waypoints, edges, &mut walk_on_rng)
+                    .map_err(|m| scenario.invalid(&field, m))
+            })
+            .transpose()?;
         let profile = SpeedProfile {
             speed_mps,
             accel_distance_m: p.accel_distance_m.unwrap_or(0.0),
@@ -562,7 +585,7 @@ fn queue_agents_on(
             footprint: pedestrian_footprint(p.size),
             trigger,
             script: (p.motion == Motion::Scripted).then_some(profile),
-            sidewalk: None,
+            sidewalk,
         };
         queue
             .push(spawn_tick, SpawnSpec::Pedestrian(spec))

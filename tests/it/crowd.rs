@@ -189,16 +189,23 @@ cross_share = 1.0
     assert_eq!(out.report.safety.collisions, 0, "{:?}", out.report.safety);
     let map = runner::load_map(&sc).expect("map");
     let edges = RoadEdges::of(&map);
-    let mut crossed = 0;
+    let (mut crossed, mut walked_on) = (0, 0);
     for a in out
         .report
         .agents
         .iter()
         .filter(|a| a.kind == AgentKind::Pedestrian)
     {
+        // Every member stays in the world: one that has crossed walks on, one that has walked
+        // its distance stands.
+        assert_eq!(a.positions.len(), 600, "agent {:?} left", a.id);
         let (first, last) = (a.positions[0], a.positions[a.positions.len() - 1]);
         if first[1].signum() != last[1].signum() {
             crossed += 1;
+            // On along the far side, away from the crosswalk's end (x = 100).
+            if (last[0] - 100.0).abs() > 10.0 {
+                walked_on += 1;
+            }
             // Across on the crosswalk (x 98…102), not anywhere.
             for p in &a.positions {
                 let q = DVec2::new(p[0], p[1]);
@@ -214,6 +221,80 @@ cross_share = 1.0
         );
     }
     assert!(crossed >= 3, "only {crossed} of 12 crossed");
+    assert!(
+        walked_on * 2 >= crossed,
+        "{walked_on} of {crossed} walked on from the crosswalk"
+    );
+}
+
+/// A crosser at 140 m on the built-in straight road (kerbs at y = ±6) with `walk_on`.
+fn walking_on(model: &str, end_y: f64) -> String {
+    format!(
+        r#"
+name = "walk-on"
+map = "builtin:straight_crosswalk"
+duration_s = 40.0
+seed = 2
+pedestrian_model = "{model}"
+
+[[pedestrian]]
+waypoints = [[140.0, -8.0], [140.0, {end_y}]]
+speed_kmh = 5.0
+walk_on = {{ distance_m = 20.0, turn = "right" }}
+"#
+    )
+}
+
+#[test]
+fn a_crosser_with_a_walk_on_turns_onto_the_far_sidewalk_walks_its_distance_and_stands() {
+    for model in ["headed", "legs"] {
+        let sc = Scenario::parse(&walking_on(model, 7.0), Path::new("w.toml")).expect("valid");
+        let out = runner::run(&sc, &RunOptions::default()).expect("runs");
+        let edges = RoadEdges::of(&runner::load_map(&sc).expect("map"));
+        let a = &out.report.agents[0];
+        // Never leaves at its last waypoint (the path ends off the road): 40 s of positions.
+        assert_eq!(
+            a.positions.len(),
+            400,
+            "{model}: left after {}",
+            a.positions.len()
+        );
+        let at = |k: usize| DVec2::new(a.positions[k][0], a.positions[k][1]);
+        let end = at(399);
+        // Turned right (east, walking north) onto the sidewalk, off the road, and walked about
+        // its 20 m along it before it stood.
+        assert!(
+            (150.0..=162.0).contains(&end.x) && edges.signed_distance(end).expect("road") < -0.4,
+            "{model}: ends at {end}"
+        );
+        assert!(
+            at(399).distance(at(349)) < 0.3,
+            "{model}: still walking at the end"
+        );
+        // The turn is a curve, not on the spot: no tick turns it by more than 25°.
+        for k in 1..398 {
+            let (d0, d1) = (at(k) - at(k - 1), at(k + 1) - at(k));
+            if d0.length() > 0.05 && d1.length() > 0.05 {
+                assert!(
+                    d0.angle_to(d1).abs() < 25f64.to_radians(),
+                    "{model}: turns {:.0}° at tick {k}",
+                    d0.angle_to(d1).to_degrees()
+                );
+            }
+        }
+    }
+    // A path that ends on the road has no sidewalk to walk on from: refused, with its place.
+    let sc = Scenario::parse(&walking_on("headed", 3.0), Path::new("w.toml")).expect("valid");
+    let err = runner::run(&sc, &RunOptions::default())
+        .err()
+        .expect("refused")
+        .to_string();
+    assert!(
+        err.contains("w.toml:11:")
+            && err.contains("pedestrian.0.walk_on")
+            && err.contains("lies on it"),
+        "{err}"
+    );
 }
 
 #[test]

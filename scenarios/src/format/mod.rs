@@ -21,6 +21,7 @@
 //! # or: walker = "adult" (child, elderly, runner) instead of speed_kmh, speed drawn per seed
 //! # hesitate = { at_waypoint = 1, wait_s = 2.0, then = "return" }   # optional
 //! # speed_change = { at_waypoint = 1, speed_kmh = 11.0 }   # optional: runs from waypoint 1 on
+//! # walk_on = { distance_m = 30.0, turn = "left" }   # optional: along the sidewalk, then leaves
 //! # start = { when = "sync", impact_pct = 50 }   # with motion = "scripted"
 //!
 //! [[vehicle]]
@@ -411,6 +412,31 @@ pub struct PedestrianEntry {
     pub hesitate: Option<HesitateEntry>,
     /// Optional change of pace on the way (reactive walkers).
     pub speed_change: Option<SpeedChangeEntry>,
+    /// Optional walk on along the sidewalk from the last waypoint, instead of leaving there
+    /// (reactive walkers whose path ends off the road).
+    pub walk_on: Option<WalkOnEntry>,
+}
+
+/// A walk on along the sidewalk after the last waypoint, as a pedestrian that has crossed goes
+/// on its way; it leaves once it has walked it.
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct WalkOnEntry {
+    /// How far it walks on (m).
+    pub distance_m: f64,
+    /// Which way it turns onto the sidewalk, seen along its last leg; drawn per seed (even
+    /// odds) when absent. A last leg along the kerb walks on the way it went.
+    pub turn: Option<Turn>,
+}
+
+/// A turn to one side.
+#[derive(Clone, Copy, Debug, Deserialize, JsonSchema, Serialize, PartialEq, Eq)]
+#[serde(rename_all = "snake_case")]
+pub enum Turn {
+    /// To the left.
+    Left,
+    /// To the right.
+    Right,
 }
 
 /// A change of pace: from a waypoint on, walk or run at another speed.
@@ -1256,6 +1282,14 @@ impl Scenario {
                     ),
                 ));
             }
+            if let Some(w) = p.walk_on
+                && (scripted || !in_range(w.distance_m, 0.1, 10_000.0))
+            {
+                return Err(bad(
+                    format!("pedestrian.{i}.walk_on"),
+                    "a reactive walker only; distance_m in [0.1, 10000] m",
+                ));
+            }
             if !time_ok(p.spawn_s) {
                 return Err(bad(
                     format!("pedestrian.{i}.spawn_s"),
@@ -1465,6 +1499,24 @@ mod tests {
                 "{HEAD}[[pedestrian]]\nwaypoints=[[0,0],[0,1],[0,2]]\nspeed_kmh=5.0\nspeed_change={{at_waypoint=1,speed_kmh=0.0}}\n"
             ),
             "pedestrian.0.speed_change",
+        );
+        check_err(
+            &format!(
+                "{HEAD}[[pedestrian]]\nwaypoints=[[0,-8],[0,8]]\nspeed_kmh=5.0\nmotion=\"scripted\"\nwalk_on={{distance_m=30.0}}\n"
+            ),
+            "s.toml:8:9: pedestrian.0.walk_on: a reactive walker only",
+        );
+        check_err(
+            &format!(
+                "{HEAD}[[pedestrian]]\nwaypoints=[[0,-8],[0,8]]\nspeed_kmh=5.0\nwalk_on={{distance_m=-1.0}}\n"
+            ),
+            "pedestrian.0.walk_on: a reactive walker only; distance_m in [0.1, 10000] m",
+        );
+        check_err(
+            &format!(
+                "{HEAD}[[pedestrian]]\nwaypoints=[[0,-8],[0,8]]\nspeed_kmh=5.0\nwalk_on={{distance_m=30.0,turn=\"up\"}}\n"
+            ),
+            "unknown variant `up`",
         );
         check_err(
             &format!(

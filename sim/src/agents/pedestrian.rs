@@ -503,6 +503,16 @@ fn along_leg(b: &PedestrianBehaviour, p: DVec2) -> Option<DVec2> {
     Some((d * LOOKAHEAD_M - drift * DRIFT_CORRECTION).normalize())
 }
 
+/// Moves `next` past the waypoints a pedestrian at `p` has reached.
+fn pass_waypoints(waypoints: &[DVec2], next: &mut usize, p: DVec2) {
+    while waypoints
+        .get(*next)
+        .is_some_and(|w| w.distance(p) < WAYPOINT_RADIUS_M)
+    {
+        *next += 1;
+    }
+}
+
 /// The velocity a pedestrian at `p` wants this tick: toward its next waypoint (as `aim` says) at its desired
 /// speed (slowing on the last approach) unless traffic or a hesitation holds it, around a
 /// vehicle footprint it touches rather than into it. Lists the vehicles near it in `near_cars`.
@@ -516,6 +526,9 @@ fn desired_velocity(
     aim: Aim,
 ) -> DVec2 {
     if let (Some(walk), Some(map)) = (&mut b.sidewalk, sidewalks) {
+        // Its way across (or its own path) done, it walks on along the sidewalk at once: the
+        // tick its last waypoint is reached, before it would count as finished and leave.
+        pass_waypoints(b.waypoints.as_slice(), &mut b.next, p);
         if walk.crossing && b.next >= b.waypoints.len() {
             walk.rejoin(p, map.edges);
         }
@@ -536,7 +549,12 @@ fn desired_velocity(
             b.next = 1;
             match ahead {
                 Ahead::To(goal) => b.waypoints.push(goal),
-                Ahead::Done => b.sidewalk = None,
+                Ahead::Done => {
+                    // It stands where it has walked its distance (its path's end is not the
+                    // road's: it does not leave there).
+                    b.sidewalk = None;
+                    b.leaves_at_end = false;
+                }
                 Ahead::Leaves => {
                     b.sidewalk = None;
                     b.leaves_at_end = true;
@@ -544,9 +562,7 @@ fn desired_velocity(
             }
         }
     }
-    while !b.finished() && b.waypoints[b.next].distance(p) < WAYPOINT_RADIUS_M {
-        b.next += 1;
-    }
+    pass_waypoints(b.waypoints.as_slice(), &mut b.next, p);
     change_pace(b);
     let mut desired = DVec2::ZERO;
     if hesitating(b, now_s) {
@@ -557,8 +573,10 @@ fn desired_velocity(
             None => {
                 let to = b.waypoints[b.next] - p;
                 let dist = to.length();
-                // Slow down on the last approach instead of overshooting.
-                let speed = if b.next + 1 == b.waypoints.len() {
+                // Slow down on the last approach instead of overshooting (unless it walks on
+                // along the sidewalk from there).
+                let walks_on = b.sidewalk.is_some_and(|w| w.crossing);
+                let speed = if b.next + 1 == b.waypoints.len() && !walks_on {
                     b.desired_speed_mps.min(dist / RELAXATION_S)
                 } else {
                     b.desired_speed_mps

@@ -95,6 +95,17 @@ impl SidewalkWalk {
         }
     }
 
+    /// A walk of `distance_m` along the sidewalk, `offset_m` off the edge, that begins where a
+    /// pedestrian's own path (its waypoints) ends, walking the way `along` there; it crosses
+    /// nowhere.
+    pub fn after_path(offset_m: f64, along: DVec2, distance_m: f64) -> Self {
+        Self {
+            crossing: true,
+            along,
+            ..Self::new(offset_m, 1.0, distance_m)
+        }
+    }
+
     /// The same walk crossing at a crosswalk it comes to with chance `share`, accepting gaps of
     /// `min_gap_s` or more, its choices drawn from a stream seeded with `seed`.
     pub fn crossing_at_crosswalks(self, share: f64, min_gap_s: f64, seed: u64) -> Self {
