@@ -1,7 +1,8 @@
 //! Training windows from simulated traffic: seeded, procedurally drawn scenario variants on the
 //! built-in maps (crossings at crosswalks and mid-block, walking along sidewalks, waiting at
 //! kerbs, hesitating and turning back, stop-and-go, groups, pedestrians reacting to vehicles, a
-//! crowd choosing its own way along the sidewalks),
+//! crowd choosing its own way along the sidewalks; walking on along the sidewalk from the end of
+//! their paths),
 //! run headless and cut into the AV2 benchmark windows of every pedestrian.
 //!
 //! Only the built-in maps are used: the windows (and weights trained on them) derive from
@@ -21,7 +22,7 @@ use crate::format::crowd::CrowdEntry;
 use crate::format::{
     AfterHesitation, EgoEntry, HesitateEntry, KerbWaitEntry, Motion, PedestrianEntry,
     PedestrianModelName, Position, Scenario, ScenarioError, Side, SpeedChangeEntry, TriggerEntry,
-    VehicleEntry,
+    Turn, VehicleEntry, WalkOnEntry,
 };
 use crate::runner::{self, RunOptions};
 
@@ -193,8 +194,24 @@ fn half_wait_at_the_kerb(e: &mut PedestrianEntry, rng: &mut ChaCha8Rng) {
     }
 }
 
-/// One pedestrian's path: a behaviour drawn from the mix.
-fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
+/// How far a drawn pedestrian walks on along the sidewalk from the end of its path (m): on
+/// past the far kerb, or on along the kerb, rather than vanishing there.
+const WALK_ON_M: f64 = 30.0;
+
+/// A walk on of [`WALK_ON_M`], turning the way drawn from `turns`.
+fn walk_on(turns: &mut ChaCha8Rng) -> Option<WalkOnEntry> {
+    Some(WalkOnEntry {
+        distance_m: WALK_ON_M,
+        turn: Some(if turns.random_bool(0.5) {
+            Turn::Left
+        } else {
+            Turn::Right
+        }),
+    })
+}
+
+/// One pedestrian's path: a behaviour drawn from the mix; its walk on's way from `turns`.
+fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng, turns: &mut ChaCha8Rng) -> PedestrianEntry {
     let walk = &layout.sidewalks[rng.random_range(0..layout.sidewalks.len())];
     let dir = (walk.b - walk.a).normalize();
     let normal = dir.perp();
@@ -212,13 +229,18 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
             w.push(point(along(t) + jitter(rng)));
         }
         w.push(point(along(t1) + jitter(rng)));
-        if rng.random_bool(0.4) {
+        // Turning off (into a doorway, a drive) it leaves there; else it walks on.
+        let turns_off = rng.random_bool(0.4);
+        if turns_off {
             let away = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
             w.push(point(
                 along(t1) + normal * away * rng.random_range(2.0..5.0),
             ));
         }
-        PedestrianEntry::new(w, speed)
+        PedestrianEntry {
+            walk_on: if turns_off { None } else { walk_on(turns) },
+            ..PedestrianEntry::new(w, speed)
+        }
     } else if kind < 55 {
         // Over a crosswalk, approaching along the kerb, sometimes walking on along the far side.
         let c = layout.crosswalks[rng.random_range(0..layout.crosswalks.len())];
@@ -241,6 +263,7 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
             speed,
         );
         half_wait_at_the_kerb(&mut e, rng);
+        e.walk_on = walk_on(turns);
         e
     } else if kind < 80 {
         // Mid-block, straight or diagonal, sometimes waiting for a gap at the kerb.
@@ -257,6 +280,7 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
             speed,
         );
         half_wait_at_the_kerb(&mut e, rng);
+        e.walk_on = walk_on(turns);
         e
     } else {
         // Steps out, stops on the road edge, then goes on or turns back.
@@ -274,6 +298,7 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
                 AfterHesitation::Return
             },
         });
+        e.walk_on = walk_on(turns);
         e
     };
     p.spawn_s = rng.random_range(0.0..12.0);
@@ -292,6 +317,9 @@ fn pedestrian(layout: &Layout, rng: &mut ChaCha8Rng) -> PedestrianEntry {
     p
 }
 
+/// Mixed into a variant's seed for the ways its pedestrians turn when they walk on.
+const TURN_STREAM: u64 = 0x7E4A_11C0_5EED_0A77;
+
 /// Scenario variant `index` of the generator seeded with `seed`, drawn on attempt `attempt`.
 pub fn variant(
     seed: u64,
@@ -302,6 +330,13 @@ pub fn variant(
     let mut rng = ChaCha8Rng::seed_from_u64(
         seed ^ index.wrapping_mul(0xA24B_AED4_963E_E407)
             ^ attempt.wrapping_mul(0x9FB2_1C65_1E98_DF25),
+    );
+    // The ways the pedestrians turn onto the sidewalk when they walk on: a stream of their own,
+    // so that the variant's other draws are those without it.
+    let mut turns = ChaCha8Rng::seed_from_u64(
+        seed ^ index.wrapping_mul(0xA24B_AED4_963E_E407)
+            ^ attempt.wrapping_mul(0x9FB2_1C65_1E98_DF25)
+            ^ TURN_STREAM,
     );
     let layouts = layouts();
     let layout = &layouts[rng.random_range(0..layouts.len())];
@@ -329,8 +364,19 @@ pub fn variant(
             motion: Motion::Reactive,
         });
     }
+    // A path that ends on the road (a companion's, shifted off its leader's) has no sidewalk to
+    // walk on from: it leaves there.
+    let road = crossloop_sim::map::builtin::load(layout.map).ok();
+    let sidewalk_end = |mut p: PedestrianEntry| {
+        if let (Some(Position::Point([x, y])), Some(map)) = (p.waypoints.last(), &road)
+            && map.on_road(DVec2::new(*x, *y))
+        {
+            p.walk_on = None;
+        }
+        p
+    };
     for _ in 0..rng.random_range(3..=8) {
-        let p = pedestrian(layout, &mut rng);
+        let p = sidewalk_end(pedestrian(layout, &mut rng, &mut turns));
         if rng.random_bool(0.15) {
             // A group: companions on the same path, a little to the side and behind.
             for k in 1..=rng.random_range(1..=3) {
@@ -348,7 +394,7 @@ pub fn variant(
                     .collect();
                 c.spawn_s += rng.random_range(0.0..1.0);
                 c.speed_kmh = c.speed_kmh.map(|s| s * rng.random_range(0.9..1.1));
-                b = b.pedestrian(c);
+                b = b.pedestrian(sidewalk_end(c));
             }
         }
         b = b.pedestrian(p);
@@ -411,4 +457,51 @@ pub fn variant_windows(
         .iter()
         .map(|s| Window::from_sample(s, &vectors, selection))
         .collect())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_drawn_walks_on_start_off_the_road_and_a_group_walks_on_together() {
+        let (mut walking_on, mut together) = (0, 0);
+        for index in 0..200 {
+            let s = variant(7, index, 0, 30.0).expect("valid");
+            let map = runner::load_map(&s).expect("map");
+            if let Err(e) = runner::preflight(&s, &map, s.seed) {
+                assert!(!e.to_string().contains("walk_on"), "variant {index}: {e}");
+            }
+            walking_on += s.pedestrian.iter().filter(|p| p.walk_on.is_some()).count();
+            // Companions copy their leader's path (shifted by under 3 m), so they turn the same
+            // way; one whose shifted path ends on the road does not walk on.
+            for w in s.pedestrian.windows(2) {
+                let shifts: Vec<Option<DVec2>> = w[0]
+                    .waypoints
+                    .iter()
+                    .zip(&w[1].waypoints)
+                    .map(|(a, b)| match (a, b) {
+                        (Position::Point(a), Position::Point(b)) => {
+                            Some(DVec2::new(a[0] - b[0], a[1] - b[1]))
+                        }
+                        _ => None,
+                    })
+                    .collect();
+                let group = w[0].waypoints.len() == w[1].waypoints.len()
+                    && shifts.iter().all(|d| {
+                        d.zip(shifts[0])
+                            .is_some_and(|(d, d0)| d.distance(d0) < 1e-9 && d.length() < 3.0)
+                    });
+                if group && w[0].walk_on.is_some() && w[1].walk_on.is_some() {
+                    assert_eq!(w[0].walk_on, w[1].walk_on, "variant {index}");
+                    together += 1;
+                }
+            }
+        }
+        assert!(walking_on > 400, "{walking_on} walks on in 200 variants");
+        assert!(
+            together > 20,
+            "{together} companions walking on beside another"
+        );
+    }
 }
