@@ -156,7 +156,8 @@ pub struct PedestrianBehaviour {
     pub trigger: Option<StartTrigger>,
     /// A scripted walk, which replaces every reaction.
     pub script: Option<ScriptedWalk>,
-    /// A walk along the sidewalk, which sets the way ahead every tick (then it stands).
+    /// A walk along the sidewalk, which sets the way ahead every tick (while `crossing`, from
+    /// where the waypoints end); then it stands.
     pub sidewalk: Option<SidewalkWalk>,
 }
 
