@@ -537,16 +537,26 @@ fn queue_agents_on(
             .walk_on
             .map(|w| {
                 let field = format!("pedestrian.{i}.walk_on");
-                if waypoints.last().is_some_and(|e| map.on_road(*e)) {
+                // The way it walks to its end: back to its start when it turns back.
+                let walked: Vec<DVec2> = match hesitation {
+                    Some(h) if h.turn_back => waypoints
+                        .iter()
+                        .take(h.at_waypoint + 1)
+                        .rev()
+                        .copied()
+                        .collect(),
+                    _ => waypoints.clone(),
+                };
+                if walked.last().is_some_and(|e| map.on_road(*e)) {
                     return Err(scenario.invalid(
                         &field,
-                        "a walk on starts off the road: the last waypoint lies on it",
+                        "a walk on starts off the road: the path's end lies on it",
                     ));
                 }
                 let edges = edges.ok_or_else(|| {
                     scenario.invalid(&field, "the map has no road edge to walk along")
                 })?;
-                crate::walk_on::walk_on(&w, &waypoints, edges, &mut walk_on_rng)
+                crate::walk_on::walk_on(&w, &walked, edges, &mut walk_on_rng)
                     .map_err(|m| scenario.invalid(&field, m))
             })
             .transpose()?;

@@ -283,6 +283,16 @@ fn a_crosser_with_a_walk_on_turns_onto_the_far_sidewalk_walks_its_distance_and_s
             }
         }
     }
+    // A hesitator that turns back walks on from its start: walking back south, right is west.
+    let text = walking_on("headed", 7.0).replace(
+        "waypoints = [[140.0, -8.0], ",
+        "hesitate = { at_waypoint = 1, wait_s = 1.0, then = \"return\" }\nwaypoints = [[140.0, -8.0], [140.0, -4.0], ",
+    );
+    assert!(text.contains("[140.0, -4.0]"), "{text}");
+    let sc = Scenario::parse(&text, Path::new("w.toml")).expect("valid");
+    let out = runner::run(&sc, &RunOptions::default()).expect("runs");
+    let end = out.report.agents[0].positions[399];
+    assert!(end[0] < 130.0 && end[1] < -6.5, "ends at {end:?}");
     // A path that ends on the road has no sidewalk to walk on from: refused, with its place.
     let sc = Scenario::parse(&walking_on("headed", 3.0), Path::new("w.toml")).expect("valid");
     let err = runner::run(&sc, &RunOptions::default())
