@@ -1,9 +1,7 @@
 //! Placing a scenario's crowds (`[[crowd]]`): members on the sidewalks of their area, each
 //! with its own distance from the road's edge, direction, pace and length of walk.
 
-use crossloop_sim::agents::sidewalk::{
-    FROM_EDGE_M, FROM_EDGE_RANGE_M, FROM_EDGE_SD_M, LOOKAHEAD_M, SidewalkWalk,
-};
+use crossloop_sim::agents::sidewalk::{LOOKAHEAD_M, SidewalkWalk, draw_from_edge_m};
 use crossloop_sim::agents::trigger::StartTrigger;
 use crossloop_sim::agents::walker::WalkerParams;
 use crossloop_sim::map::road_edge::RoadEdges;
@@ -40,7 +38,6 @@ pub fn members(
     let params = WalkerParams::default();
     let pace =
         Normal::new(params.speed_mean_mps, params.speed_sd_mps).map_err(|e| e.to_string())?;
-    let from_edge = Normal::new(FROM_EDGE_M, FROM_EDGE_SD_M).map_err(|e| e.to_string())?;
     let standing = rand_distr::Exp::new(1.0 / params.stand_mean_s).map_err(|e| e.to_string())?;
     let critical_gap = rand_distr::LogNormal::new(CRITICAL_GAP_MEDIAN_S.ln(), CRITICAL_GAP_LOG_SD)
         .map_err(|e| e.to_string())?;
@@ -50,9 +47,7 @@ pub fn members(
         let placed = (0..ATTEMPTS).find_map(|_| {
             let r = entry.radius_m * rng.random::<f64>().sqrt();
             let a = rng.random_range(0.0..std::f64::consts::TAU);
-            let offset = from_edge
-                .sample(rng)
-                .clamp(FROM_EDGE_RANGE_M.0, FROM_EDGE_RANGE_M.1);
+            let offset = draw_from_edge_m(rng);
             let (p, normal) =
                 SidewalkWalk::start_near(center + DVec2::from_angle(a) * r, offset, edges)?;
             let on_line = edges

@@ -327,17 +327,13 @@ pub fn variant(
     attempt: u64,
     duration_s: f64,
 ) -> Result<Scenario, ScenarioError> {
-    let mut rng = ChaCha8Rng::seed_from_u64(
-        seed ^ index.wrapping_mul(0xA24B_AED4_963E_E407)
-            ^ attempt.wrapping_mul(0x9FB2_1C65_1E98_DF25),
-    );
+    let stream = seed
+        ^ index.wrapping_mul(0xA24B_AED4_963E_E407)
+        ^ attempt.wrapping_mul(0x9FB2_1C65_1E98_DF25);
+    let mut rng = ChaCha8Rng::seed_from_u64(stream);
     // The ways the pedestrians turn onto the sidewalk when they walk on: a stream of their own,
     // so that the variant's other draws are those without it.
-    let mut turns = ChaCha8Rng::seed_from_u64(
-        seed ^ index.wrapping_mul(0xA24B_AED4_963E_E407)
-            ^ attempt.wrapping_mul(0x9FB2_1C65_1E98_DF25)
-            ^ TURN_STREAM,
-    );
+    let mut turns = ChaCha8Rng::seed_from_u64(stream ^ TURN_STREAM);
     let layouts = layouts();
     let layout = &layouts[rng.random_range(0..layouts.len())];
     let (start, goal) = layout.trips[rng.random_range(0..layout.trips.len())];

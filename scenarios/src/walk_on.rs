@@ -1,13 +1,10 @@
 //! A pedestrian's walk on along the sidewalk after its last waypoint (`walk_on`): the way it
 //! turns, and the distance from the road's edge it keeps, drawn as a crowd member's.
 
-use crossloop_sim::agents::sidewalk::{
-    FROM_EDGE_M, FROM_EDGE_RANGE_M, FROM_EDGE_SD_M, SidewalkWalk,
-};
+use crossloop_sim::agents::sidewalk::{SidewalkWalk, draw_from_edge_m};
 use crossloop_sim::map::road_edge::RoadEdges;
 use glam::DVec2;
 use rand::Rng;
-use rand_distr::{Distribution, Normal};
 
 use crate::format::{Turn, WalkOnEntry};
 
@@ -27,10 +24,7 @@ pub fn walk_on(
         .nearest(*end)
         .ok_or("a walk on needs a map with drivable areas (a road edge to walk along)")?;
     let kerb = normal.perp();
-    let from_edge = Normal::new(FROM_EDGE_M, FROM_EDGE_SD_M).map_err(|e| e.to_string())?;
-    let offset = from_edge
-        .sample(rng)
-        .clamp(FROM_EDGE_RANGE_M.0, FROM_EDGE_RANGE_M.1);
+    let offset = draw_from_edge_m(rng);
     let left = match entry.turn {
         Some(t) => t == Turn::Left,
         None => rng.random_bool(0.5),
@@ -76,7 +70,8 @@ mod tests {
         let mut at_end = right;
         at_end.rejoin(across[1], &edges);
         assert!(at_end.tangent(n).distance(DVec2::X) < 1e-9);
-        assert!((FROM_EDGE_RANGE_M.0..=FROM_EDGE_RANGE_M.1).contains(&left.offset_m));
+        let range = crossloop_sim::agents::sidewalk::FROM_EDGE_RANGE_M;
+        assert!((range.0..=range.1).contains(&left.offset_m));
         assert_eq!(left.remaining_m, 30.0);
         // Drawn: both ways over a few seeds.
         let ways: Vec<f64> = (0..16)

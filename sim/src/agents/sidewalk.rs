@@ -19,6 +19,15 @@ pub const FROM_EDGE_SD_M: f64 = 1.3;
 /// The nearest and farthest a walker keeps from the edge (m).
 pub const FROM_EDGE_RANGE_M: (f64, f64) = (0.5, 6.0);
 
+/// A walker's own distance from the road's edge, drawn from `rng`: normal, [`FROM_EDGE_M`] ±
+/// [`FROM_EDGE_SD_M`], kept in [`FROM_EDGE_RANGE_M`] (m).
+pub fn draw_from_edge_m(rng: &mut impl rand::Rng) -> f64 {
+    use rand_distr::Distribution;
+    rand_distr::Normal::new(FROM_EDGE_M, FROM_EDGE_SD_M)
+        .map_or(FROM_EDGE_M, |d| d.sample(rng))
+        .clamp(FROM_EDGE_RANGE_M.0, FROM_EDGE_RANGE_M.1)
+}
+
 /// Share of its drift off its line a walker takes back within one lookahead: people wander
 /// across a sidewalk and drift back over several strides (the logs' course deviates from the
 /// kerb's direction by ≈ 10° for seconds at a time, docs/realism.md), not at once.
